@@ -1,0 +1,3 @@
+from nonholonomic_envs.cli import main
+
+raise SystemExit(main())

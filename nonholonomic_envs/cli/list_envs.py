@@ -1,0 +1,26 @@
+"""`nonholonomic-envs list`: the registered env IDs with n, m, order and a description."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from nonholonomic_envs.envs.registry import ENVS, describe
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser("list", help="list the registered envs")
+    p.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    rows = [describe(e.id) for e in ENVS]
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    w = max(len(r["id"]) for r in rows)
+    print(f"{'ID':<{w}}  {'n':>3} {'m':>3} {'order':>5}  description")
+    for r in rows:
+        print(f"{r['id']:<{w}}  {r['n']:>3} {r['m']:>3} {r['order']:>5}  {r['description']}")
+    return 0

@@ -1,0 +1,301 @@
+"""The one generic Gymnasium env of the suite: a `System` joined with a task.
+
+Registered envs are thin subclasses that declare which system and task they use, their
+defaults and their drawer, plus a docstring that is their specification (see
+`envs/unicycle.py`). Nothing here is specific to a system.
+
+Keyword arguments given to `gym.make(ID, **kwargs)` are split three ways: env options
+(`ENV_OPTIONS` below), task parameters (`TaskConfig` fields) and system parameters (the
+system's `Params` fields). Unknown names raise `ValueError` at `make` time, listing what is
+allowed.
+
+Env options:
+    dt (float > 0): control period; inputs are held constant over it (zero-order hold).
+    u_max (m floats > 0): the action bounds; the action space is Box(-u_max, u_max) and
+        out-of-bound actions are clipped to it (as Pendulum does).
+    clock (bool): append 2 * len(clock_frequencies) time features
+        [sin(w t), cos(w t)] for w in clock_frequencies to the observation. Brockett's
+        theorem (Theorem 4, Proposition 3 of section 7.8) rules out smooth static
+        stabilizers u = alpha(q) for these systems; a smooth policy of the observation
+        *with* clock features is a time-varying feedback u = alpha(q, t), which is not.
+    clock_frequencies (floats > 0): the angular frequencies (rad/s) of the clock features.
+    terminate_on_success (bool): end the episode when the success test holds.
+    render_extent ((xmin, xmax, ymin, ymax)): world window shown by `render`.
+    render_size ((width, height)): frame size in pixels.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, ClassVar, Sequence
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from nonholonomic_envs.envs.tasks import PointStabilization, TaskConfig
+from nonholonomic_envs.systems.base import System, check_positive
+
+__all__ = ["NonholonomicEnv", "ENV_OPTIONS", "validate_action"]
+
+ENV_OPTIONS = (
+    "dt",
+    "u_max",
+    "clock",
+    "clock_frequencies",
+    "terminate_on_success",
+    "render_extent",
+    "render_size",
+)
+
+
+def validate_action(action: Any, m: int, batch_shape: tuple[int, ...] = ()) -> np.ndarray:
+    """Return `action` as a float array of shape batch_shape + (m,), or raise ValueError.
+
+    A scalar is accepted for m = 1. NaN/inf and wrongly shaped actions are rejected (the
+    env never integrates them), naming the problem.
+    """
+    try:
+        a = np.asarray(action, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"action must be numeric with shape {batch_shape + (m,)}, got {action!r}") from exc
+    expected = batch_shape + (m,)
+    if a.shape != expected:
+        if m == 1 and a.shape == batch_shape:
+            a = a[..., None]
+        else:
+            raise ValueError(f"action must have shape {expected}, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"action must be finite (no NaN/inf), got {a.tolist()}")
+    return a
+
+
+def _as_bool(name: str, value: Any) -> bool:
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise ValueError(f"{name} must be True or False, got {value!r}")
+
+
+class NonholonomicEnv(gym.Env):
+    """Generic env: state q of a `System`, goal and reward from a task. See module docstring."""
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+
+    #: Set by subclasses.
+    system_cls: ClassVar[type[System]]
+    task_cls: ClassVar[type[PointStabilization]] = PointStabilization
+    #: Env-option defaults (dt, u_max, ...).
+    env_defaults: ClassVar[dict[str, Any]] = {}
+    #: Extra keyword names the subclass's `make_system` understands (beyond Params fields).
+    system_kwargs: ClassVar[tuple[str, ...]] = ()
+    #: The drawer module/object with `draw(canvas, system, q, ghost=False)` and `trail_point(system, q)`.
+    drawer: ClassVar[Any] = None
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+        super().__init__()
+        env_kw, task_kw, sys_kw = self._split_kwargs(kwargs)
+        self.system: System = self.make_system(**sys_kw)
+        self.task = self.make_task(self.system, **task_kw)
+        opts = {
+            "dt": 0.05,
+            "u_max": np.ones(self.system.m),
+            "clock": False,
+            "clock_frequencies": (1.0, 2.0),
+            "terminate_on_success": True,
+            "render_extent": (-4.0, 4.0, -4.0, 4.0),
+            "render_size": (512, 512),
+            **self.env_defaults,
+            **env_kw,
+        }
+        self._configure(opts)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.render_mode = render_mode
+
+        m = self.system.m
+        self.action_space = spaces.Box(-self.u_max.astype(np.float32), self.u_max.astype(np.float32), (m,), np.float32)
+        lo, hi = self.task.obs_bounds()
+        if self.clock:
+            k = 2 * len(self.clock_frequencies)
+            lo, hi = np.concatenate([lo, -np.ones(k)]), np.concatenate([hi, np.ones(k)])
+        self.observation_space = spaces.Box(lo.astype(np.float32), hi.astype(np.float32), dtype=np.float32)
+
+        self.state: np.ndarray = np.zeros(self.system.n)
+        self.goal: np.ndarray = self.task.goal.copy()
+        self.t: float = 0.0
+        self._trail: list[np.ndarray] = []
+        self._canvas = None
+        self._window = None
+        self._clock_obj = None
+
+    # ----- construction hooks ----------------------------------------------------------
+    @classmethod
+    def make_system(cls, **kwargs: Any) -> System:
+        return cls.system_cls(**kwargs)
+
+    @classmethod
+    def make_task(cls, system: System, **kwargs: Any) -> PointStabilization:
+        return cls.task_cls(system, **kwargs)
+
+    @classmethod
+    def allowed_kwargs(cls) -> tuple[str, ...]:
+        return ENV_OPTIONS + TaskConfig.field_names() + cls.system_cls.Params.field_names() + cls.system_kwargs
+
+    @classmethod
+    def _split_kwargs(cls, kwargs: dict[str, Any]) -> tuple[dict, dict, dict]:
+        env_kw, task_kw, sys_kw = {}, {}, {}
+        sys_names = set(cls.system_cls.Params.field_names()) | set(cls.system_kwargs)
+        unknown = []
+        for k, v in kwargs.items():
+            if k in ENV_OPTIONS:
+                env_kw[k] = v
+            elif k in TaskConfig.field_names():
+                task_kw[k] = v
+            elif k in sys_names:
+                sys_kw[k] = v
+            else:
+                unknown.append(k)
+        if unknown:
+            raise ValueError(f"unknown keyword argument(s) {sorted(unknown)} for {cls.__name__}; allowed: {sorted(cls.allowed_kwargs())}")
+        return env_kw, task_kw, sys_kw
+
+    def _configure(self, opts: dict[str, Any]) -> None:
+        check_positive("dt", opts["dt"])
+        self.dt = float(opts["dt"])
+        m = self.system.m
+        try:
+            u_max = np.asarray(opts["u_max"], dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"u_max must be {m} positive numbers, got {opts['u_max']!r}") from exc
+        if u_max.ndim == 0:
+            u_max = np.full(m, float(u_max))
+        if u_max.shape != (m,) or not np.all(np.isfinite(u_max)) or np.any(u_max <= 0):
+            raise ValueError(f"u_max must be {m} finite numbers > 0, got {np.asarray(opts['u_max']).tolist()}")
+        self.u_max = u_max
+        self.clock = _as_bool("clock", opts["clock"])
+        freqs = tuple(opts["clock_frequencies"]) if np.ndim(opts["clock_frequencies"]) else (opts["clock_frequencies"],)
+        if len(freqs) == 0:
+            raise ValueError("clock_frequencies must contain at least one frequency")
+        for w in freqs:
+            check_positive("clock_frequencies", w)
+        self.clock_frequencies = tuple(float(w) for w in freqs)
+        self.terminate_on_success = _as_bool("terminate_on_success", opts["terminate_on_success"])
+        ext = tuple(float(v) for v in opts["render_extent"])
+        if len(ext) != 4 or not all(math.isfinite(v) for v in ext) or ext[1] <= ext[0] or ext[3] <= ext[2]:
+            raise ValueError(f"render_extent must be (xmin, xmax, ymin, ymax) with xmin < xmax, ymin < ymax, got {opts['render_extent']!r}")
+        self.render_extent = ext
+        size = tuple(int(v) for v in opts["render_size"])
+        if len(size) != 2 or min(size) < 16:
+            raise ValueError(f"render_size must be (width, height) of at least 16 pixels, got {opts['render_size']!r}")
+        self.render_size = size
+
+    # ----- observation ---------------------------------------------------------------------
+    def clock_features(self, t: float | np.ndarray) -> np.ndarray:
+        """[sin(w t), cos(w t)] for each clock frequency w, shape (..., 2k)."""
+        t = np.asarray(t, dtype=float)[..., None]
+        w = np.asarray(self.clock_frequencies)
+        return np.concatenate([np.sin(w * t), np.cos(w * t)], axis=-1)
+
+    def _observation(self) -> np.ndarray:
+        obs = self.task.observe(self.state, self.goal)
+        if self.clock:
+            obs = np.concatenate([obs, self.clock_features(self.t)])
+        return obs.astype(np.float32)
+
+    def _info(self, e: np.ndarray, success: bool) -> dict[str, Any]:
+        return {"error": float(self.task.error_norm(e)), "is_success": bool(success), "t": self.t}
+
+    # ----- gym API -------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"state", "goal"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: ['goal', 'state']")
+        if "goal" in options and options["goal"] is not None:
+            goal = self.task.validate_state(options["goal"], "goal")
+        else:
+            goal = self.task.sample_goal(self.np_random)
+        if "state" in options and options["state"] is not None:
+            q0 = self.task.validate_state(options["state"], "state")
+        else:
+            q0 = self.task.sample_start(self.np_random, goal)
+        self.goal = np.asarray(goal, dtype=float)
+        self.state = np.asarray(q0, dtype=float)
+        self.t = 0.0
+        self._trail = [self.drawer.trail_point(self.system, self.state)] if self.drawer is not None else []
+        e = self.task.error(self.state, self.goal)
+        info = self._info(e, bool(self.task.is_success(e)))
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), info
+
+    def step(self, action: Any):
+        a = validate_action(action, self.system.m)
+        u = np.clip(a, -self.u_max, self.u_max)
+        q_new = self.system.step(self.state, u, self.dt)
+        numerical_fault = not bool(np.all(np.isfinite(q_new)))
+        if numerical_fault:
+            # Keep the last finite state: an observation never carries NaN.
+            q_new = self.state
+        self.state = q_new
+        self.t += self.dt
+        e = self.task.error(self.state, self.goal)
+        oob = bool(self.task.out_of_bounds(self.state))
+        singular = bool(self.system.singular(self.state))
+        success = bool(self.task.is_success(e))
+        reward = float(self.task.reward(e, u, self.u_max, self.dt, oob))
+        terminated = oob or singular or numerical_fault or (success and self.terminate_on_success)
+        info = self._info(e, success)
+        info["out_of_bounds"] = oob
+        if singular:
+            info[self.system.singular_reason()] = True
+        if numerical_fault:
+            info["numerical_fault"] = True
+        if self.drawer is not None:
+            self._trail.append(self.drawer.trail_point(self.system, self.state))
+            if len(self._trail) > 2000:
+                del self._trail[:1000]
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), reward, terminated, False, info
+
+    # ----- rendering ---------------------------------------------------------------------------
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human' to gym.make")
+            return None
+        from nonholonomic_envs.envs.rendering.canvas import Canvas, Colors
+
+        if self._canvas is None:
+            self._canvas = Canvas(self.render_size, self.render_extent)
+        c = self._canvas
+        c.clear()
+        c.grid(1.0)
+        self.drawer.draw(c, self.system, self.goal, ghost=True)
+        if len(self._trail) >= 2:
+            c.polyline(np.asarray(self._trail), Colors.trail, 2)
+        self.drawer.draw(c, self.system, self.state, ghost=False)
+        c.scale_bar(1.0)
+        e = self.task.error(self.state, self.goal)
+        c.text(f"{self.spec.id if self.spec else type(self).__name__}  t = {self.t:5.2f} s  |e| = {float(self.task.error_norm(e)):.3f}", (8, 6))
+        if self.render_mode == "rgb_array":
+            return c.to_array()
+        pg = c.pg
+        if self._window is None:
+            pg.display.init()
+            self._window = pg.display.set_mode(self.render_size)
+            self._clock_obj = pg.time.Clock()
+        self._window.blit(c.surface, (0, 0))
+        pg.event.pump()
+        pg.display.flip()
+        self._clock_obj.tick(self.metadata["render_fps"])
+        return None
+
+    def close(self) -> None:
+        if self._window is not None:
+            import pygame
+
+            pygame.display.quit()
+            self._window = None
+        self._canvas = None

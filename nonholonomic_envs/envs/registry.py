@@ -1,0 +1,71 @@
+"""The table of registered envs: one row per ID, registered on `import nonholonomic_envs`.
+
+Adding an env is one row here. `nonholonomic-envs list` prints this table.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+
+__all__ = ["EnvEntry", "ENVS", "register_all", "entry"]
+
+
+@dataclass(frozen=True)
+class EnvEntry:
+    id: str
+    entry_point: str
+    max_episode_steps: int
+    description: str
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    vector_entry_point: str | None = None
+    #: Documented kwarg variants; the test suite runs check_env and the system checks on
+    #: each, so a new env (or variant) is covered without editing the tests.
+    variants: tuple[dict[str, Any], ...] = ({},)
+
+
+ENVS: list[EnvEntry] = [
+    EnvEntry(
+        id="Unicycle-v0",
+        entry_point="nonholonomic_envs.envs.unicycle:UnicycleEnv",
+        max_episode_steps=400,
+        description="kinematic unicycle (7.26), pose stabilization",
+        variants=({}, {"clock": True}),
+    ),
+]
+
+
+def entry(env_id: str) -> EnvEntry:
+    for e in ENVS:
+        if e.id == env_id:
+            return e
+    raise ValueError(f"unknown env id {env_id!r}; registered: {[e.id for e in ENVS]}")
+
+
+def register_all() -> None:
+    """Register every row of `ENVS` with Gymnasium (idempotent)."""
+    for e in ENVS:
+        if e.id in gym.registry:
+            continue
+        extra = {} if e.vector_entry_point is None else {"vector_entry_point": e.vector_entry_point}
+        gym.register(id=e.id, entry_point=e.entry_point, max_episode_steps=e.max_episode_steps, kwargs=dict(e.kwargs), **extra)
+
+
+def describe(env_id: str) -> dict[str, Any]:
+    """n, m, order and description of a registered env (instantiates it once)."""
+    e = entry(env_id)
+    env = gym.make(env_id)
+    try:
+        u = env.unwrapped
+        return {
+            "id": env_id,
+            "n": int(u.system.n),
+            "m": int(u.system.m),
+            "order": int(getattr(u, "order", 1)),
+            "max_episode_steps": e.max_episode_steps,
+            "description": e.description,
+        }
+    finally:
+        env.close()

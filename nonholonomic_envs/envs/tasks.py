@@ -1,0 +1,218 @@
+"""Tasks: goal, start distribution, reward, success and termination (no dynamics).
+
+A task knows nothing about integration; it sees configurations q (..., n), goals (..., n)
+and inputs u (..., m). The generic env (`envs.core`) joins a task with a system. A new
+task on an old system is a subclass that overrides only what differs (reward, success,
+goal or start distribution, defaults), in the spirit of highway-env.
+
+Conventions shared by every env of the suite:
+* error e = system.relative(q, goal): the configuration error in the goal frame (for the
+  wheeled robots, the pose in the goal frame; angles wrapped to [-pi, pi));
+* observation of the error: every angle coordinate of e is encoded as (cos, sin) so the
+  observation is continuous across the wrap;
+* info["error"] = |e|_2 (angles in rad, lengths in m);
+* success: |linear part of e|_2 < pos_tol and max |angular part of e| < ang_tol.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any, Sequence
+
+import numpy as np
+
+from nonholonomic_envs.systems.base import System, check_positive
+
+__all__ = ["TaskConfig", "PointStabilization", "encode_angles", "encoded_dim"]
+
+
+def encode_angles(e: np.ndarray, angle_mask: Sequence[bool]) -> np.ndarray:
+    """Replace each angle coordinate of e (..., n) by (cos, sin); keep the others.
+
+    The output order is the coordinate order, an angle contributing two entries.
+    """
+    e = np.asarray(e, dtype=float)
+    parts = []
+    for i, is_angle in enumerate(angle_mask):
+        if is_angle:
+            parts.append(np.cos(e[..., i : i + 1]))
+            parts.append(np.sin(e[..., i : i + 1]))
+        else:
+            parts.append(e[..., i : i + 1])
+    return np.concatenate(parts, axis=-1)
+
+
+def encoded_dim(angle_mask: Sequence[bool]) -> int:
+    return sum(2 if a else 1 for a in angle_mask)
+
+
+def _as_vector(name: str, value: Any, n: int) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a sequence of {n} numbers, got {value!r}") from exc
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must have shape ({n},), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    return arr
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Task parameters (all validated by the task against the system's dimension).
+
+    start_low, start_high: box of the uniform start distribution (world coordinates).
+    goal: fixed goal configuration (default: the origin).
+    goal_low, goal_high: if both given, goals are drawn uniformly in this box instead.
+    pos_tol: success tolerance on the Euclidean norm of the non-angle error coordinates.
+    ang_tol: success tolerance on each angle error coordinate (rad).
+    state_bound: |q_i| beyond this (non-angle coordinates) ends the episode out of bounds.
+    error_weights: diagonal weights W of the quadratic cost e^T W e.
+    input_weight: weight c_u of the normalized input cost |u / u_max|^2.
+    out_of_bounds_penalty: reward subtracted once when the state leaves the bounds.
+    """
+
+    start_low: Sequence[float] | None = None
+    start_high: Sequence[float] | None = None
+    goal: Sequence[float] | None = None
+    goal_low: Sequence[float] | None = None
+    goal_high: Sequence[float] | None = None
+    pos_tol: float = 0.05
+    ang_tol: float = 0.1
+    state_bound: float | Sequence[float] = 10.0
+    error_weights: Sequence[float] | None = None
+    input_weight: float = 0.01
+    out_of_bounds_penalty: float = 1000.0
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+
+class PointStabilization:
+    """Drive the configuration q to a goal configuration q_f (section 7.8's regulation problem).
+
+    Reward per step: r = -dt * (e^T W e + c_u |u / u_max|^2), a discretized integral cost, so
+    returns are comparable across dt. An out-of-bounds state adds -out_of_bounds_penalty once
+    (the episode then terminates), so leaving the arena never pays.
+    """
+
+    #: Defaults a subclass may override (merged under the user's kwargs).
+    defaults: dict[str, Any] = {}
+
+    def __init__(self, system: System, config: TaskConfig | None = None, **kwargs: Any) -> None:
+        self.system = system
+        merged = {**self.defaults_for(system), **kwargs}
+        if config is None:
+            unknown = set(merged) - set(TaskConfig.field_names())
+            if unknown:
+                raise ValueError(f"unknown task parameter(s) {sorted(unknown)}; allowed: {list(TaskConfig.field_names())}")
+            config = TaskConfig(**merged)
+        self.config = config
+        n = system.n
+        mask = np.asarray(system.angle_mask, dtype=bool)
+        self.angle_mask = mask
+        c = config
+        default_half = np.where(mask, np.pi, 2.0)
+        self.start_low = _as_vector("start_low", c.start_low, n) if c.start_low is not None else -default_half
+        self.start_high = _as_vector("start_high", c.start_high, n) if c.start_high is not None else default_half
+        if np.any(self.start_low > self.start_high):
+            raise ValueError("start_low must be <= start_high componentwise")
+        self.goal = _as_vector("goal", c.goal, n) if c.goal is not None else np.zeros(n)
+        if (c.goal_low is None) != (c.goal_high is None):
+            raise ValueError("goal_low and goal_high must be given together")
+        self.goal_low = _as_vector("goal_low", c.goal_low, n) if c.goal_low is not None else None
+        self.goal_high = _as_vector("goal_high", c.goal_high, n) if c.goal_high is not None else None
+        if self.goal_low is not None and np.any(self.goal_low > self.goal_high):
+            raise ValueError("goal_low must be <= goal_high componentwise")
+        check_positive("pos_tol", c.pos_tol)
+        check_positive("ang_tol", c.ang_tol)
+        self.state_bound = _as_vector("state_bound", c.state_bound, n)
+        if np.any(self.state_bound <= 0):
+            raise ValueError(f"state_bound must be > 0, got {self.state_bound.tolist()}")
+        w = c.error_weights if c.error_weights is not None else np.where(mask, 0.5, 1.0)
+        self.error_weights = _as_vector("error_weights", w, n)
+        if np.any(self.error_weights < 0):
+            raise ValueError("error_weights must be >= 0")
+        if not (math.isfinite(c.input_weight) and c.input_weight >= 0):
+            raise ValueError(f"input_weight must be a finite number >= 0, got {c.input_weight!r}")
+        if not (math.isfinite(c.out_of_bounds_penalty) and c.out_of_bounds_penalty >= 0):
+            raise ValueError(f"out_of_bounds_penalty must be a finite number >= 0, got {c.out_of_bounds_penalty!r}")
+        self.pos_tol = float(c.pos_tol)
+        self.ang_tol = float(c.ang_tol)
+        self._check_goal_in_bounds(self.goal, "goal")
+
+    @classmethod
+    def defaults_for(cls, system: System) -> dict[str, Any]:
+        """Task defaults for this system (subclasses may depend on the system's size)."""
+        return dict(cls.defaults)
+
+    def _check_goal_in_bounds(self, goal: np.ndarray, name: str) -> None:
+        lin = ~self.angle_mask
+        if np.any(np.abs(goal[lin]) >= self.state_bound[lin]):
+            raise ValueError(f"{name} must lie inside state_bound={self.state_bound.tolist()}, got {goal.tolist()}")
+
+    # ----- distributions --------------------------------------------------------------
+    def sample_goal(self, rng: np.random.Generator) -> np.ndarray:
+        if self.goal_low is None:
+            return self.goal.copy()
+        return self.system.wrap(rng.uniform(self.goal_low, self.goal_high))
+
+    def sample_start(self, rng: np.random.Generator, goal: np.ndarray) -> np.ndarray:
+        return self.system.wrap(rng.uniform(self.start_low, self.start_high))
+
+    def validate_state(self, q: Any, name: str) -> np.ndarray:
+        """Check a user-supplied configuration (reset options) and return it wrapped."""
+        n = self.system.n
+        q = _as_vector(name, q, n)
+        if np.any(self.system.singular(q)):
+            raise ValueError(f"{name}={q.tolist()} is at a singularity of {self.system.name} ({self.system.singular_reason()})")
+        lin = ~self.angle_mask
+        if np.any(np.abs(q[lin]) > self.state_bound[lin]):
+            raise ValueError(f"{name}={q.tolist()} is outside state_bound={self.state_bound.tolist()}")
+        return self.system.wrap(q)
+
+    # ----- error, observation, reward ----------------------------------------------------
+    def error(self, q: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        return self.system.relative(q, goal)
+
+    @property
+    def obs_dim(self) -> int:
+        return encoded_dim(self.angle_mask)
+
+    def observe(self, q: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """The observation of the configuration error (angles as cos/sin), (..., obs_dim)."""
+        return encode_angles(self.error(q, goal), self.angle_mask)
+
+    def obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of `observe` (for the Box space): linear errors within twice the arena."""
+        hi = []
+        for i, a in enumerate(self.angle_mask):
+            hi.extend([1.0, 1.0] if a else [2.0 * float(np.sqrt(self.system.n)) * self.state_bound[i]])
+        hi = np.asarray(hi)
+        return -hi, hi
+
+    def error_norm(self, e: np.ndarray) -> np.ndarray:
+        return np.sqrt(np.sum(np.square(e), axis=-1))
+
+    def is_success(self, e: np.ndarray) -> np.ndarray:
+        lin = ~self.angle_mask
+        lin_ok = np.sqrt(np.sum(np.square(e[..., lin]), axis=-1)) < self.pos_tol
+        if self.angle_mask.any():
+            ang_ok = np.max(np.abs(e[..., self.angle_mask]), axis=-1) < self.ang_tol
+        else:
+            ang_ok = np.ones_like(lin_ok)
+        return lin_ok & ang_ok
+
+    def out_of_bounds(self, q: np.ndarray) -> np.ndarray:
+        lin = ~self.angle_mask
+        return np.any(np.abs(q[..., lin]) > self.state_bound[lin], axis=-1)
+
+    def reward(self, e: np.ndarray, u: np.ndarray, u_max: np.ndarray, dt: float, out_of_bounds: np.ndarray) -> np.ndarray:
+        cost = np.sum(self.error_weights * np.square(e), axis=-1)
+        cost = cost + self.config.input_weight * np.sum(np.square(np.asarray(u) / u_max), axis=-1)
+        return -dt * cost - self.config.out_of_bounds_penalty * np.asarray(out_of_bounds, dtype=float)

@@ -1,0 +1,321 @@
+"""The `System` abstraction: a mechanical system of chapter 7 as data plus kernels.
+
+A system is defined by its symbolic input vector fields G(q) (and a drift f(q) where the
+model has one), written once in sympy (`System.symbolic`). Everything else derives from
+that single source of truth:
+
+* the analysis toolkit (Lie brackets, filtrations, ...) reads `symbolic()` directly;
+* the reference numeric kernels `G_reference`, `f_reference`, `A_reference` are lambdified
+  from it (slow, exact);
+* a subclass may override `G`, `f`, `A` with hand-written batched numpy kernels for speed,
+  and `tests/test_systems.py` checks every such kernel against the reference.
+
+All numeric kernels are batched: `q` has shape `(..., n)`, `u` has shape `(..., m)`, and
+`G(q)` returns `(..., n, m)`. The single env, the vector env and the leaderboard all call
+the same kernels with different leading shapes (principle 3 of DEVELOPERS.md).
+
+Kinematic model (7.10) / (7.21):  qdot = G(q) u   (driftless), or
+with drift (7.24):                qdot = f(q) + G(q) u.
+Pfaffian constraints (7.2):       A(q)^T qdot = 0, with A(q)^T G(q) = 0.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any, Callable, ClassVar, Sequence
+
+import numpy as np
+import sympy as sp
+
+from nonholonomic_envs.integrators import rk4_step
+
+__all__ = ["Params", "SymbolicModel", "System", "wrap_angle", "check_positive", "check_range"]
+
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray:
+    """Wrap angles to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def check_positive(name: str, value: Any) -> None:
+    """Raise ValueError naming `name` unless `value` is a finite number > 0."""
+    try:
+        ok = math.isfinite(float(value)) and float(value) > 0.0
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+
+
+def check_range(name: str, value: Any, low: float, high: float, *, closed: tuple[bool, bool] = (True, True)) -> None:
+    """Raise ValueError naming `name` unless low (<=|<) value (<=|<) high."""
+    try:
+        v = float(value)
+        ok = math.isfinite(v)
+    except (TypeError, ValueError):
+        ok = False
+        v = float("nan")
+    lo_ok = v >= low if closed[0] else v > low
+    hi_ok = v <= high if closed[1] else v < high
+    if not (ok and lo_ok and hi_ok):
+        lb = "[" if closed[0] else "("
+        rb = "]" if closed[1] else ")"
+        raise ValueError(f"{name} must be in {lb}{low:g}, {high:g}{rb}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Params:
+    """Base class of the frozen physical-parameter dataclasses (gymnax style).
+
+    Subclasses add fields and implement `validate()`, which raises `ValueError` naming the
+    offending field. Parameters are data: a sweep or a robustness suite builds a mismatched
+    model with `dataclasses.replace(params, l=1.1)`.
+    """
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:  # pragma: no cover - trivial default
+        """Check every field; raise ValueError naming the field and its allowed range."""
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    def replace(self, **changes: Any) -> "Params":
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class SymbolicModel:
+    """The symbolic kinematic model: qdot = f(q) + G(q) u, A(q)^T qdot = 0 (sympy)."""
+
+    q: tuple[sp.Symbol, ...]
+    G: sp.Matrix  # n x m input vector fields g_1..g_m as columns
+    A: sp.Matrix | None = None  # n x k Pfaffian constraint matrix (None if k = 0)
+    f: sp.Matrix | None = None  # n x 1 drift, None for driftless systems
+
+    @property
+    def n(self) -> int:
+        return len(self.q)
+
+    @property
+    def m(self) -> int:
+        return self.G.shape[1]
+
+    def vector_fields(self) -> list[sp.Matrix]:
+        """The columns g_1, ..., g_m of G."""
+        return [self.G[:, j] for j in range(self.m)]
+
+
+def batched_lambdify(expr: sp.Matrix, q: Sequence[sp.Symbol]) -> Callable[[np.ndarray], np.ndarray]:
+    """Lambdify a sympy matrix into a function of batched `q` (..., n) -> (..., r, c).
+
+    Each entry is compiled separately and broadcast, so constant entries (0, 1, ...) do not
+    break batching. Slow but exact: this is the reference the fast kernels are tested with.
+    """
+    rows, cols = expr.shape
+    fns = [[sp.lambdify([tuple(q)], expr[i, j], modules="numpy") for j in range(cols)] for i in range(rows)]
+
+    def evaluate(qv: np.ndarray) -> np.ndarray:
+        qv = np.asarray(qv, dtype=float)
+        batch = qv.shape[:-1]
+        comps = tuple(qv[..., k] for k in range(qv.shape[-1]))
+        out = np.empty(batch + (rows, cols))
+        for i in range(rows):
+            for j in range(cols):
+                out[..., i, j] = np.broadcast_to(fns[i][j](comps), batch)
+        return out
+
+    return evaluate
+
+
+class System(ABC):
+    """A kinematic (first-order) model of a nonholonomic mechanical system.
+
+    Class attributes set by subclasses:
+      name: short identifier.
+      Params: the frozen parameter dataclass.
+    Instance attributes:
+      params: the validated parameters.
+    Properties: n (configuration dimension), m (inputs), state_names, input_names,
+    angle_mask (which coordinates of q are angles, wrapped to [-pi, pi)).
+    """
+
+    name: ClassVar[str] = "system"
+    Params: ClassVar[type[Params]] = Params
+    #: Substeps of RK4 per `step` call (systems with exact flows ignore it).
+    substeps: int = 4
+
+    def __init__(self, params: Params | None = None, **kwargs: Any) -> None:
+        if params is not None and kwargs:
+            raise ValueError("pass either a Params instance or keyword parameters, not both")
+        if params is None:
+            unknown = set(kwargs) - set(self.Params.field_names())
+            if unknown:
+                raise ValueError(
+                    f"unknown parameter(s) {sorted(unknown)} for {type(self).__name__}; "
+                    f"allowed: {list(self.Params.field_names())}"
+                )
+            params = self.Params(**kwargs)
+        elif not isinstance(params, self.Params):
+            raise ValueError(f"params must be a {self.Params.__name__}, got {type(params).__name__}")
+        self.params = params
+
+    # ----- description -------------------------------------------------------------
+    @property
+    @abstractmethod
+    def state_names(self) -> tuple[str, ...]:
+        """Names of the generalized coordinates q_1..q_n, in the chapter's order."""
+
+    @property
+    @abstractmethod
+    def input_names(self) -> tuple[str, ...]:
+        """Names of the inputs u_1..u_m."""
+
+    @property
+    @abstractmethod
+    def angle_mask(self) -> tuple[bool, ...]:
+        """True for each coordinate of q that is an angle (wrapped to [-pi, pi))."""
+
+    @property
+    def n(self) -> int:
+        return len(self.state_names)
+
+    @property
+    def m(self) -> int:
+        return len(self.input_names)
+
+    @property
+    def has_drift(self) -> bool:
+        return self.symbolic().f is not None
+
+    # ----- single source of truth --------------------------------------------------
+    @abstractmethod
+    def _build_symbolic(self) -> SymbolicModel:
+        """Build the sympy model with this instance's parameter values substituted."""
+
+    def symbolic(self) -> SymbolicModel:
+        """The symbolic model (cached per instance)."""
+        cached = self.__dict__.get("_symbolic_cache")
+        if cached is None:
+            cached = self._build_symbolic()
+            self.__dict__["_symbolic_cache"] = cached
+        return cached
+
+    @cached_property
+    def _ref_G(self) -> Callable[[np.ndarray], np.ndarray]:
+        sym = self.symbolic()
+        return batched_lambdify(sym.G, sym.q)
+
+    @cached_property
+    def _ref_A(self) -> Callable[[np.ndarray], np.ndarray] | None:
+        sym = self.symbolic()
+        return None if sym.A is None else batched_lambdify(sym.A, sym.q)
+
+    @cached_property
+    def _ref_f(self) -> Callable[[np.ndarray], np.ndarray] | None:
+        sym = self.symbolic()
+        return None if sym.f is None else batched_lambdify(sym.f, sym.q)
+
+    def G_reference(self, q: np.ndarray) -> np.ndarray:
+        """G(q) evaluated from the symbolic model: (..., n) -> (..., n, m)."""
+        return self._ref_G(q)
+
+    def A_reference(self, q: np.ndarray) -> np.ndarray:
+        """A(q) evaluated from the symbolic model: (..., n) -> (..., n, k)."""
+        if self._ref_A is None:
+            return np.zeros(np.shape(q)[:-1] + (self.n, 0))
+        return self._ref_A(q)
+
+    def f_reference(self, q: np.ndarray) -> np.ndarray:
+        """Drift f(q) from the symbolic model: (..., n) -> (..., n)."""
+        if self._ref_f is None:
+            return np.zeros(np.shape(q))
+        return self._ref_f(q)[..., 0]
+
+    # ----- fast kernels (override in subclasses; tested against the reference) -------
+    def G(self, q: np.ndarray) -> np.ndarray:
+        """Input matrix G(q), shape (..., n, m)."""
+        return self.G_reference(q)
+
+    def A(self, q: np.ndarray) -> np.ndarray:
+        """Pfaffian constraint matrix A(q), shape (..., n, k), with A^T G = 0 (7.2)."""
+        return self.A_reference(q)
+
+    def f(self, q: np.ndarray) -> np.ndarray:
+        """Drift vector field f(q), shape (..., n); zero for driftless systems."""
+        return self.f_reference(q)
+
+    def qdot(self, q: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Right-hand side f(q) + G(q) u of the kinematic model, shape (..., n)."""
+        qd = np.einsum("...ij,...j->...i", self.G(q), u)
+        if self.has_drift:
+            qd = qd + self.f(q)
+        return qd
+
+    def constraint_residual(self, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
+        """|A(q)^T qdot|_inf, shape (...,): how far a velocity is from admissible."""
+        A = self.A(q)
+        if A.shape[-1] == 0:
+            return np.zeros(np.shape(q)[:-1])
+        return np.max(np.abs(np.einsum("...ik,...i->...k", A, qdot)), axis=-1)
+
+    # ----- integration ---------------------------------------------------------------
+    def step(self, q: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+        """Advance q over dt under the zero-order-hold input u; angles are wrapped.
+
+        Default: classical RK4 with `self.substeps` substeps. Systems with an exact flow
+        (unicycle, chained form) override `flow`.
+        """
+        return self.wrap(self.flow(q, u, dt))
+
+    def flow(self, q: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+        """Unwrapped solution at t = dt of qdot = f(q) + G(q) u with u constant."""
+        return rk4_step(lambda x: self.qdot(x, u), np.asarray(q, dtype=float), dt, self.substeps)
+
+    def wrap(self, q: np.ndarray) -> np.ndarray:
+        """Wrap the angle coordinates of q to [-pi, pi)."""
+        q = np.array(q, dtype=float, copy=True)
+        mask = np.asarray(self.angle_mask, dtype=bool)
+        if mask.any():
+            q[..., mask] = wrap_angle(q[..., mask])
+        return q
+
+    # ----- goal-frame error ------------------------------------------------------------
+    def relative(self, q: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """Configuration error of q with respect to `goal`, shape (..., n).
+
+        Default: q - goal with wrapped angles. Systems with a symmetry group (SE(2) for the
+        wheeled robots) override it so that the error is expressed in the goal frame, i.e.
+        the error is itself a configuration that is driven to the origin.
+        """
+        e = np.asarray(q, dtype=float) - np.asarray(goal, dtype=float)
+        mask = np.asarray(self.angle_mask, dtype=bool)
+        if mask.any():
+            e[..., mask] = wrap_angle(e[..., mask])
+        return e
+
+    def compose(self, goal: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """Inverse of `relative`: the configuration q with relative(q, goal) = e."""
+        return self.wrap(np.asarray(goal, dtype=float) + np.asarray(e, dtype=float))
+
+    # ----- chart validity ----------------------------------------------------------------
+    def singular(self, q: np.ndarray) -> np.ndarray:
+        """Boolean (...,): True where q is at or beyond a model singularity.
+
+        The default model has none. Subclasses flag, e.g., the rear-wheel car at
+        |phi| >= phi_max, or an N-trailer jackknife.
+        """
+        return np.zeros(np.shape(q)[:-1], dtype=bool)
+
+    def singular_reason(self) -> str:
+        """The `info` key set when `singular` fires (e.g. "jackknife")."""
+        return "singular"
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.params!r})"

@@ -1,0 +1,17 @@
+import os
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+
+import nonholonomic_envs  # noqa: E402,F401  (registers the envs)
+from nonholonomic_envs.envs.registry import ENVS  # noqa: E402
+
+
+def registered_variants():
+    """(env_id, kwargs) for every registered env and each of its documented variants."""
+    return [(e.id, v) for e in ENVS for v in e.variants]
+
+
+def variant_id(p):
+    env_id, kw = p
+    return env_id + ("" if not kw else "[" + ",".join(f"{k}={v}" for k, v in kw.items()) + "]")

@@ -1,0 +1,119 @@
+"""Gymnasium / SB3 API conformance of every registered env and documented variant."""
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+
+from conftest import registered_variants, variant_id
+
+VARIANTS = registered_variants()
+
+
+@pytest.mark.parametrize("variant", VARIANTS, ids=[variant_id(v) for v in VARIANTS])
+def test_gymnasium_check_env(variant):
+    env_id, kw = variant
+    env = gym.make(env_id, **kw)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        gym_check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+@pytest.mark.parametrize("variant", VARIANTS, ids=[variant_id(v) for v in VARIANTS])
+def test_sb3_check_env(variant):
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    env_id, kw = variant
+    env = gym.make(env_id, **kw)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sb3_checker.check_env(env, warn=False)
+    env.close()
+
+
+@pytest.mark.parametrize("variant", VARIANTS, ids=[variant_id(v) for v in VARIANTS])
+def test_seed_determinism(variant):
+    env_id, kw = variant
+
+    def run():
+        env = gym.make(env_id, **kw)
+        env.action_space.seed(123)
+        obs, _ = env.reset(seed=7)
+        out = [obs]
+        for _ in range(30):
+            obs, r, term, trunc, _ = env.step(env.action_space.sample())
+            out.append(obs)
+            out.append(np.array([r]))
+            if term or trunc:
+                obs, _ = env.reset()
+        env.close()
+        return np.concatenate([np.ravel(o) for o in out])
+
+    a, b = run(), run()
+    assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("variant", VARIANTS, ids=[variant_id(v) for v in VARIANTS])
+def test_bad_actions_raise_and_env_stays_usable(variant):
+    env_id, kw = variant
+    env = gym.make(env_id, **kw)
+    env.reset(seed=0)
+    m = env.action_space.shape[0]
+    for bad in (np.full(m, np.nan), np.full(m, np.inf), np.zeros(m + 1), np.zeros((2, m)), "go"):
+        with pytest.raises(ValueError, match="action"):
+            env.step(bad)
+    obs, r, term, trunc, info = env.step(np.zeros(m))
+    assert np.all(np.isfinite(obs)) and np.isfinite(r)
+    env.close()
+
+
+@pytest.mark.parametrize("variant", VARIANTS, ids=[variant_id(v) for v in VARIANTS])
+def test_rgb_array_frame(variant):
+    env_id, kw = variant
+    env = gym.make(env_id, render_mode="rgb_array", **kw)
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    assert frame.shape[:2] == tuple(reversed(env.unwrapped.render_size))
+    assert frame.std() > 0  # something was drawn
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", sorted({v[0] for v in VARIANTS}))
+def test_unknown_kwarg_rejected(env_id):
+    with pytest.raises(ValueError, match="no_such_option"):
+        gym.make(env_id, no_such_option=1)
+
+
+@pytest.mark.parametrize("env_id", sorted({v[0] for v in VARIANTS}))
+@pytest.mark.parametrize(
+    "kw,name",
+    [({"dt": 0.0}, "dt"), ({"dt": -1.0}, "dt"), ({"dt": float("nan")}, "dt"), ({"u_max": -1.0}, "u_max"),
+     ({"u_max": (1.0,) * 7}, "u_max"), ({"pos_tol": 0.0}, "pos_tol"), ({"goal": (0.0,)}, "goal"),
+     ({"clock": "yes"}, "clock"), ({"state_bound": -1.0}, "state_bound")],
+)
+def test_invalid_env_kwargs_named(env_id, kw, name):
+    with pytest.raises(ValueError, match=name):
+        gym.make(env_id, **kw)
+
+
+@pytest.mark.parametrize("env_id", sorted({v[0] for v in VARIANTS}))
+def test_reset_options_state_goal(env_id):
+    env = gym.make(env_id)
+    n = env.unwrapped.system.n
+    obs, info = env.reset(seed=0)
+    q0 = env.unwrapped.state.copy()
+    goal = env.unwrapped.goal.copy()
+    env.reset(seed=1, options={"state": q0, "goal": goal})
+    assert np.allclose(env.unwrapped.state, q0) and np.allclose(env.unwrapped.goal, goal)
+    with pytest.raises(ValueError, match="state"):
+        env.reset(options={"state": np.full(n, np.nan)})
+    with pytest.raises(ValueError, match="goal"):
+        env.reset(options={"goal": np.zeros(n + 1)})
+    with pytest.raises(ValueError, match="option"):
+        env.reset(options={"stat": q0})
+    env.reset(seed=0)  # still usable
+    env.close()

@@ -117,3 +117,15 @@ def test_reset_options_state_goal(env_id):
         env.reset(options={"stat": q0})
     env.reset(seed=0)  # still usable
     env.close()
+
+
+@pytest.mark.parametrize("env_id", sorted({v[0] for v in VARIANTS}))
+def test_numerical_fault_ends_episode_with_finite_observation(env_id, monkeypatch):
+    env = gym.make(env_id)
+    obs0, _ = env.reset(seed=0)
+    system = env.unwrapped.system
+    monkeypatch.setattr(system, "step", lambda q, u, dt: np.full(np.shape(q), np.nan))
+    obs, r, term, trunc, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    assert term and info["numerical_fault"]
+    assert np.all(np.isfinite(obs)) and np.isfinite(r)
+    assert np.allclose(obs, obs0, atol=1e-6) or env.unwrapped.clock

@@ -27,7 +27,7 @@ Env options:
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, ClassVar, Sequence
+from typing import Any, ClassVar, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -36,7 +36,25 @@ from gymnasium import spaces
 from nonholonomic_envs.envs.tasks import PointStabilization, TaskConfig
 from nonholonomic_envs.systems.base import System, check_positive
 
-__all__ = ["NonholonomicEnv", "ENV_OPTIONS", "validate_action"]
+__all__ = ["NonholonomicEnv", "ENV_OPTIONS", "Transition", "validate_action"]
+
+
+class Transition(NamedTuple):
+    """Result of `NonholonomicEnv.transition` for a batch (leading shape (...)).
+
+    state (..., n), t, reward, error (= |e|_2), and boolean flags success, terminated,
+    out_of_bounds, singular (the system's `singular_reason()`), fault (numerical fault).
+    """
+
+    state: np.ndarray
+    t: np.ndarray
+    reward: np.ndarray
+    terminated: np.ndarray
+    error: np.ndarray
+    success: np.ndarray
+    out_of_bounds: np.ndarray
+    singular: np.ndarray
+    fault: np.ndarray
 
 ENV_OPTIONS = (
     "dt",
@@ -189,18 +207,47 @@ class NonholonomicEnv(gym.Env):
             raise ValueError(f"render_size must be (width, height) of at least 16 pixels, got {opts['render_size']!r}")
         self.render_size = size
 
-    # ----- observation ---------------------------------------------------------------------
+    # ----- batched transition (shared by the single env and the native vector env) -----
+    def observe(self, state: np.ndarray, goal: np.ndarray, t: np.ndarray | float) -> np.ndarray:
+        """Observation of a batch: state, goal (..., n), t (...,) -> float32 (..., obs_dim)."""
+        obs = self.task.observe(state, goal)
+        if self.clock:
+            obs = np.concatenate([obs, self.clock_features(np.broadcast_to(t, obs.shape[:-1]))], axis=-1)
+        return obs.astype(np.float32)
+
     def clock_features(self, t: float | np.ndarray) -> np.ndarray:
         """[sin(w t), cos(w t)] for each clock frequency w, shape (..., 2k)."""
         t = np.asarray(t, dtype=float)[..., None]
         w = np.asarray(self.clock_frequencies)
         return np.concatenate([np.sin(w * t), np.cos(w * t)], axis=-1)
 
-    def _observation(self) -> np.ndarray:
-        obs = self.task.observe(self.state, self.goal)
-        if self.clock:
-            obs = np.concatenate([obs, self.clock_features(self.t)])
-        return obs.astype(np.float32)
+    def transition(self, state: np.ndarray, goal: np.ndarray, t: np.ndarray | float, u: np.ndarray) -> Transition:
+        """One control period for a batch: pure function of (state, goal, t, u), u already clipped.
+
+        A non-finite integration result (a numerical fault) keeps the previous state and ends
+        the episode, so no NaN ever reaches an observation.
+        """
+        state_new = self.system.step(state, u, self.dt)
+        fault = ~np.all(np.isfinite(state_new), axis=-1)
+        if np.any(fault):
+            state_new = np.where(fault[..., None], state, state_new)
+        t_new = np.asarray(t, dtype=float) + self.dt
+        e = self.task.error(state_new, goal)
+        oob = np.asarray(self.task.out_of_bounds(state_new))
+        singular = np.asarray(self.system.singular(state_new))
+        success = np.asarray(self.task.is_success(e))
+        reward = np.asarray(self.task.reward(e, u, self.u_max, self.dt, oob), dtype=float)
+        terminated = oob | singular | fault
+        if self.terminate_on_success:
+            terminated = terminated | success
+        return Transition(
+            state=state_new, t=t_new, reward=reward, terminated=terminated, error=np.asarray(self.task.error_norm(e)),
+            success=success, out_of_bounds=oob, singular=singular, fault=fault,
+        )
+
+    def clip_action(self, a: np.ndarray) -> np.ndarray:
+        """Clip validated actions to the action bounds (documented behaviour)."""
+        return np.clip(a, -self.u_max, self.u_max)
 
     def _info(self, e: np.ndarray, success: bool) -> dict[str, Any]:
         return {"error": float(self.task.error_norm(e)), "is_success": bool(success), "t": self.t}
@@ -208,49 +255,40 @@ class NonholonomicEnv(gym.Env):
     # ----- gym API -------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        options = dict(options or {})
-        unknown = set(options) - {"state", "goal"}
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: ['goal', 'state']")
-        if "goal" in options and options["goal"] is not None:
-            goal = self.task.validate_state(options["goal"], "goal")
-        else:
-            goal = self.task.sample_goal(self.np_random)
-        if "state" in options and options["state"] is not None:
-            q0 = self.task.validate_state(options["state"], "state")
-        else:
-            q0 = self.task.sample_start(self.np_random, goal)
-        self.goal = np.asarray(goal, dtype=float)
-        self.state = np.asarray(q0, dtype=float)
+        self.goal, self.state = self.sample_reset(self.np_random, options)
         self.t = 0.0
         self._trail = [self.drawer.trail_point(self.system, self.state)] if self.drawer is not None else []
         e = self.task.error(self.state, self.goal)
         info = self._info(e, bool(self.task.is_success(e)))
         if self.render_mode == "human":
             self.render()
-        return self._observation(), info
+        return self.observe(self.state, self.goal, self.t), info
+
+    def sample_reset(self, rng: np.random.Generator, options: dict[str, Any] | None) -> tuple[np.ndarray, np.ndarray]:
+        """(goal, start state) for a new episode: from `options` if given, else sampled with rng."""
+        options = dict(options or {})
+        unknown = set(options) - {"state", "goal"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: ['goal', 'state']")
+        if options.get("goal") is not None:
+            goal = self.task.validate_state(options["goal"], "goal")
+        else:
+            goal = self.task.sample_goal(rng)
+        if options.get("state") is not None:
+            q0 = self.task.validate_state(options["state"], "state")
+        else:
+            q0 = self.task.sample_start(rng, goal)
+        return np.asarray(goal, dtype=float), np.asarray(q0, dtype=float)
 
     def step(self, action: Any):
-        a = validate_action(action, self.system.m)
-        u = np.clip(a, -self.u_max, self.u_max)
-        q_new = self.system.step(self.state, u, self.dt)
-        numerical_fault = not bool(np.all(np.isfinite(q_new)))
-        if numerical_fault:
-            # Keep the last finite state: an observation never carries NaN.
-            q_new = self.state
-        self.state = q_new
-        self.t += self.dt
-        e = self.task.error(self.state, self.goal)
-        oob = bool(self.task.out_of_bounds(self.state))
-        singular = bool(self.system.singular(self.state))
-        success = bool(self.task.is_success(e))
-        reward = float(self.task.reward(e, u, self.u_max, self.dt, oob))
-        terminated = oob or singular or numerical_fault or (success and self.terminate_on_success)
-        info = self._info(e, success)
-        info["out_of_bounds"] = oob
-        if singular:
+        u = self.clip_action(validate_action(action, self.system.m))
+        tr = self.transition(self.state, self.goal, self.t, u)
+        self.state = tr.state
+        self.t = float(tr.t)
+        info = {"error": float(tr.error), "is_success": bool(tr.success), "t": self.t, "out_of_bounds": bool(tr.out_of_bounds)}
+        if tr.singular:
             info[self.system.singular_reason()] = True
-        if numerical_fault:
+        if tr.fault:
             info["numerical_fault"] = True
         if self.drawer is not None:
             self._trail.append(self.drawer.trail_point(self.system, self.state))
@@ -258,7 +296,7 @@ class NonholonomicEnv(gym.Env):
                 del self._trail[:1000]
         if self.render_mode == "human":
             self.render()
-        return self._observation(), reward, terminated, False, info
+        return self.observe(self.state, self.goal, self.t), float(tr.reward), bool(tr.terminated), False, info
 
     # ----- rendering ---------------------------------------------------------------------------
     def render(self):

@@ -38,7 +38,7 @@ __all__ = [
 
 
 @dataclass(frozen=True)
-class _NoParams(Params):
+class NoParams(Params):
     """No physical parameters."""
 
 
@@ -106,7 +106,7 @@ class R3SingleConstraint(System):
     """
 
     name = "r3-single"
-    Params = _NoParams
+    Params = NoParams
     state_names = ("q1", "q2", "q3")
     input_names = ("u1", "u2")
     angle_mask = (False, False, False)
@@ -128,7 +128,7 @@ class R3ConstraintPair(System):
     """
 
     name = "r3-pair"
-    Params = _NoParams
+    Params = NoParams
     state_names = ("q1", "q2", "q3")
     input_names = ("u",)
     angle_mask = (False, False, False)
@@ -153,7 +153,7 @@ class FrobeniusExample(System):
     """
 
     name = "frobenius"
-    Params = _NoParams
+    Params = NoParams
     state_names = ("x1", "x2", "x3")
     input_names = ("u1", "u2")
     angle_mask = (False, False, False)
@@ -174,7 +174,7 @@ class BrockettExample(System):
     """
 
     name = "brockett"
-    Params = _NoParams
+    Params = NoParams
     state_names = ("x1", "x2", "x3")
     input_names = ("u1", "u2")
     angle_mask = (False, False, False)
@@ -202,7 +202,7 @@ class DynamicUnicycle(System):
     """
 
     name = "dynamic-unicycle"
-    Params = _NoParams
+    Params = NoParams
     state_names = ("x", "y", "theta", "v1", "v2")
     input_names = ("u1", "u2")
     angle_mask = (False, False, True, False, False)

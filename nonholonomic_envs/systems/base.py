@@ -33,7 +33,7 @@ import sympy as sp
 
 from nonholonomic_envs.integrators import rk4_step
 
-__all__ = ["Params", "SymbolicModel", "System", "wrap_angle", "check_positive", "check_range"]
+__all__ = ["Params", "param", "SymbolicModel", "System", "wrap_angle", "check_positive", "check_range"]
 
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray:
@@ -67,20 +67,56 @@ def check_range(name: str, value: Any, low: float, high: float, *, closed: tuple
         raise ValueError(f"{name} must be in {lb}{low:g}, {high:g}{rb}, got {value!r}")
 
 
+def param(default: Any, low: float | None = None, high: float | None = None, *, closed: tuple[bool, bool] = (True, True), doc: str = "") -> Any:
+    """A dataclass field of a `Params` class with its allowed range as metadata.
+
+    `Params.validate` checks every field declared this way (scalars, or each element of a
+    tuple), and the reliability tests read the same ranges to sample valid parameters and to
+    sweep invalid ones, so the documented range, the check and the tests cannot drift apart.
+    """
+    meta = {"low": low, "high": high, "closed": closed, "doc": doc}
+    if isinstance(default, (list, tuple)):
+        return dataclasses.field(default_factory=lambda: tuple(default), metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
+
+
 @dataclass(frozen=True)
 class Params:
     """Base class of the frozen physical-parameter dataclasses (gymnax style).
 
-    Subclasses add fields and implement `validate()`, which raises `ValueError` naming the
-    offending field. Parameters are data: a sweep or a robustness suite builds a mismatched
-    model with `dataclasses.replace(params, l=1.1)`.
+    Subclasses add fields, preferably with `param(default, low, high)` so that the range is
+    data; `validate()` checks those ranges and subclasses extend it (calling super) for
+    cross-field conditions, raising `ValueError` naming the offending field. Parameters are
+    data: a sweep or a robustness suite builds a mismatched model with
+    `dataclasses.replace(params, l=1.1)`.
     """
 
     def __post_init__(self) -> None:
         self.validate()
 
-    def validate(self) -> None:  # pragma: no cover - trivial default
-        """Check every field; raise ValueError naming the field and its allowed range."""
+    def validate(self) -> None:
+        """Check every ranged field; raise ValueError naming the field and its allowed range."""
+        for f in dataclasses.fields(self):
+            if f.metadata.get("low") is None and f.metadata.get("high") is None:
+                continue
+            low = -math.inf if f.metadata["low"] is None else f.metadata["low"]
+            high = math.inf if f.metadata["high"] is None else f.metadata["high"]
+            closed = (f.metadata["closed"][0] and math.isfinite(low), f.metadata["closed"][1] and math.isfinite(high))
+            value = getattr(self, f.name)
+            is_seq = isinstance(value, (list, tuple, np.ndarray))
+            for i, v in enumerate(value if is_seq else (value,)):
+                check_range(f"{f.name}[{i}]" if is_seq else f.name, v, low, high, closed=closed)
+
+    @classmethod
+    def ranges(cls) -> dict[str, tuple[float, float, tuple[bool, bool]]]:
+        """{field: (low, high, closed)} for every ranged field."""
+        out = {}
+        for f in dataclasses.fields(cls):
+            if f.metadata.get("low") is not None or f.metadata.get("high") is not None:
+                low = -math.inf if f.metadata["low"] is None else f.metadata["low"]
+                high = math.inf if f.metadata["high"] is None else f.metadata["high"]
+                out[f.name] = (low, high, f.metadata["closed"])
+        return out
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:

@@ -73,10 +73,12 @@ def validate_action(action: Any, m: int, batch_shape: tuple[int, ...] = ()) -> n
     A scalar is accepted for m = 1. NaN/inf and wrongly shaped actions are rejected (the
     env never integrates them), naming the problem.
     """
-    try:
-        a = np.asarray(action, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"action must be numeric with shape {batch_shape + (m,)}, got {action!r}") from exc
+    raw = np.asarray(action) if not isinstance(action, np.ndarray) else action
+    # Only real integer/float actions: complex (silently truncated by numpy), bool, str and
+    # object arrays are rejected rather than coerced.
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(f"action must be a real numeric array of shape {batch_shape + (m,)}, got dtype {raw.dtype} ({action!r})")
+    a = raw.astype(float, copy=False)
     expected = batch_shape + (m,)
     if a.shape != expected:
         if m == 1 and a.shape == batch_shape:

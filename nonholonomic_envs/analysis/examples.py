@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from nonholonomic_envs.systems.base import Params, SymbolicModel, System, check_positive
+from nonholonomic_envs.systems.base import Params, SymbolicModel, System, param
 from nonholonomic_envs.systems.unicycle import Unicycle
 
 __all__ = [
@@ -47,12 +47,8 @@ class NoParams(Params):
 class OmniRobotParams(Params):
     """r: wheel radius; l: distance from the robot centre to each wheel centre (section 7.2)."""
 
-    r: float = 0.1
-    l: float = 0.3
-
-    def validate(self) -> None:
-        check_positive("r", self.r)
-        check_positive("l", self.l)
+    r: float = param(0.1, 0.0, None, closed=(False, True), doc="wheel radius (m), > 0")
+    l: float = param(0.3, 0.0, None, closed=(False, True), doc="centre-to-wheel distance (m), > 0")
 
 
 class OmniRobot(System):

@@ -23,9 +23,13 @@ from itertools import combinations_with_replacement
 from typing import Callable, Sequence
 
 import numpy as np
+import scipy.sparse as sps
 import sympy as sp
 
 __all__ = ["JetSpace", "jet_space", "expr_to_jet", "JetEvaluationError"]
+
+#: products with at least this many coefficient pairs go through a sparse matrix
+_SPARSE_FROM = 4000
 
 
 class JetEvaluationError(ValueError):
@@ -63,23 +67,28 @@ class JetSpace:
         self.size = [int(np.sum(degree <= k)) for k in range(K + 1)]
         self._length_to_order = {s: k for k, s in enumerate(self.size)}
 
-        # product table: (i, j) -> r with mono_i + mono_j = mono_r, sorted by deg(r)
-        I, J, R = [], [], []
-        for i, a in enumerate(monos):
-            da = degree[i]
-            for j, b in enumerate(monos):
-                if da + degree[j] > K:
-                    # graded order: later j have degree >= degree[j]
-                    break
-                r = index[tuple(x + y for x, y in zip(a, b))]
-                I.append(i)
-                J.append(j)
-                R.append(r)
-        I_a, J_a, R_a = (np.asarray(x, dtype=np.int64) for x in (I, J, R))
+        # product table: (i, j) -> r with mono_i + mono_j = mono_r, sorted by deg(r).
+        # Monomials are encoded in base K+1 (no carries: every exponent of a product of
+        # degree <= K is <= K), so a product's code is the sum of the codes.
+        E = np.asarray(monos, dtype=np.int64).reshape(len(monos), nv)
+        codes = E @ ((K + 1) ** np.arange(nv, dtype=np.int64)) if nv else np.zeros(len(monos), dtype=np.int64)
+        order_codes = np.argsort(codes)
+        sorted_codes = codes[order_codes]
+        Is, Js, Rs = [], [], []
+        for i in range(len(monos)):
+            cnt = self.size[K - int(degree[i])]  # graded order: partners are a prefix
+            j = np.arange(cnt, dtype=np.int64)
+            r = order_codes[np.searchsorted(sorted_codes, codes[i] + codes[:cnt])]
+            Is.append(np.full(cnt, i, dtype=np.int64))
+            Js.append(j)
+            Rs.append(r)
+        I_a, J_a, R_a = np.concatenate(Is), np.concatenate(Js), np.concatenate(Rs)
         order = np.argsort(degree[R_a], kind="stable")
         self._I, self._J, self._R = I_a[order], J_a[order], R_a[order]
         rdeg = degree[self._R]
-        self._pairs = [int(np.sum(rdeg <= k)) for k in range(K + 1)]
+        self._pairs = [int(np.searchsorted(rdeg, k, side="right")) for k in range(K + 1)]
+        self._csr: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._row_index: dict[tuple[int, int], np.ndarray] = {}
 
         # derivative tables per variable: src -> dst = src - e_v, factor = exponent
         self._dsrc, self._ddst, self._dfac, self._dcount = [], [], [], []
@@ -130,22 +139,47 @@ class JetSpace:
         return out
 
     # ----- arithmetic ------------------------------------------------------------------
+    def _mul_structure(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """CSR structure (indices, indptr, J permutation) of the product map at order k.
+
+        For a fixed factor b, "multiply by b" is the sparse matrix S_b[r, i] = b[j] over the
+        pairs (i, j) -> r; its sparsity pattern depends only on k, so it is built once and
+        only the data b[J] changes per product.
+        """
+        hit = self._csr.get(k)
+        if hit is None:
+            p = self._pairs[k]
+            size = self.size[k]
+            S0 = sps.csr_matrix((np.arange(1, p + 1, dtype=float), (self._R[:p], self._I[:p])), shape=(size, size))
+            perm = (S0.data - 1.0).astype(np.int64)
+            hit = (S0.indices, S0.indptr, self._J[:p][perm])
+            self._csr[k] = hit
+        return hit
+
     def mul(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Truncated product; a may be (rows, M) and b (M,) or both 1-D."""
-        k = min(self.order(a), self.order(b))
-        p = self._pairs[k]
-        I, J, R = self._I[:p], self._J[:p], self._R[:p]
-        size = self.size[k]
-        if a.ndim == 1 and b.ndim == 1:
-            return np.bincount(R, weights=a[I] * b[J], minlength=size)
-        if a.ndim == 2 and b.ndim == 1:
-            rows = a.shape[0]
-            w = (a[:, I] * b[J]).ravel()
-            idx = (R[None, :] + size * np.arange(rows)[:, None]).ravel()
-            return np.bincount(idx, weights=w, minlength=rows * size).reshape(rows, size)
         if a.ndim == 1 and b.ndim == 2:
             return self.mul(b, a)
-        raise ValueError("mul supports (M,)x(M,) and (rows, M)x(M,)")
+        if b.ndim != 1 or a.ndim not in (1, 2):
+            raise ValueError("mul supports (M,)x(M,) and (rows, M)x(M,)")
+        k = min(self.order(a), self.order(b))
+        size = self.size[k]
+        a = a[..., :size]
+        p = self._pairs[k]
+        if p < _SPARSE_FROM:
+            # small products: gather + bincount beats building a sparse matrix
+            I, J, R = self._I[:p], self._J[:p], self._R[:p]
+            if a.ndim == 1:
+                return np.bincount(R, weights=a[I] * b[J], minlength=size)
+            rows = a.shape[0]
+            idx = self._row_index.get((k, rows))
+            if idx is None:
+                idx = (R[None, :] + size * np.arange(rows)[:, None]).ravel()
+                self._row_index[(k, rows)] = idx
+            return np.bincount(idx, weights=(a[:, I] * b[J]).ravel(), minlength=rows * size).reshape(rows, size)
+        indices, indptr, Jp = self._mul_structure(k)
+        S = sps.csr_matrix((b[Jp], indices, indptr), shape=(size, size))
+        return S @ a if a.ndim == 1 else (S @ a.T).T
 
     def deriv(self, a: np.ndarray, v: int) -> np.ndarray:
         """Partial derivative with respect to variable v (order drops by one)."""

@@ -17,6 +17,7 @@ Words are nested tuples of generator indices, e.g. (0, (0, 1)) = [g1, [g1, g2]].
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Sequence, Union
 
 import numpy as np
@@ -116,6 +117,7 @@ def _is_lyndon(s: tuple[int, ...]) -> bool:
     return all(s < s[i:] + s[:i] for i in range(1, len(s))) if len(s) > 1 else True
 
 
+@lru_cache(maxsize=None)
 def lyndon_bracket(s: tuple[int, ...]) -> Word:
     """Standard bracketing of a Lyndon word: w = u v with v its longest proper Lyndon suffix."""
     if len(s) == 1:

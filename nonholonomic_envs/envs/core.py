@@ -212,11 +212,16 @@ class NonholonomicEnv(gym.Env):
         unknown = set(options) - {"state", "goal"}
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: ['goal', 'state']")
-        if "goal" in options and options["goal"] is not None:
+        has_goal = options.get("goal") is not None
+        has_state = options.get("state") is not None
+        if has_goal:
             goal = self.task.validate_state(options["goal"], "goal")
+        elif has_state:
+            # a task whose goal depends on the start (PPR-v0's reconfiguration) derives it
+            goal = self.task.sample_goal_given_start(self.np_random, self.task.validate_state(options["state"], "state"))
         else:
             goal = self.task.sample_goal(self.np_random)
-        if "state" in options and options["state"] is not None:
+        if has_state:
             q0 = self.task.validate_state(options["state"], "state")
         else:
             q0 = self.task.sample_start(self.np_random, goal)

@@ -34,6 +34,41 @@ ENVS: list[EnvEntry] = [
         description="kinematic unicycle (7.26), pose stabilization",
         variants=({}, {"clock": True}),
     ),
+    EnvEntry(
+        id="RollingDisk-v0",
+        entry_point="nonholonomic_envs.envs.rolling_disk:RollingDiskEnv",
+        max_episode_steps=400,
+        description="vertical rolling disk (7.4)-(7.5), configuration stabilization",
+        variants=({}, {"clock": True}),
+    ),
+    EnvEntry(
+        id="CarLike-v0",
+        entry_point="nonholonomic_envs.envs.car_like:CarLikeEnv",
+        max_episode_steps=600,
+        description="car-like robot, rear-wheel drive (7.27) or drive='front', steering stop; parking",
+        variants=({}, {"drive": "front"}, {"clock": True}),
+    ),
+    EnvEntry(
+        id="NTrailer-v0",
+        entry_point="nonholonomic_envs.envs.n_trailer:NTrailerEnv",
+        max_episode_steps=800,
+        description="car with N zero-hooked trailers (7.28), jackknife termination; parking",
+        variants=({}, {"n_trailers": 0}, {"n_trailers": 1}, {"n_trailers": 3}),
+    ),
+    EnvEntry(
+        id="ChainedForm-v0",
+        entry_point="nonholonomic_envs.envs.chained:ChainedFormEnv",
+        max_episode_steps=400,
+        description="one-chain form (7.45) of dimension n, exact polynomial flow; stabilization",
+        variants=({}, {"n": 3}, {"n": 6}, {"clock": True}),
+    ),
+    EnvEntry(
+        id="PPR-v0",
+        entry_point="nonholonomic_envs.envs.ppr:PPREnv",
+        max_episode_steps=200,
+        description="PPR robot under weighted pseudoinverse (7.37) or inverse='holonomic' (7.38); reconfiguration (7.48)",
+        variants=({}, {"inverse": "holonomic"}),
+    ),
 ]
 
 

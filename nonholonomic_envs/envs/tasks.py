@@ -165,6 +165,10 @@ class PointStabilization:
     def sample_start(self, rng: np.random.Generator, goal: np.ndarray) -> np.ndarray:
         return self.system.wrap(rng.uniform(self.start_low, self.start_high))
 
+    def sample_goal_given_start(self, rng: np.random.Generator, start: np.ndarray) -> np.ndarray:
+        """The goal when reset is given a start state but no goal (default: as `sample_goal`)."""
+        return self.sample_goal(rng)
+
     def validate_state(self, q: Any, name: str) -> np.ndarray:
         """Check a user-supplied configuration (reset options) and return it wrapped."""
         n = self.system.n

@@ -127,8 +127,9 @@ def _rk4_cases():
 def test_flow_accuracy_at_full_inputs(case):
     """One control period at the env's dt with inputs up to u_max, away from the steering stop.
 
-    Measured max errors (this machine): rolling disk ~1e-16 (exact), car ~1e-10, 3 trailers
-    ~4e-9, PPR ~1e-10; the bound below is 1e-7 (a millimetre over 10^4 steps at worst)."""
+    Measured max errors over 200 draws: rolling disk 4e-16 (exact flow), car 9e-10 (rear) /
+    6e-10 (front), 3 trailers 2e-9, PPR 3e-11 (pseudoinverse) / 3e-10 (holonomic); the bound
+    below is 1e-7."""
     _, sysm, u_max = case
     dt = 0.05
     worst = 0.0

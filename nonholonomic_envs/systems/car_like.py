@@ -35,7 +35,7 @@ from typing import Any, Callable
 import numpy as np
 import sympy as sp
 
-from nonholonomic_envs.systems.base import Params, SymbolicModel, System, check_positive, check_range
+from nonholonomic_envs.systems.base import Params, SymbolicModel, System, param
 from nonholonomic_envs.systems.se2 import se2_compose, se2_relative
 
 __all__ = ["CarLike", "CarLikeParams", "DRIVES", "rk4_variable", "flow_with_steering_stop", "apply_steering_stop"]
@@ -104,12 +104,8 @@ def flow_with_steering_stop(
 class CarLikeParams(Params):
     """l: wheelbase (distance between the axles, m) > 0; phi_max: steering stop (rad) in (0, pi/2)."""
 
-    l: float = 0.5
-    phi_max: float = math.pi / 4
-
-    def validate(self) -> None:
-        check_positive("l", self.l)
-        check_range("phi_max", self.phi_max, 0.0, math.pi / 2, closed=(False, False))
+    l: float = param(0.5, 0.0, None, closed=(False, True), doc="wheelbase (m)")
+    phi_max: float = param(math.pi / 4, 0.0, math.pi / 2, closed=(False, False), doc="steering stop (rad)")
 
 
 class CarLike(System):

@@ -41,7 +41,7 @@ from typing import Any, Sequence
 import numpy as np
 import sympy as sp
 
-from nonholonomic_envs.systems.base import Params, SymbolicModel, System, check_positive, check_range, wrap_angle
+from nonholonomic_envs.systems.base import Params, SymbolicModel, System, param, wrap_angle
 from nonholonomic_envs.systems.car_like import apply_steering_stop, flow_with_steering_stop
 from nonholonomic_envs.systems.se2 import se2_compose, se2_relative
 
@@ -58,23 +58,15 @@ class NTrailerParams(Params):
     all trailers or one per trailer; phi_max: steering stop in (0, pi/2); jackknife_angle:
     relative angle (rad) in (0, pi) at which the episode ends."""
 
-    l: float = 0.5
-    l_i: float | tuple[float, ...] = 0.5
-    phi_max: float = math.pi / 4
-    jackknife_angle: float = math.pi / 2
+    l: float = param(0.5, 0.0, None, closed=(False, True), doc="car wheelbase (m)")
+    l_i: float | tuple[float, ...] = param(0.5, 0.0, None, closed=(False, True), doc="trailer hinge-to-hinge length(s) (m)")
+    phi_max: float = param(math.pi / 4, 0.0, math.pi / 2, closed=(False, False), doc="steering stop (rad)")
+    jackknife_angle: float = param(math.pi / 2, 0.0, math.pi, closed=(False, False), doc="relative angle ending the episode (rad)")
 
     def __post_init__(self) -> None:
         if isinstance(self.l_i, (list, tuple, np.ndarray)):
             object.__setattr__(self, "l_i", tuple(float(v) if isinstance(v, (int, float, np.floating, np.integer)) else v for v in self.l_i))
         super().__post_init__()
-
-    def validate(self) -> None:
-        check_positive("l", self.l)
-        values = self.l_i if isinstance(self.l_i, tuple) else (self.l_i,)
-        for v in values:
-            check_positive("l_i", v)
-        check_range("phi_max", self.phi_max, 0.0, math.pi / 2, closed=(False, False))
-        check_range("jackknife_angle", self.jackknife_angle, 0.0, math.pi, closed=(False, False))
 
     def trailer_lengths(self, n_trailers: int) -> tuple[float, ...]:
         """(l_1, ..., l_N): a scalar l_i is used for every trailer."""

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from nonholonomic_envs.systems.base import Params, SymbolicModel, System, check_positive
+from nonholonomic_envs.systems.base import Params, SymbolicModel, System, param
 from nonholonomic_envs.systems.se2 import se2_compose, se2_relative
 
 __all__ = ["PPR", "PPRParams", "INVERSES"]
@@ -46,12 +46,8 @@ class PPRParams(Params):
     """l: length of the third link (m) > 0; w: weight of the revolute joint in W = diag(1, 1, w^2),
     with the units of l (m) > 0. The chapter's simulations (section 7.8.2) use l = w = 1."""
 
-    l: float = 1.0
-    w: float = 1.0
-
-    def validate(self) -> None:
-        check_positive("l", self.l)
-        check_positive("w", self.w)
+    l: float = param(1.0, 0.0, None, closed=(False, True), doc="length of the third link (m)")
+    w: float = param(1.0, 0.0, None, closed=(False, True), doc="weight of joint 3 in W (m)")
 
 
 class PPR(System):

@@ -24,7 +24,7 @@ import numpy as np
 import sympy as sp
 
 from nonholonomic_envs.integrators import unicycle_flow
-from nonholonomic_envs.systems.base import Params, SymbolicModel, System, check_positive
+from nonholonomic_envs.systems.base import Params, SymbolicModel, System, param
 from nonholonomic_envs.systems.se2 import se2_compose, se2_relative
 
 __all__ = ["RollingDisk", "RollingDiskParams"]
@@ -34,10 +34,7 @@ __all__ = ["RollingDisk", "RollingDiskParams"]
 class RollingDiskParams(Params):
     """rho: disk radius (m), > 0."""
 
-    rho: float = 0.25
-
-    def validate(self) -> None:
-        check_positive("rho", self.rho)
+    rho: float = param(0.25, 0.0, None, closed=(False, True), doc="disk radius (m)")
 
 
 class RollingDisk(System):

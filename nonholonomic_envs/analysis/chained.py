@@ -123,10 +123,12 @@ def murray_test(target, at: Sequence[float] | None = None, samples: int = 3, see
         return _murray_at(gens, np.asarray(at, dtype=float), tol)
     pts = sample_points(gens, samples, np.random.default_rng(seed))
     res = [_murray_at(gens, p, tol) for p in pts]
-    ok = [r for r in res if r.convertible]
-    # generic ranks are the maximal ones: convertible at a random point means convertible generically
-    r = ok[0] if ok else max(res, key=lambda x: (x.E_dims, x.F_dims))
-    return MurrayResult(r.convertible, True, r.E_dims, r.F_dims, r.reason, points=samples)
+    # majority over the random points (they should all agree; `agree` records it)
+    yes = [r for r in res if r.convertible]
+    no = [r for r in res if not r.convertible]
+    r = yes[0] if len(yes) > len(no) else no[0]
+    reason = r.reason if not (yes and no) else r.reason + f" ({len(yes)} of {len(res)} random points convertible)"
+    return MurrayResult(r.convertible, True, r.E_dims, r.F_dims, reason, points=samples)
 
 
 # ----- the sufficient condition ------------------------------------------------------------------
@@ -154,11 +156,10 @@ def _ad_word(k: int) -> Word:
 def _involutive_at(fj: FieldJets, words: Sequence[Word], n: int, tol: float) -> bool:
     acc = _RankAccumulator(n, tol)
     vals = [fj.value(w) for w in words]
-    brs = [fj.value((a, b)) for i, a in enumerate(words) for b in words[i + 1 :]]
-    acc.observe(vals + brs)
+    acc.observe(vals)
     for v in vals:
         acc.add(v)
-    return all(float(np.linalg.norm(acc.residual(v))) <= tol * max(acc.scale, 1e-300) for v in brs)
+    return all(acc.contains(fj.value((a, b))) for i, a in enumerate(words) for b in words[i + 1 :])
 
 
 def _sufficient_at(gens: Generators, q0: np.ndarray, tol: float) -> SufficientResult:
@@ -172,12 +173,11 @@ def _sufficient_at(gens: Generators, q0: np.ndarray, tol: float) -> SufficientRe
     inv2 = _involutive_at(fj, D2, n, tol)
     # h1 exists iff the 1-form w with w(Delta_1) = 0, w(g1) = 1 is closed iff ad^{n-1} g2 in Delta_1
     acc = _RankAccumulator(n, tol)
-    v_last = fj.value(_ad_word(n - 1))
     vals1 = [fj.value(w) for w in D1]
-    acc.observe(vals1 + [v_last])
+    acc.observe(vals1)
     for v in vals1:
         acc.add(v)
-    h1 = inv1 and d0 == n and float(np.linalg.norm(acc.residual(v_last))) <= tol * max(acc.scale, 1e-300)
+    h1 = inv1 and d0 == n and acc.contains(fj.value(_ad_word(n - 1)))
     ok = d0 == n and inv1 and inv2 and h1
     if ok:
         reason = "dim Delta_0 = n, Delta_1 and Delta_2 involutive, h1 of (7.46) exists"
@@ -207,7 +207,11 @@ def sufficient_test(target, at: Sequence[float] | None = None, samples: int = 3,
         return _sufficient_at(gens, np.asarray(at, dtype=float), tol)
     pts = sample_points(gens, samples, np.random.default_rng(seed))
     res = [_sufficient_at(gens, p, tol) for p in pts]
-    r = next((x for x in res if x.satisfied), res[0])
+    yes = [x for x in res if x.satisfied]
+    no = [x for x in res if not x.satisfied]
+    r = yes[0] if len(yes) > len(no) else no[0]
+    if yes and no:
+        r.reason += f" ({len(yes)} of {len(res)} random points satisfy it)"
     r.generic = True
     return r
 

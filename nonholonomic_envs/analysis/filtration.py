@@ -61,10 +61,15 @@ __all__ = [
     "RANK_TOL",
 ]
 
-#: Relative tolerance of the rank decisions: a bracket value counts as independent when its
-#: residual (after projection on the span of the earlier ones) exceeds RANK_TOL times the
-#: largest bracket norm seen at that point. Results carry the observed margin (`rank_gap`).
-RANK_TOL = 1e-8
+#: Rank decisions at a point. A bracket value v counts as zero when |v| <= ZERO_TOL * S, with
+#: S the largest bracket norm seen so far at that point (rounding noise of an exactly-zero
+#: bracket scales with the terms that cancelled), and as independent of the span V of the
+#: earlier ones when sin(angle(v, V)) = |v - P_V v| / |v| > RANK_TOL (bracket bases are
+#: often ill-conditioned: the normalized N-trailer brackets reach condition numbers ~1e7, so
+#: this must sit well below such genuine angles and well above rounding, ~1e-13 here).
+#: Every result carries the observed margin between accepted and rejected ratios (`rank_gap`).
+RANK_TOL = 1e-9
+ZERO_TOL = 1e-10
 
 
 # ----- the generators --------------------------------------------------------------------------
@@ -136,15 +141,16 @@ def sample_points(gens: Generators, k: int, rng: np.random.Generator, low: float
 
 # ----- rank of a filtration at one point ------------------------------------------------------------
 class _RankAccumulator:
-    """Incremental rank of a list of vectors (Gram-Schmidt, twice) with a scale-aware tolerance."""
+    """Incremental rank of a list of vectors (Gram-Schmidt, twice) with the tolerances above."""
 
-    def __init__(self, n: int, tol: float = RANK_TOL) -> None:
+    def __init__(self, n: int, tol: float = RANK_TOL, zero_tol: float = ZERO_TOL) -> None:
         self.n = n
         self.tol = tol
+        self.zero_tol = zero_tol
         self.Q = np.zeros((0, n))
         self.scale = 0.0
-        self.min_accepted = math.inf  # smallest accepted residual / scale
-        self.max_rejected = 0.0  # largest rejected residual / scale
+        self.min_accepted = math.inf  # smallest accepted ratio
+        self.max_rejected = 0.0  # largest rejected ratio
 
     def observe(self, vectors: Sequence[np.ndarray]) -> None:
         for v in vectors:
@@ -156,18 +162,29 @@ class _RankAccumulator:
             r = r - self.Q.T @ (self.Q @ r)
         return r
 
+    def _ratio(self, v: np.ndarray) -> tuple[float, np.ndarray | None]:
+        """(ratio, residual): |v| / S and None for a numerically zero v, else sin(angle) and the residual."""
+        self.observe([v])
+        nv = float(np.linalg.norm(v))
+        if nv == 0.0 or nv <= self.zero_tol * self.scale:
+            return nv / max(self.scale, 1e-300), None
+        r = self.residual(v)
+        return float(np.linalg.norm(r)) / nv, r
+
+    def contains(self, v: np.ndarray) -> bool:
+        """Is v (numerically) in the current span?"""
+        ratio, r = self._ratio(v)
+        return r is None or ratio <= self.tol
+
     def add(self, v: np.ndarray) -> bool:
         if self.rank >= self.n:
             return False
-        self.observe([v])
-        r = self.residual(v)
-        nr = float(np.linalg.norm(r))
-        scale = max(self.scale, 1e-300)
-        if nr > self.tol * scale:
-            self.Q = np.vstack([self.Q, r / nr])
-            self.min_accepted = min(self.min_accepted, nr / scale)
+        ratio, r = self._ratio(v)
+        if r is not None and ratio > self.tol:
+            self.Q = np.vstack([self.Q, r / float(np.linalg.norm(r))])
+            self.min_accepted = min(self.min_accepted, ratio)
             return True
-        self.max_rejected = max(self.max_rejected, nr / scale)
+        self.max_rejected = max(self.max_rejected, ratio)
         return False
 
     @property
@@ -502,12 +519,12 @@ def is_involutive(fields: Sequence[sp.Matrix], q: Sequence[sp.Symbol], at: Seque
         acc = _RankAccumulator(n, tol)
         vals = [fj.value(i) for i in range(len(fields))]
         brs = {(i, j): fj.value((i, j)) for i in range(len(fields)) for j in range(i + 1, len(fields))}
-        acc.observe(vals + list(brs.values()))
+        acc.observe(vals)
         for v in vals:
             acc.add(v)
         dim = max(dim, acc.rank)
         for ij, v in brs.items():
-            if float(np.linalg.norm(acc.residual(v))) > tol * max(acc.scale, 1e-300):
+            if not acc.contains(v):
                 offending.add(ij)
     return Involutivity(involutive=not offending, generic=at is None, dim=dim, offending=sorted(offending))
 

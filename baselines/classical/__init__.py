@@ -1,0 +1,69 @@
+"""Classical reference agents of chapter 7, section 7.8, registered on import.
+
+`baselines.agents._load_plugins` imports this package, so `make_agent(name, env)` and
+`nonholonomic-envs rollout ENV --agent NAME` accept every name registered below;
+`nonholonomic-envs agents` shows which agents apply to which envs.
+
+One name may have several implementations, one per system family (e.g. `samson` on the
+unicycle and on the n-dimensional chained form); `_variants` keeps them as (applies,
+factory) pairs and the registered factory picks the first that applies.
+
+Unicycle (any goal, through the goal-frame error of the observation):
+  samson, hybrid, rtr, polar, canudas (feedback); sinusoidal, piecewise, polynomial
+  (open-loop steering in chained form, planned from the first observation).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+from baselines.agents import Agent, EnvConstants, register_agent
+from baselines.classical.base import ClassicalAgent, decode_error, scale_to_bounds
+from baselines.classical.openloop import OpenLoopAgent, UnicycleChart
+from baselines.classical.unicycle import CanudasAgent, HybridAgent, PolarAgent, RTRAgent, SamsonAgent
+
+__all__ = ["ClassicalAgent", "decode_error", "scale_to_bounds", "add_variant", "is_kinematic_unicycle"]
+
+Applies = Callable[[EnvConstants], bool]
+Factory = Callable[..., Agent]
+
+_variants: dict[str, list[tuple[Applies, Factory]]] = {}
+_descriptions: dict[str, str] = {}
+
+
+def add_variant(name: str, applies: Applies, factory: Factory, description: str) -> None:
+    """Register (or extend) agent `name` with an implementation for the envs `applies` accepts."""
+    first = name not in _variants
+    _variants.setdefault(name, []).append((applies, factory))
+    if first:
+        _descriptions[name] = description
+
+        def make(c: EnvConstants, **kwargs: Any) -> Agent:
+            for ok, fac in _variants[name]:
+                if ok(c):
+                    return fac(c, **kwargs)
+            raise ValueError(f"agent {name!r} does not apply to {c.env_id}")
+
+        register_agent(name, make, lambda c: any(ok(c) for ok, _ in _variants[name]), description)
+
+
+def is_kinematic_unicycle(c: EnvConstants) -> bool:
+    """First-order (kinematic) unicycle envs: Unicycle-v0 and its variants (not order=2)."""
+    return c.system == "unicycle" and c.order == 1 and c.n == 3 and c.m == 2
+
+
+def _open_loop(method: str, chart_factory: Callable[[EnvConstants], Any]) -> Factory:
+    def factory(c: EnvConstants, **timing: Any) -> OpenLoopAgent:
+        return OpenLoopAgent(c, chart_factory(c), method, **timing)
+
+    return factory
+
+
+add_variant("samson", is_kinematic_unicycle, SamsonAgent, "smooth time-varying feedback, Samson-type (ref. [65], s. 7.8.3); slow, algebraic")
+add_variant("hybrid", is_kinematic_unicycle, HybridAgent, "polar law far, homogeneous time-varying near, hysteresis (in the spirit of ref. [70])")
+add_variant("rtr", is_kinematic_unicycle, RTRAgent, "rotate-translate-rotate switching feedback of s. 7.8.3 (signed longitudinal error)")
+add_variant("polar", is_kinematic_unicycle, PolarAgent, "discontinuous polar-coordinate feedback (Aicardi et al. 1995); exponential")
+add_variant("canudas", is_kinematic_unicycle, CanudasAgent, "exponential discontinuous law along circles, Canudas de Wit-Sordalen type (ref. [64])")
+add_variant("sinusoidal", is_kinematic_unicycle, _open_loop("sinusoidal", lambda c: UnicycleChart()), "open-loop sinusoidal steering in chained form (s. 7.8.1, after ref. [54])")
+add_variant("piecewise", is_kinematic_unicycle, _open_loop("piecewise", lambda c: UnicycleChart()), "open-loop piecewise-constant steering in chained form (s. 7.8.1, after ref. [61])")
+add_variant("polynomial", is_kinematic_unicycle, _open_loop("polynomial", lambda c: UnicycleChart()), "open-loop polynomial steering in chained form (s. 7.8.1, after ref. [56])")

@@ -1,0 +1,93 @@
+"""Shared machinery of the classical reference agents.
+
+* `decode_error`: the goal-frame configuration error e (B, n) read back from an observation
+  (every angle coordinate arrives as (cos, sin), see `envs.tasks.encode_angles`; clock
+  features, if any, are appended after it and ignored here: agents keep their own clock).
+* `scale_to_bounds`: input saturation by *uniform scaling*. For a driftless system
+  qdot = G(q) u, replacing u by u / s (s >= 1) is a reparametrization of time: the
+  closed-loop path of a static law is unchanged, only traversed more slowly, and a
+  Lyapunov function that decreased still decreases. Clipping each input separately would
+  instead bend the path. This is how every classical agent here respects `u_max`.
+* `ClassicalAgent`: base class with a per-env step counter (the agent's own clock,
+  t = k dt since the episode start; reset on `episode_start`).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from baselines.agents import Agent, EnvConstants
+
+__all__ = ["wrap", "decode_error", "encoded_dim", "scale_to_bounds", "ClassicalAgent"]
+
+
+def wrap(a: np.ndarray | float) -> np.ndarray:
+    """Wrap angles to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def encoded_dim(angle_mask: Sequence[bool]) -> int:
+    return sum(2 if a else 1 for a in angle_mask)
+
+
+def decode_error(obs: np.ndarray, angle_mask: Sequence[bool]) -> np.ndarray:
+    """Invert `encode_angles`: obs (B, >= encoded_dim) -> e (B, n), angles via atan2(sin, cos)."""
+    obs = np.asarray(obs, dtype=float)
+    cols = []
+    j = 0
+    for is_angle in angle_mask:
+        if is_angle:
+            cols.append(np.arctan2(obs[:, j + 1], obs[:, j]))
+            j += 2
+        else:
+            cols.append(obs[:, j])
+            j += 1
+    return np.stack(cols, axis=-1)
+
+
+def scale_to_bounds(u: np.ndarray, u_max: np.ndarray) -> np.ndarray:
+    """u / max(1, max_i |u_i| / u_max_i), row-wise: saturation as a slow-down, not a clip."""
+    u = np.asarray(u, dtype=float)
+    ratio = np.max(np.abs(u) / np.asarray(u_max, dtype=float), axis=-1, keepdims=True)
+    return u / np.maximum(ratio, 1.0)
+
+
+class ClassicalAgent(Agent):
+    """Base of the classical agents: decodes e, keeps a per-env clock, scales to u_max.
+
+    Subclasses implement `control(e, t) -> u` on batches (e: (B, n), t: (B,)) and may keep
+    further per-env state (allocated in `allocate`, cleared in `reset_envs`).
+    """
+
+    kind = "classical"
+
+    def __init__(self, constants: EnvConstants) -> None:
+        super().__init__(constants)
+        self.dt = float(constants.dt)
+        self.steps = np.zeros(0, dtype=np.int64)
+
+    def allocate(self, n_envs: int) -> None:
+        super().allocate(n_envs)
+        self.steps = np.zeros(n_envs, dtype=np.int64)
+
+    def reset_envs(self, mask: np.ndarray) -> None:
+        self.steps[mask] = 0
+
+    @property
+    def t(self) -> np.ndarray:
+        """Time since each env's episode start (s), at the start of the current step."""
+        return self.steps * self.dt
+
+    def decode(self, obs: np.ndarray) -> np.ndarray:
+        return decode_error(obs, self.constants.angle_mask)
+
+    def control(self, e: np.ndarray, t: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        e = self.decode(obs)
+        u = self.control(e, self.t)
+        self.steps += 1
+        return scale_to_bounds(u, self.constants.u_max)

@@ -1,0 +1,301 @@
+"""Open-loop steering of the n-dimensional one-chain form (7.45), chapter section 7.8.1.
+
+    z1dot = v1,  z2dot = v2,  z3dot = z2 v1,  ...,  zndot = z_{n-1} v1.            (7.45)
+
+Three planners, each returning a `Plan` (a list of input segments, local time):
+
+* `plan_sinusoidal` (after [54]): phase 1 steers the base variables (z1, z2) with constant
+  inputs over t1; then, for k = 1..n-2, one period T = 2 pi / w of
+  v1 = a sin(w t), v2 = b cos(k w t) changes z_{k+2} by
+
+        a^k b T / (k! (2 w)^k)
+
+  and returns z_1..z_{k+1} to their values. The chapter prints a^k b / (k! (2 w)^k)
+  (no factor T); `tests/test_classical_chained.py::test_sinusoidal_amplitude_formula`
+  checks the corrected formula against `solve_ivp` (see docs/errata.md).
+* `plan_piecewise` (multirate, [61]): v1 = (z1f - z10)/T constant, v2 constant on n - 1
+  equal subintervals; the n - 1 values solve a linear (triangular) system.
+* `plan_polynomial` ([56]): v1 = (z1f - z10)/T constant, v2 = c_0 + c_1 t + ... +
+  c_{n-2} t^{n-2}; the coefficients solve M(T) c + m(z0, T) = (z2f, ..., znf). The chapter
+  uses v1 = sign(z1f - z10), T = |z1f - z10|: the same path, traversed at another speed
+  (the system is driftless, so a plan can be time-scaled without changing its path).
+
+With v1 constant the chain (z2..zn) is linear time-invariant and nilpotent,
+w' = v1 S w + e1 v2, so its response to each basis input is computed exactly here (matrix
+exponential as a finite sum, Gauss-Legendre quadrature exact for the polynomial
+integrands). When z1f = z10 the two linear planners go through an intermediate point
+(section 7.8.1), chosen with z1 displaced by `z1_detour` and the other coordinates halfway.
+
+`simulate_plan` integrates a plan (optionally mapped to a physical system's inputs through
+a `ChainedChart`) with `solve_ivp` and returns the per-step *averaged* physical inputs an
+open-loop agent replays under zero-order hold.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+__all__ = [
+    "Segment", "Plan", "ChainedChart", "IdentityChart",
+    "plan_sinusoidal", "plan_piecewise", "plan_polynomial", "plan", "simulate_plan", "sampled_inputs",
+    "sinusoidal_change",
+]
+
+InputFn = Callable[[float], tuple[float, float]]
+
+
+@dataclass(frozen=True)
+class Segment:
+    """Inputs (v1(s), v2(s)) for s in [0, duration) (local time)."""
+
+    duration: float
+    v: InputFn
+
+
+@dataclass(frozen=True)
+class Plan:
+    segments: tuple[Segment, ...]
+    method: str
+
+    @property
+    def duration(self) -> float:
+        return float(sum(s.duration for s in self.segments))
+
+    def scaled(self, s: float) -> "Plan":
+        """The same path traversed s times slower: v_s(t) = v(t / s) / s on s x duration."""
+        segs = tuple(Segment(seg.duration * s, (lambda f: (lambda t: tuple(x / s for x in f(t / s))))(seg.v)) for seg in self.segments)
+        return Plan(segs, self.method)
+
+
+class ChainedChart:
+    """A map from a system's (goal-frame) error e to chained coordinates z, and inputs back.
+
+    `to_z(e)` (B, n) -> (B, n); `inputs(z, v)` gives the physical inputs u (..., m) that
+    realize chained inputs v at chained state z; `goal_z` the chained image of e = 0.
+    """
+
+    n: int = 3
+
+    def to_z(self, e: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def inputs(self, z: np.ndarray, v: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def goal_z(self) -> np.ndarray:
+        return self.to_z(np.zeros((1, self.n)))[0]
+
+
+class IdentityChart(ChainedChart):
+    """The system already is the chained form (7.45): u = v."""
+
+    def __init__(self, n: int) -> None:
+        self.n = int(n)
+
+    def to_z(self, e):
+        return np.asarray(e, dtype=float)
+
+    def inputs(self, z, v):
+        return np.asarray(v, dtype=float)
+
+
+# ----- exact response of the chain with constant v1 ----------------------------------------
+def _gauss(nodes: int = 24) -> tuple[np.ndarray, np.ndarray]:
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    return 0.5 * (x + 1.0), 0.5 * w  # on [0, 1]
+
+
+def _phi(a: float, t: float, dim: int) -> np.ndarray:
+    """exp(a S t) for the lower shift S of size dim (nilpotent: a finite sum)."""
+    out = np.eye(dim)
+    term = np.eye(dim)
+    S = np.eye(dim, k=-1)
+    for k in range(1, dim):
+        term = term @ S * (a * t / k)
+        out = out + term
+    return out
+
+
+def _chain_response(a: float, T: float, w0: np.ndarray, basis: Sequence[Callable[[np.ndarray], np.ndarray]], breaks: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """w(T) = Phi(T) w0 + M c for v2 = sum_j c_j basis_j(t), w = (z2..zn), v1 = a.
+
+    Returns (free response, M). `breaks` are the points in [0, T] where a basis function may
+    jump; quadrature runs on each smooth piece (exact for polynomials up to degree 47).
+    """
+    dim = w0.shape[0]
+    free = _phi(a, T, dim) @ w0
+    M = np.zeros((dim, len(basis)))
+    xs, ws = _gauss()
+    pts = sorted(set([0.0, T, *[b for b in breaks if 0.0 < b < T]]))
+    for lo, hi in zip(pts[:-1], pts[1:]):
+        s = lo + (hi - lo) * xs
+        wq = (hi - lo) * ws
+        for i, si in enumerate(s):
+            col = _phi(a, T - si, dim)[:, 0]  # exp(aS(T - s)) e1
+            for j, f in enumerate(basis):
+                M[:, j] += wq[i] * col * f(np.asarray(si))
+    return free, M
+
+
+def _constant(v1: float, v2: float) -> InputFn:
+    return lambda t: (v1, v2)
+
+
+def _leg_polynomial(z0: np.ndarray, zf: np.ndarray, T: float) -> list[Segment]:
+    n = z0.shape[0]
+    a = (zf[0] - z0[0]) / T
+    basis = [(lambda j: (lambda t: np.asarray(t, dtype=float) ** j))(j) for j in range(n - 1)]
+    free, M = _chain_response(a, T, z0[1:], basis, [])
+    c = np.linalg.solve(M, zf[1:] - free)
+    return [Segment(T, lambda t, c=c, a=a: (a, float(np.polyval(c[::-1], t))))]
+
+
+def _leg_piecewise(z0: np.ndarray, zf: np.ndarray, T: float) -> list[Segment]:
+    n = z0.shape[0]
+    a = (zf[0] - z0[0]) / T
+    d = T / (n - 1)
+    basis = [(lambda k: (lambda t: ((np.asarray(t) >= k * d) & (np.asarray(t) < (k + 1) * d)).astype(float)))(k) for k in range(n - 1)]
+    free, M = _chain_response(a, T, z0[1:], basis, [k * d for k in range(1, n - 1)])
+    c = np.linalg.solve(M, zf[1:] - free)
+    return [Segment(d, _constant(a, float(ck))) for ck in c]
+
+
+def _intermediate(z0: np.ndarray, zf: np.ndarray, detour: float) -> np.ndarray:
+    zi = 0.5 * (z0 + zf)
+    zi[0] = 0.5 * (z0[0] + zf[0]) + detour
+    return zi
+
+
+def _linear_plan(leg, method: str, z0, zf, T: float, min_dz1: float, z1_detour: float) -> Plan:
+    z0 = np.asarray(z0, dtype=float)
+    zf = np.asarray(zf, dtype=float)
+    if z0.shape[0] < 2:
+        raise ValueError("the chained form needs n >= 2")
+    if abs(zf[0] - z0[0]) >= min_dz1:
+        return Plan(tuple(leg(z0, zf, T)), method)
+    if z1_detour <= min_dz1:
+        raise ValueError(f"z1_detour must exceed min_dz1 so that both legs move z1, got {z1_detour} <= {min_dz1}")
+    zi = _intermediate(z0, zf, z1_detour)
+    return Plan(tuple(leg(z0, zi, T / 2) + leg(zi, zf, T / 2)), method)
+
+
+def plan_polynomial(z0, zf, T: float = 6.0, min_dz1: float = 0.5, z1_detour: float = 0.75) -> Plan:
+    """Polynomial inputs (section 7.8.1); via an intermediate point if |z1f - z10| < min_dz1."""
+    return _linear_plan(_leg_polynomial, "polynomial", z0, zf, T, min_dz1, z1_detour)
+
+
+def plan_piecewise(z0, zf, T: float = 6.0, min_dz1: float = 0.5, z1_detour: float = 0.75) -> Plan:
+    """Piecewise-constant inputs on n - 1 subintervals (section 7.8.1); intermediate point as above."""
+    return _linear_plan(_leg_piecewise, "piecewise", z0, zf, T, min_dz1, z1_detour)
+
+
+def sinusoidal_change(a: float, b: float, k: int, w: float) -> float:
+    """Change of z_{k+2} over one period T = 2 pi / w of v1 = a sin(w t), v2 = b cos(k w t)."""
+    T = 2.0 * math.pi / w
+    return a ** k * b * T / (math.factorial(k) * (2.0 * w) ** k)
+
+
+def _integrate(z0: np.ndarray, seg: Segment) -> np.ndarray:
+    n = z0.shape[0]
+
+    def rhs(t, z):
+        v1, v2 = seg.v(t)
+        dz = np.empty(n)
+        dz[0] = v1
+        dz[1] = v2
+        dz[2:] = z[1:-1] * v1
+        return dz
+
+    sol = solve_ivp(rhs, (0.0, seg.duration), z0, method="DOP853", rtol=1e-12, atol=1e-13)
+    return sol.y[:, -1]
+
+
+def plan_sinusoidal(z0, zf, t1: float = 2.0, T: float = 4.0) -> Plan:
+    """Sinusoidal steering (section 7.8.1): phase 1 over t1, then one period T per z_3..z_n."""
+    z0 = np.asarray(z0, dtype=float)
+    zf = np.asarray(zf, dtype=float)
+    n = z0.shape[0]
+    w = 2.0 * math.pi / T
+    segs = [Segment(t1, _constant((zf[0] - z0[0]) / t1, (zf[1] - z0[1]) / t1))]
+    z = _integrate(z0, segs[0])
+    for k in range(1, n - 1):
+        delta = zf[k + 1] - z[k + 1]
+        # balanced amplitudes |a| = |b|: the smallest peak input for this change
+        a = (abs(delta) * math.factorial(k) * (2.0 * w) ** k / T) ** (1.0 / (k + 1))
+        b = math.copysign(a, delta) if a > 0 else 0.0
+        seg = Segment(T, lambda t, a=a, b=b, k=k: (a * math.sin(w * t), b * math.cos(k * w * t)))
+        segs.append(seg)
+        z = _integrate(z, seg)
+    return Plan(tuple(segs), "sinusoidal")
+
+
+PLANNERS = {"sinusoidal": plan_sinusoidal, "piecewise": plan_piecewise, "polynomial": plan_polynomial}
+
+
+def plan(method: str, z0, zf, **timing) -> Plan:
+    if method not in PLANNERS:
+        raise ValueError(f"method must be one of {sorted(PLANNERS)}, got {method!r}")
+    return PLANNERS[method](z0, zf, **timing)
+
+
+# ----- execution ----------------------------------------------------------------------------
+def simulate_plan(p: Plan, z0, chart: ChainedChart | None = None, dense: bool = False):
+    """Integrate the chained form under plan p with solve_ivp (rtol 1e-12).
+
+    Also integrates U(t) = int_0^t u ds with u = chart.inputs(z, v) the physical inputs,
+    so that per-step averages are exact. Returns (times, z, U) at segment ends, or the
+    list of dense solutions per segment when dense=True.
+    """
+    z = np.asarray(z0, dtype=float)
+    n = z.shape[0]
+    chart = chart if chart is not None else IdentityChart(n)
+    m = np.asarray(chart.inputs(z[None], np.zeros((1, 2)))).shape[-1]
+    state = np.concatenate([z, np.zeros(m)])
+    sols, t0 = [], 0.0
+    for seg in p.segments:
+        def rhs(t, s, seg=seg):
+            v1, v2 = seg.v(t)
+            zz = s[:n]
+            dz = np.empty(n + m)
+            dz[0] = v1
+            dz[1] = v2
+            dz[2:n] = zz[1:-1] * v1
+            dz[n:] = chart.inputs(zz[None], np.array([[v1, v2]]))[0]
+            return dz
+
+        sol = solve_ivp(rhs, (0.0, seg.duration), state, method="DOP853", rtol=1e-12, atol=1e-13, dense_output=True)
+        sols.append((t0, seg.duration, sol.sol))
+        state = sol.y[:, -1]
+        t0 += seg.duration
+    if dense:
+        return sols
+    return state[:n], state[n:]
+
+
+def sampled_inputs(p: Plan, z0, chart: ChainedChart, dt: float) -> np.ndarray:
+    """The physical inputs averaged over each control period [k dt, (k+1) dt): (K, m).
+
+    Averaging keeps every input's integral exact at the sample instants (for the unicycle
+    z1 = theta is then exact at every step); the remaining zero-order-hold error is O(dt^2)
+    per step in the coupled coordinates.
+    """
+    sols = simulate_plan(p, z0, chart, dense=True)
+    n = np.asarray(z0).shape[0]
+    total = p.duration
+    K = int(math.ceil(total / dt - 1e-9))
+    grid = np.minimum(np.arange(K + 1) * dt, total)
+
+    def U(t: float) -> np.ndarray:
+        for t0, d, s in sols:
+            if t <= t0 + d + 1e-12:
+                return s(min(max(t - t0, 0.0), d))[n:]
+        t0, d, s = sols[-1]
+        return s(d)[n:]
+
+    Us = np.stack([U(float(t)) for t in grid])
+    return np.diff(Us, axis=0) / dt

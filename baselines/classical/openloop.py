@@ -1,0 +1,97 @@
+"""Open-loop steering agents (section 7.8.1-7.8.2): plan once, replay by the agent's clock.
+
+At the first step of an episode the agent reads the goal-frame error e0, maps it to chained
+coordinates z0 = phi(e0) through a `ChainedChart`, plans a steering of the chained form
+(7.45) from z0 to the chained image of the goal with one of the chapter's three methods
+(`chained.plan_*`), integrates the plan (solve_ivp) into the physical inputs averaged over
+each control period, and from then on replays them by its own step counter, ignoring the
+observations (it is open loop: no disturbance or model error is corrected). After the plan
+ends it outputs u = 0.
+
+Saturation: if a planned input exceeds u_max, the whole plan is time-scaled (v(t) ->
+v(t/s)/s, s > 1): the system is driftless, so the path is unchanged and the inputs never hit
+the bounds. The episode must then be long enough for the stretched plan (`plans[i]` holds
+the per-step inputs, `scales[i]` the time scale).
+
+Accuracy: the replayed inputs are per-step averages, so the zero-order-hold error is O(dt^2):
+measured |e| at the end of the plan < 5e-3 at dt = 0.05 and < 1e-4 at dt = 0.01 (unicycle,
+chapter cases and random starts).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from baselines.agents import EnvConstants
+from baselines.classical.base import ClassicalAgent, wrap
+from baselines.classical.chained import ChainedChart, plan, sampled_inputs
+from baselines.classical.unicycle import from_chained_inputs, to_chained
+
+__all__ = ["UnicycleChart", "OpenLoopAgent"]
+
+
+class UnicycleChart(ChainedChart):
+    """z = (theta, x c + y s, x s - y c), u = (v2 + z3 v1, v1): global (section 7.8.2)."""
+
+    n = 3
+
+    def to_z(self, e):
+        e = np.array(e, dtype=float, copy=True)
+        e[..., 2] = wrap(e[..., 2])
+        return to_chained(e)
+
+    def inputs(self, z, v):
+        return from_chained_inputs(z, v)
+
+
+class OpenLoopAgent(ClassicalAgent):
+    """Open-loop steering planned in chained form from the first observation (section 7.8.1).
+
+    method: "sinusoidal", "piecewise" or "polynomial"; timing: the planner's keyword
+    arguments (durations T, t1; intermediate-point thresholds). Per-env plans (arrays of
+    averaged inputs) are built on the first step after `episode_start` and replayed.
+    """
+
+    def __init__(self, constants: EnvConstants, chart: ChainedChart, method: str, **timing) -> None:
+        super().__init__(constants)
+        self.chart, self.method, self.timing = chart, method, timing
+        self.name = method
+        self.plans: list[np.ndarray | None] = []
+        self.scales: list[float] = []
+
+    def allocate(self, n_envs: int) -> None:
+        super().allocate(n_envs)
+        self.plans = [None] * n_envs
+        self.scales = [1.0] * n_envs
+
+    def reset_envs(self, mask):
+        super().reset_envs(mask)
+        for i in np.flatnonzero(mask):
+            self.plans[i] = None
+
+    def make_plan(self, e0: np.ndarray) -> tuple[np.ndarray, float]:
+        """Per-step inputs (K, m) steering e0 to the goal within u_max, and the time scale used."""
+        z0 = self.chart.to_z(e0[None])[0]
+        zf = self.chart.goal_z()
+        p = plan(self.method, z0, zf, **self.timing)
+        s = 1.0
+        u = sampled_inputs(p, z0, self.chart, self.dt)
+        for _ in range(6):
+            ratio = float(np.max(np.abs(u) / self.constants.u_max)) if u.size else 0.0
+            if ratio <= 1.0:
+                break
+            s *= ratio * 1.02
+            u = sampled_inputs(p.scaled(s), z0, self.chart, self.dt)
+        return u, s
+
+    def control(self, e, t):
+        for i in range(e.shape[0]):
+            if self.plans[i] is None:
+                self.plans[i], self.scales[i] = self.make_plan(e[i])
+        u = np.zeros((e.shape[0], self.constants.m))
+        for i, k in enumerate(self.steps):
+            p = self.plans[i]
+            if k < p.shape[0]:
+                u[i] = p[k]
+        return u
+

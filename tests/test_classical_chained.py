@@ -1,0 +1,95 @@
+"""Open-loop steering of the chained form (7.45), section 7.8.1, checked with solve_ivp.
+
+The planners' segments are integrated here by an independent solve_ivp on (7.45) (not the
+planner's own simulate); the sinusoidal amplitude formula is checked against solve_ivp,
+which also shows the chapter's printed formula lacks the factor T (docs/errata.md).
+"""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from baselines.classical.chained import IdentityChart, plan, plan_sinusoidal, sampled_inputs, sinusoidal_change
+from baselines.classical.openloop import UnicycleChart
+from nonholonomic_envs.integrators import unicycle_flow
+
+
+def chain_rhs(v):
+    def rhs(t, z):
+        v1, v2 = v(t)
+        return np.concatenate([[v1, v2], z[1:-1] * v1])
+
+    return rhs
+
+
+def integrate(p, z0):
+    z = np.asarray(z0, dtype=float)
+    for seg in p.segments:
+        z = solve_ivp(chain_rhs(seg.v), (0, seg.duration), z, method="DOP853", rtol=1e-12, atol=1e-13).y[:, -1]
+    return z
+
+
+@pytest.mark.parametrize("method", ["sinusoidal", "piecewise", "polynomial"])
+@pytest.mark.parametrize("n", [3, 4, 5])
+def test_planners_reach_the_goal(method, n):
+    rng = np.random.default_rng(n)
+    for _ in range(3):
+        z0, zf = rng.uniform(-1.5, 1.5, n), rng.uniform(-1.5, 1.5, n)
+        p = plan(method, z0, zf)
+        assert np.allclose(integrate(p, z0), zf, atol=1e-7), method
+
+
+@pytest.mark.parametrize("method", ["piecewise", "polynomial"])
+def test_intermediate_point_when_z1_does_not_change(method):
+    z0 = np.array([0.3, 1.0, -2.0, 0.5])
+    zf = np.array([0.3, 0.0, 0.0, 0.0])
+    p = plan(method, z0, zf)
+    assert len(p.segments) == (2 if method == "polynomial" else 2 * 3)
+    assert np.allclose(integrate(p, z0), zf, atol=1e-7)
+
+
+@pytest.mark.parametrize("k", [1, 2, 3])
+def test_sinusoidal_amplitude_formula(k):
+    """One period of v1 = a sin wt, v2 = b cos kwt changes z_{k+2} by a^k b T/(k!(2w)^k)."""
+    n = k + 2
+    a, b, w = 0.9, -0.7, 1.7
+    T = 2 * math.pi / w
+    z0 = np.random.default_rng(k).uniform(-1, 1, n)
+    z = solve_ivp(chain_rhs(lambda t: (a * math.sin(w * t), b * math.cos(k * w * t))), (0, T), z0, method="DOP853", rtol=1e-12, atol=1e-13).y[:, -1]
+    assert np.allclose(z[: k + 1], z0[: k + 1], atol=1e-9)  # z_1..z_{k+1} return
+    change = z[k + 1] - z0[k + 1]
+    assert change == pytest.approx(sinusoidal_change(a, b, k, w), rel=1e-8)
+    printed = a ** k * b / (math.factorial(k) * (2 * w) ** k)  # the chapter's formula, no T
+    assert abs(change - printed) > 0.5 * abs(change)
+
+
+def test_time_scaling_keeps_the_path():
+    z0, zf = np.array([1.0, -0.5, 2.0]), np.zeros(3)
+    p = plan("polynomial", z0, zf, T=3.0)
+    q = p.scaled(2.5)
+    assert q.duration == pytest.approx(2.5 * p.duration)
+    sp = solve_ivp(chain_rhs(p.segments[0].v), (0, 3.0), z0, dense_output=True, rtol=1e-11, atol=1e-12).sol
+    sq = solve_ivp(chain_rhs(q.segments[0].v), (0, 7.5), z0, dense_output=True, rtol=1e-11, atol=1e-12).sol
+    for t in np.linspace(0, 3.0, 7):
+        assert np.allclose(sp(t), sq(2.5 * t), atol=1e-8)
+
+
+def test_sampled_unicycle_inputs_converge_at_second_order():
+    """Replaying the per-step averaged inputs under ZOH: the final error is O(dt^2)."""
+    q0 = np.array([-1.0, 3.0, math.pi / 3])
+    chart = UnicycleChart()
+    z0 = chart.to_z(q0[None])[0]
+    p = plan("sinusoidal", z0, np.zeros(3))
+    errs = []
+    for dt in (0.04, 0.02):
+        u = sampled_inputs(p, z0, chart, dt)
+        q = q0.copy()
+        for uk in u:
+            q = unicycle_flow(q, uk[0], uk[1], dt)
+        errs.append(np.linalg.norm(q - [0, 0, 0]))
+    assert errs[1] < errs[0] / 3.0 and errs[1] < 1e-3
+    # the identity chart replays v itself: z1 (= integral of v1) is exact
+    u = sampled_inputs(p, z0, IdentityChart(3), 0.05)
+    assert np.sum(u[:, 0]) * 0.05 == pytest.approx(-z0[0], abs=1e-9)

@@ -57,8 +57,12 @@ def scale_to_bounds(u: np.ndarray, u_max: np.ndarray) -> np.ndarray:
 class ClassicalAgent(Agent):
     """Base of the classical agents: decodes e, keeps a per-env clock, scales to u_max.
 
-    Subclasses implement `control(e, t) -> u` on batches (e: (B, n), t: (B,)) and may keep
-    further per-env state (allocated in `allocate`, cleared in `reset_envs`).
+    Subclasses implement `control(e, t) -> u` on batches (e: (B, n), t: (B,)), a pure
+    function of the error, the time and the agent's per-env state; state transitions (a
+    switching mode, a stage, a plan made at the first step) go in `update(e, t)`, called once
+    per step before `control`. Keeping `control` pure lets a dynamic-level wrapper
+    differentiate the law along the motion (`lift.LiftAgent`). Per-env state is allocated in
+    `allocate` and cleared in `reset_envs`.
     """
 
     kind = "classical"
@@ -83,11 +87,15 @@ class ClassicalAgent(Agent):
     def decode(self, obs: np.ndarray) -> np.ndarray:
         return decode_error(obs, self.constants.angle_mask)
 
+    def update(self, e: np.ndarray, t: np.ndarray) -> None:
+        """Advance the per-env discrete state (mode, stage, plan) given the current error."""
+
     def control(self, e: np.ndarray, t: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         e = self.decode(obs)
+        self.update(e, self.t)
         u = self.control(e, self.t)
         self.steps += 1
         return scale_to_bounds(u, self.constants.u_max)

@@ -84,14 +84,18 @@ class OpenLoopAgent(ClassicalAgent):
             u = sampled_inputs(p.scaled(s), z0, self.chart, self.dt)
         return u, s
 
-    def control(self, e, t):
+    def update(self, e, t):
         for i in range(e.shape[0]):
             if self.plans[i] is None:
                 self.plans[i], self.scales[i] = self.make_plan(e[i])
+
+    def control(self, e, t):
+        """The planned input of the current step (t = k dt), 0 after the plan; e is ignored."""
+        k = np.rint(np.asarray(t) / self.dt).astype(np.int64)
         u = np.zeros((e.shape[0], self.constants.m))
-        for i, k in enumerate(self.steps):
+        for i, ki in enumerate(np.broadcast_to(k, (e.shape[0],))):
             p = self.plans[i]
-            if k < p.shape[0]:
-                u[i] = p[k]
+            if 0 <= ki < p.shape[0]:
+                u[i] = p[ki]
         return u
 

@@ -191,9 +191,11 @@ class HybridAgent(ClassicalAgent):
         super().reset_envs(mask)
         self.near[mask] = False
 
-    def control(self, e, t):
+    def update(self, e, t):
         r = np.linalg.norm(e, axis=-1)
         self.near = np.where(self.near, r <= self.r_out, r < self.r_in)
+
+    def control(self, e, t):
         z = to_chained(e)
         u_near = from_chained_inputs(z, homogeneous_law(z, t))
         u_far = polar_law(e, *self.polar_gains)
@@ -240,7 +242,7 @@ class RTRAgent(ClassicalAgent):
         super().reset_envs(mask)
         self.stage[mask] = 0
 
-    def control(self, e, t):
+    def update(self, e, t):
         x, y, th = e[:, 0], e[:, 1], e[:, 2]
         new = self.stage == 0
         if new.any():
@@ -255,6 +257,11 @@ class RTRAgent(ClassicalAgent):
         self.stage = np.where((self.stage == 1) & (np.abs(e_th1) < self.tol_theta), 2, self.stage)
         dist = np.abs(e_l) if self.signed else np.hypot(x, y)
         self.stage = np.where((self.stage == 2) & (dist < self.tol_p), 3, self.stage)
+
+    def control(self, e, t):
+        x, y, th = e[:, 0], e[:, 1], e[:, 2]
+        e_th1 = wrap(self.theta_star - th)
+        e_l = -x * np.cos(th) - y * np.sin(th)
         u = np.zeros((e.shape[0], 2))
         s1, s2, s3 = self.stage == 1, self.stage == 2, self.stage == 3
         u[s1, 1] = self.k_theta * e_th1[s1]

@@ -93,3 +93,52 @@ def test_sampled_unicycle_inputs_converge_at_second_order():
     # the identity chart replays v itself: z1 (= integral of v1) is exact
     u = sampled_inputs(p, z0, IdentityChart(3), 0.05)
     assert np.sum(u[:, 0]) * 0.05 == pytest.approx(-z0[0], abs=1e-9)
+
+
+# ----- feedback laws of the chained form ------------------------------------------------------
+def test_sigma_process_chain_is_linear_time_invariant():
+    """With v1 = -k z1, xi_i = z_i / z1^(i-2) obeys xi_i' = -k xi_{i-1} + k (i-2) xi_i (sympy)."""
+    import sympy as sp
+
+    n = 5
+    k, t = sp.symbols("k t", positive=True)
+    z = [sp.Function(f"z{i}")(t) for i in range(1, n + 1)]
+    v2 = sp.Function("v2")(t)
+    rates = {sp.Derivative(z[0], t): -k * z[0], sp.Derivative(z[1], t): v2}
+    for i in range(2, n):
+        rates[sp.Derivative(z[i], t)] = z[i - 1] * (-k * z[0])
+    xi = [z[1]] + [z[i] / z[0] ** (i - 1) for i in range(2, n)]
+    for j in range(1, n - 1):  # xi index j <-> chapter xi_{j+2}
+        lhs = sp.diff(xi[j], t).subs(rates)
+        rhs = -k * xi[j - 1] + k * j * xi[j]
+        assert sp.simplify(lhs - rhs) == 0
+
+
+@pytest.mark.parametrize("n", [3, 4, 5])
+def test_sigma_gains_place_the_poles(n):
+    from baselines.classical.chained_feedback import sigma_gains
+
+    k = 1.3
+    poles = np.array([-2.0 - 0.5 * j for j in range(n - 1)])
+    K = sigma_gains(n, k, poles)
+    A = np.zeros((n - 1, n - 1))
+    for r in range(1, n - 1):
+        A[r, r - 1], A[r, r] = -k, k * r
+    B = np.eye(n - 1)[:, :1]
+    eig = np.sort(np.linalg.eigvals(A - B @ K[None]).real)
+    assert np.allclose(eig, np.sort(poles), atol=1e-8)
+
+
+def test_sigma_gains_documented_example():
+    from baselines.classical.chained_feedback import sigma_gains
+
+    assert np.allclose(sigma_gains(3, 1.0, np.array([-2.0, -2.5])), [5.5, -10.5])
+
+
+def test_samson_chained_gains_are_hurwitz():
+    from baselines.classical.chained_feedback import hurwitz_gains
+
+    assert np.allclose(hurwitz_gains(4, 2.0), [6, 12, 8])
+    for n in (3, 4, 5, 6):
+        roots = np.roots(np.concatenate([[1.0], hurwitz_gains(n, 2.0)]))
+        assert np.all(roots.real < 0)

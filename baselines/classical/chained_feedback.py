@@ -1,0 +1,165 @@
+"""Feedback stabilizers of the n-dimensional chained form (7.45), section 7.8.3.
+
+    z1dot = v1,  z2dot = v2,  z_i dot = z_{i-1} v1  (i = 3..n).                  (7.45)
+
+Both laws act on chained coordinates z = phi(e) given by a `ChainedChart` and return the
+physical inputs u = chart.inputs(z, v), so one implementation serves the chained-form env
+itself and every system with a chained chart (the unicycle, the rear-wheel car, ...).
+
+* `samson_chained_law`: smooth time-varying, Samson type (refs. [65, 71]):
+      v1 = -k1 z1 + c |(z2, ..., zn)| sin(w t),
+      v2 = -sum_{i=2..n} k_i s_i z_i,   s_i = |v1| (i even), v1 (i odd).
+  In the time tau' = int |v1| dt the chain (z2, sigma z3, z4, sigma z5, ...) (sigma = sign v1)
+  is linear with characteristic polynomial s^{n-1} + k2 s^{n-2} + ... + kn, chosen Hurwitz:
+  (s + p)^{n-1}. Convergence is slow (algebraic), as for every smooth time-varying law.
+* `sigma_exponential_law`: nonsmooth exponential law, Astolfi's sigma-process (1996), a
+  stand-in for the exponential controller of ref. [74]: v1 = -k z1 and, in
+  xi_2 = z2, xi_i = z_i / z1^(i-2) (i >= 3), the chain is *linear time-invariant*,
+      xi_i dot = -k xi_{i-1} + k (i - 2) xi_i,
+  so v2 = -K xi with K placed by Ackermann's formula gives exponential convergence of z.
+  Needs z1 != 0: an episode starting with |z1| < z1_min first drives z1 to z1_min
+  (v1 = 2 k z1_min sign(z1), v2 = 0), then switches for good.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from baselines.agents import EnvConstants
+from baselines.classical.base import ClassicalAgent
+from baselines.classical.chained import ChainedChart
+
+__all__ = ["samson_chained_law", "sigma_gains", "sigma_exponential_law", "ChainedSamsonAgent", "SigmaExponentialAgent", "hurwitz_gains"]
+
+
+def hurwitz_gains(n: int, p: float) -> np.ndarray:
+    """Coefficients (k2, ..., kn) of (s + p)^{n-1} = s^{n-1} + k2 s^{n-2} + ... + kn."""
+    return np.array([math.comb(n - 1, j) * p ** j for j in range(1, n)], dtype=float)
+
+
+def samson_chained_law(z: np.ndarray, t: np.ndarray, k1: float, gains: np.ndarray, c: float, w: float) -> np.ndarray:
+    """Samson-type time-varying law for (7.45), batched: z (B, n), t (B,) -> v (B, 2)."""
+    n = z.shape[-1]
+    rho = np.linalg.norm(z[..., 1:], axis=-1)
+    v1 = -k1 * z[..., 0] + c * rho * np.sin(w * t)
+    v2 = np.zeros_like(v1)
+    for i in range(2, n + 1):  # chapter indices z_2..z_n
+        s = np.abs(v1) if i % 2 == 0 else v1
+        v2 = v2 - gains[i - 2] * s * z[..., i - 1]
+    return np.stack([v1, v2], axis=-1)
+
+
+def sigma_gains(n: int, k: float, poles: np.ndarray) -> np.ndarray:
+    """Ackermann gains K (n-1,) for the xi-chain A = k (bidiagonal), B = e1, closed loop A - B K."""
+    m = n - 1
+    A = np.zeros((m, m))
+    for r in range(1, m):  # xi_{r+2} dot = -k xi_{r+1} + k r xi_{r+2}
+        A[r, r - 1] = -k
+        A[r, r] = k * r
+    B = np.zeros((m, 1))
+    B[0, 0] = 1.0
+    C = np.hstack([np.linalg.matrix_power(A, j) @ B for j in range(m)])
+    coeffs = np.poly(poles)  # s^m + a1 s^{m-1} + ... + am
+    pA = sum(c * np.linalg.matrix_power(A, m - j) for j, c in enumerate(coeffs))
+    last = np.zeros((1, m))
+    last[0, -1] = 1.0
+    return (last @ np.linalg.solve(C, pA))[0]
+
+
+def sigma_exponential_law(z: np.ndarray, k: float, K: np.ndarray) -> np.ndarray:
+    """v1 = -k z1, v2 = -K xi with xi = (z2, z3/z1, ..., zn/z1^(n-2)); z1 must be nonzero."""
+    n = z.shape[-1]
+    z1 = z[..., 0]
+    safe = np.where(np.abs(z1) > 1e-300, z1, 1e-300)
+    xi = [z[..., 1]] + [z[..., i] / safe ** (i - 1) for i in range(2, n)]
+    v2 = -sum(K[j] * xi[j] for j in range(n - 1))
+    return np.stack([-k * z1, v2], axis=-1)
+
+
+class ChainedSamsonAgent(ClassicalAgent):
+    """Smooth time-varying feedback, Samson type, for the n-dim chained form (refs. [65, 71]).
+
+    `samson_chained_law` with k1 = 2, c = 6, w = 2 rad/s and (k2..kn) the coefficients of
+    (s + 2)^{n-1} (n = 4: (6, 12, 8)); the constants of the original papers are not
+    verified. The clock t is the agent's own, reset on episode_start. Slow (algebraic)
+    convergence. Saturation: the inputs are scaled down together (`base.scale_to_bounds`).
+    """
+
+    name = "samson"
+
+    def __init__(self, constants: EnvConstants, chart: ChainedChart, k1: float = 2.0, c: float = 6.0, w: float = 2.0, pole: float = 2.0) -> None:
+        super().__init__(constants)
+        self.chart = chart
+        self.k1, self.c, self.w = float(k1), float(c), float(w)
+        self.gains = hurwitz_gains(chart.n, pole)
+
+    def control(self, e, t):
+        z = self.chart.to_z(e)
+        return self.chart.inputs(z, samson_chained_law(z, t, self.k1, self.gains, self.c, self.w))
+
+
+class SigmaExponentialAgent(ClassicalAgent):
+    """Exponential nonsmooth feedback of the chained form by a sigma-process (Astolfi 1996).
+
+    v1 = -k z1, v2 = -K xi (see `sigma_exponential_law`), k = 1, closed-loop poles of the
+    xi-chain at -2, -2.5, -3, ... (n = 3: v2 = -(5.5 z2 - 10.5 z3/z1)); a stand-in for the
+    exponential law of chapter ref. [74], not its exact form. Discontinuous at z1 = 0.
+    The open-loop xi-chain has the unstable modes 0, k, ..., (n-2) k, so a large initial
+    xi makes huge transients; hence each episode first drives |z1| (v2 = 0) to
+    max(z1_min, max_i (|z_i| / xi_max)^(1/(i-2))), so that every xi_i starts below xi_max
+    (1 for n <= 4, 0.25 for n >= 5), then applies the law for good. Exponential, with
+    large inputs; saturation scales the inputs down together, i.e. slows the motion along
+    the same path. Measured with u_max = (4, 4), dt = 0.05 from 32 starts in [-1, 1]^n:
+    |z| < 1e-7 after 20 s for n = 3, 4, after 40 s for n = 5; for n >= 6 the saturated
+    transients did not settle within 60 s (not recommended there).
+    """
+
+    name = "exponential"
+
+    def __init__(self, constants: EnvConstants, chart: ChainedChart, k: float = 1.0, poles: tuple[float, ...] | None = None, z1_min: float = 0.3, xi_max: float | None = None) -> None:
+        super().__init__(constants)
+        self.chart = chart
+        n = chart.n
+        self.k = float(k)
+        self.poles = np.asarray(poles if poles is not None else [-2.0 - 0.5 * j for j in range(n - 1)], dtype=float)
+        if self.poles.shape != (n - 1,) or np.any(self.poles >= 0):
+            raise ValueError(f"poles must be {n - 1} negative numbers, got {self.poles.tolist()}")
+        self.K = sigma_gains(n, self.k, self.poles)
+        self.z1_min = float(z1_min)
+        self.xi_max = float(xi_max) if xi_max is not None else (1.0 if n <= 4 else 0.25)
+        self.mode = np.zeros(0, dtype=np.int64)  # 0: new episode, 1: moving z1 away from 0, 2: exponential
+        self.target = np.zeros(0)
+
+    def allocate(self, n_envs: int) -> None:
+        super().allocate(n_envs)
+        self.mode = np.zeros(n_envs, dtype=np.int64)
+        self.target = np.zeros(n_envs)
+
+    def reset_envs(self, mask):
+        super().reset_envs(mask)
+        self.mode[mask] = 0
+
+    def update(self, e, t):
+        z = self.chart.to_z(e)
+        z1 = z[:, 0]
+        new = self.mode == 0
+        if new.any():
+            # |z1| large enough that every xi_i = z_i / z1^(i-2) starts below xi_max
+            r = np.full(int(new.sum()), self.z1_min)
+            for i in range(3, z.shape[1] + 1):
+                r = np.maximum(r, (np.abs(z[new, i - 1]) / self.xi_max) ** (1.0 / (i - 2)))
+            self.target[new] = np.where(z1[new] >= 0, r, -r)
+            self.mode[new] = np.where(np.abs(z1[new]) >= r, 2, 1)
+        self.mode = np.where((self.mode == 1) & (np.abs(z1) >= np.abs(self.target)), 2, self.mode)
+
+    def control(self, e, t):
+        z = self.chart.to_z(e)
+        v = sigma_exponential_law(z, self.k, self.K)
+        pre = self.mode == 1
+        if pre.any():
+            # move z1 out to the target at the constant rate 2 k |target| (within 0.5 / k s)
+            v[pre, 0] = 2.0 * self.k * self.target[pre]
+            v[pre, 1] = 0.0
+        return self.chart.inputs(z, v)

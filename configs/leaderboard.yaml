@@ -1,0 +1,68 @@
+# The leaderboard's suites (issue 8), read by baselines/leaderboard/suites.py.
+#
+# A *suite* is one evaluation condition: `nominal` is the chapter's regulation problem
+# (section 7.8); the others are the robustness conditions behind the chapter's conclusion that
+# open-loop plans are not robust and feedback must be (section 7.8, "a practical approach ...
+# requires ... a feedback control phase to guarantee robust execution").
+#
+# Every agent on an env is evaluated on the same fixed, seeded starts and goals (the chapter's
+# cases plus `episodes` random draws from the env's own start/goal distributions), with the
+# same env kwargs (so the same input bounds u_max and the same dt), the same horizon and the
+# same tolerances. Episodes never end early (terminate_on_success=False is forced): the final
+# error is the error at the horizon. The random draws of the perturbations are common to all
+# agents (common random numbers), so differences between agents are not sampling noise.
+#
+# Numbers may be written as expressions of pi ("pi/3", "-pi"). Changing anything here changes
+# the suite hash of the affected cells, which are then recomputed.
+
+seed: 0
+# random starts per env, in addition to the named cases (`--episodes N` overrides it)
+episodes: 64
+
+suites:
+  nominal:
+    description: no perturbation
+  obs_noise:
+    description: >-
+      Gaussian sensor noise on the measured configuration q (std `linear` on lengths in m,
+      `angle` on angles in rad), drawn independently at every step; the agent's observation is
+      formed from the noisy q, the env integrates the true one
+    obs_noise: {linear: 0.02, angle: 0.02}
+  input_disturbance:
+    description: >-
+      additive input disturbance u_applied = u + b + w: a constant bias b per episode
+      (each component +-`bias` u_max_i, random sign) plus white noise w (std `noise` u_max_i per
+      step); the disturbance is external, so u_applied may exceed u_max
+    input_disturbance: {bias: 0.03, noise: 0.05}
+  param_mismatch:
+    description: >-
+      the agent's model differs from the env by 10 %: either one field of the system's
+      parameters in the agent's EnvConstants.params (e.g. the wheelbase), or, for systems
+      without physical parameters, an actuator calibration error u_applied = diag(gain) u
+      (e.g. wheel radius +10 % scales v by 1.1, axle track +10 % scales w by 1/1.1)
+    # the per-env `mismatch` entry says which; this is the fallback for envs without one
+    mismatch: {input_gain: [1.1, 0.9090909090909091]}
+  start_perturbed:
+    description: >-
+      the start is perturbed after planning: the agent's first observation is that of the
+      nominal start, the true start differs by Gaussian offsets (std `linear` m, `angle` rad)
+    start_perturbation: {linear: 0.1, angle: 0.1}
+
+envs:
+  Unicycle-v0:
+    # env kwargs fixed for every agent (the input bounds are those of the registered env)
+    env_kwargs: {dt: 0.05, u_max: [2.0, 4.0]}
+    horizon: 400          # steps: 20 s
+    cases:                # section 7.8.1, Figs. 7.9-7.11 and 7.13-7.14
+      - {name: case I, state: [-1.0, 3.0, pi/3], goal: [0.0, 0.0, 0.0]}
+      - {name: case II, state: [1.0, 3.0, pi/3], goal: [0.0, 0.0, 0.0]}
+    tolerances:           # pos: |linear error|_2 (m); ang: max |angle error| (rad)
+      coarse: {pos: 0.2, ang: 0.3}
+      nominal: {pos: 0.05, ang: 0.1}
+      fine: {pos: 0.01, ang: 0.02}
+    driving_velocity: {input: 0}    # reversals (cusps) = sign changes of u1 = v
+    mismatch: {input_gain: [1.1, 0.9090909090909091]}
+    # environments whose observation options differ (never the dynamics or the bounds) for
+    # agents that need them, e.g. a learned policy trained with clock features
+    observation_variants:
+      - {clock: true}

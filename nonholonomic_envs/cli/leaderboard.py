@@ -1,0 +1,81 @@
+"""`nonholonomic-envs leaderboard`: evaluate agents on the fixed suites, write the leaderboard.
+
+    nonholonomic-envs leaderboard [--suite NAME ...] [--envs ID ...] [--agents NAME ...]
+                                  [--episodes N] [--out DIR] [--config FILE] [--plugin MODULE ...]
+
+Defaults: every suite of `configs/leaderboard.yaml`, every registered env that has an
+applicable non-builtin agent, every applicable classical and learned agent (the builtin `zero`
+and `random` only with `--agents` or `--include-builtins`), output in `leaderboard/`.
+Finished cells are reused (the run resumes after an interruption); see
+`baselines/leaderboard/runner.py`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import shlex
+import sys
+from pathlib import Path
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser("leaderboard", help="evaluate agents on the fixed suites; write LEADERBOARD.md, leaderboard.csv, plots",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--suite", nargs="+", default=None, metavar="NAME", help="suites to run (default: all in the config)")
+    p.add_argument("--envs", nargs="+", default=None, metavar="ID", help="env IDs (default: every env with an applicable agent)")
+    p.add_argument("--agents", nargs="+", default=None, metavar="NAME", help="agent names (default: every applicable classical and learned agent)")
+    p.add_argument("--episodes", type=int, default=None, metavar="N", help="random starts per env besides the named cases (default: from the config)")
+    p.add_argument("--out", type=Path, default=Path("leaderboard"), help="output directory (default: leaderboard/)")
+    p.add_argument("--config", type=Path, default=None, help="suites YAML (default: configs/leaderboard.yaml)")
+    p.add_argument("--plugin", nargs="+", default=[], metavar="MODULE", help="import MODULE (or MODULE:FUNCTION, then call it) first, e.g. to register your own agents")
+    p.add_argument("--include-builtins", action="store_true", help="also evaluate the builtin zero and random agents")
+    p.add_argument("--force", action="store_true", help="recompute every cell even if a valid one exists")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    return p
+
+
+def load_plugin(spec: str) -> None:
+    """Import MODULE, or import MODULE and call FUNCTION() for MODULE:FUNCTION."""
+    mod_name, _, func = spec.partition(":")
+    try:
+        mod = importlib.import_module(mod_name)
+    except ImportError as exc:
+        raise ValueError(f"--plugin {spec!r}: module {mod_name!r} cannot be imported: {exc}") from exc
+    if func:
+        fn = getattr(mod, func, None)
+        if not callable(fn):
+            raise ValueError(f"--plugin {spec!r}: {mod_name} has no function {func!r}")
+        fn()
+
+
+def run(args: argparse.Namespace) -> int:
+    import nonholonomic_envs  # noqa: F401
+    from baselines.leaderboard.report import write_report
+    from baselines.leaderboard.runner import run_leaderboard
+    from baselines.leaderboard.suites import load_config
+
+    for spec in args.plugin:
+        load_plugin(spec)
+    if args.episodes is not None and args.episodes < 0:
+        raise ValueError(f"--episodes must be >= 0, got {args.episodes}")
+    config = load_config(args.config)
+    log = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
+    cells, stats = run_leaderboard(
+        config, args.out, env_ids=args.envs, agent_names=args.agents, suites=args.suite, episodes=args.episodes,
+        include_builtins=args.include_builtins, progress=not args.no_progress, force=args.force, log=log,
+    )
+    for note in stats.notes:
+        log(f"note: {note}")
+    if not cells:
+        raise ValueError("no cells to evaluate (no applicable agents for the selected envs); see `nonholonomic-envs list`")
+    command = "nonholonomic-envs leaderboard" + ("" if len(sys.argv) <= 2 else " " + " ".join(shlex.quote(a) for a in sys.argv[2:]))
+    paths = write_report(cells, stats.specs, args.out, plots=not args.no_plots, command=command)
+    failed = [c for c in cells if not c.ok]
+    print(f"{len(cells)} cells ({len(stats.computed)} computed, {len(stats.reused)} reused"
+          + (f", {len(stats.recomputed)} stale or corrupt recomputed" if stats.recomputed else "")
+          + f") in {stats.wall_time:.1f} s; wrote {paths['markdown']} and {paths['csv']}")
+    for c in failed:
+        print(f"warning: {c.env_id} {c.agent} {c.suite}: agent failed: {c.payload['message'].splitlines()[0]}", file=sys.stderr)
+    return 0

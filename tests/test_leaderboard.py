@@ -1,0 +1,226 @@
+"""The leaderboard end to end: CLI, CSV schema, report, resume after a kill, corrupt and stale
+cells, determinism, agents that fail. Uses the small local agents of test_leaderboard_agents."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+import test_leaderboard_agents as lba
+from baselines.leaderboard.report import CSV_COLUMNS
+from baselines.leaderboard.runner import CellStore, run_leaderboard
+from baselines.leaderboard.suites import load_config, resolve
+from nonholonomic_envs.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+SUITES = ["nominal", "obs_noise", "input_disturbance", "param_mismatch", "start_perturbed"]
+
+
+@pytest.fixture(autouse=True)
+def test_agents():
+    lba.register()
+    yield
+    lba.unregister()
+
+
+def small_config(tmp_path: Path, horizon: int = 120, episodes: int = 3, **over) -> Path:
+    """The shipped config with a short horizon and few episodes (same suites)."""
+    data = yaml.safe_load((ROOT / "configs" / "leaderboard.yaml").read_text())
+    data["episodes"] = episodes
+    data["envs"]["Unicycle-v0"]["horizon"] = horizon
+    for k, v in over.items():
+        data[k] = v
+    p = tmp_path / "lb.yaml"
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_small_suite_end_to_end(tmp_path, capsys):
+    cfg = small_config(tmp_path)
+    out = tmp_path / "lb"
+    agents = ["lbt_polar", "lbt_openloop", "lbt_learned", "zero"]
+    assert main(["leaderboard", "--config", str(cfg), "--out", str(out), "--agents", *agents, "--no-progress"]) == 0
+    assert "20 cells (20 computed, 0 reused)" in capsys.readouterr().out
+    rows = read_csv(out / "leaderboard.csv")
+    # the schema: the issue's columns at least, one row per env x agent x suite
+    with open(out / "leaderboard.csv", newline="") as fh:
+        header = next(csv.reader(fh))
+    assert tuple(header) == CSV_COLUMNS
+    for col in ("env_id", "agent", "kind", "suite", "episodes", "success_rate", "final_error_median", "final_error_p90",
+                "time_to_tol_median", "effort_mean", "path_length_mean", "reversals_mean", "peak_input", "constraint_residual_max"):
+        assert col in header
+    assert sorted((r["agent"], r["suite"]) for r in rows) == sorted((a, s) for a in agents for s in SUITES)
+    kinds = {r["agent"]: r["kind"] for r in rows}
+    assert kinds == {"lbt_polar": "classical", "lbt_openloop": "classical", "lbt_learned": "learned", "zero": "builtin"}
+    for r in rows:
+        assert r["env_id"] == "Unicycle-v0" and r["status"] == "ok" and int(r["episodes"]) == 5  # 2 cases + 3 random
+        for col in ("success_rate", "final_error_median", "effort_mean", "constraint_residual_max"):
+            float(r[col])
+        assert 0.0 <= float(r["success_rate"]) <= 1.0
+    by = {(r["agent"], r["suite"]): r for r in rows}
+    # the zero agent never moves: its final error is the initial error, effort 0
+    assert float(by["zero", "nominal"]["final_error_median"]) == pytest.approx(float(by["zero", "nominal"]["initial_error_median"]))
+    assert float(by["zero", "nominal"]["effort_mean"]) == 0.0
+    # the open-loop plan is exact nominally and broken by a perturbed start; feedback is not
+    assert float(by["lbt_openloop", "nominal"]["final_error_p90"]) < 1e-6
+    assert float(by["lbt_openloop", "start_perturbed"]["final_error_median"]) > 0.02
+    md = (out / "LEADERBOARD.md").read_text()
+    assert "## Unicycle-v0" in md and "case I: (-1, 3, 1.047)" in md and "| learned |" in md and "| classical |" in md
+    for s in SUITES:
+        assert f"suite `{s}`" in md
+    for png in ("plots/Unicycle-v0_error.png", "plots/Unicycle-v0_trajectories.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"]({png})" in md
+
+
+def test_default_selection_excludes_builtins_and_skips_envs_without_agents(tmp_path):
+    cfg = load_config(small_config(tmp_path))
+    cells, stats = run_leaderboard(cfg, tmp_path / "lb", env_ids=["Unicycle-v0"], suites=["nominal"], progress=False, episodes=0)
+    names = {c.agent for c in cells}
+    assert "zero" not in names and "random" not in names
+    assert {"lbt_polar", "lbt_openloop", "lbt_learned"} <= names
+    cells, _ = run_leaderboard(cfg, tmp_path / "lb", env_ids=["Unicycle-v0"], suites=["nominal"], progress=False, episodes=0, include_builtins=True)
+    assert {"zero", "random"} <= {c.agent for c in cells}
+
+
+def _cell_files(out: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted((out / "cells").glob("*.json"))}
+
+
+def test_resume_after_kill_recomputes_only_missing_cells(tmp_path):
+    cfg = small_config(tmp_path, horizon=40, episodes=1)
+    out = tmp_path / "lb"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests")]), "LBT_SLEEP": "0.02"}
+    cmd = [sys.executable, "-m", "nonholonomic_envs.cli", "leaderboard", "--config", str(cfg), "--out", str(out),
+           "--agents", "lbt_slow", "--plugin", "test_leaderboard_agents:register", "--no-progress", "--no-plots"]
+    proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and len(list((out / "cells").glob("*.json"))) < 2:
+            if proc.poll() is not None:
+                pytest.fail(f"the run ended before it could be interrupted: {proc.stderr.read().decode()[-2000:]}")
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    before = _cell_files(out)
+    assert 2 <= len(before) < len(SUITES), "the kill must land mid-run"
+    for blob in before.values():
+        json.loads(blob)  # every file that exists is complete (atomic replace)
+    # a temporary file left by a write in progress is not a cell
+    (out / "cells" / "Unicycle-v0__lbt_slow__nominal.json.12345.tmp").write_text('{"trunc')
+    os.environ["LBT_SLEEP"] = "0"
+    try:
+        cells, stats = run_leaderboard(load_config(cfg), out, agent_names=["lbt_slow"], progress=False)
+    finally:
+        del os.environ["LBT_SLEEP"]
+    done = {CellStore(out).path(*k).name for k in stats.reused}
+    assert done == set(before)
+    assert len(stats.computed) == len(SUITES) - len(before) and not stats.recomputed
+    after = _cell_files(out)
+    assert all(after[name] == blob for name, blob in before.items())  # untouched
+    assert len(after) == len(SUITES) and not list((out / "cells").glob("*.tmp"))
+
+
+def test_corrupt_and_stale_cells_are_recomputed(tmp_path):
+    cfg_path = small_config(tmp_path, horizon=30, episodes=1)
+    out = tmp_path / "lb"
+    agents = ["lbt_polar", "lbt_openloop"]
+    run_leaderboard(load_config(cfg_path), out, agent_names=agents, progress=False)
+    store = CellStore(out)
+    # 1. truncated file; 2. a number edited (checksum mismatch); 3. a file of another cell copied over
+    p1 = store.path("Unicycle-v0", "lbt_polar", "nominal")
+    p1.write_bytes(p1.read_bytes()[: len(p1.read_bytes()) // 2])
+    p2 = store.path("Unicycle-v0", "lbt_polar", "obs_noise")
+    d = json.loads(p2.read_text())
+    d["payload"]["row"]["success_rate"] = 1.0 - d["payload"]["row"]["success_rate"] + 0.5
+    p2.write_text(json.dumps(d))
+    p3 = store.path("Unicycle-v0", "lbt_openloop", "nominal")
+    p3.write_bytes(store.path("Unicycle-v0", "lbt_openloop", "obs_noise").read_bytes())
+    cells, stats = run_leaderboard(load_config(cfg_path), out, agent_names=agents, progress=False)
+    assert stats.recomputed == {
+        ("Unicycle-v0", "lbt_polar", "nominal"): "corrupt (unreadable)",
+        ("Unicycle-v0", "lbt_polar", "obs_noise"): "corrupt (checksum mismatch)",
+        ("Unicycle-v0", "lbt_openloop", "nominal"): "wrong key",
+    }
+    assert len(stats.reused) == 2 * len(SUITES) - 3
+    # 4. a changed suite definition makes that suite's cells stale (and only those)
+    data = yaml.safe_load(cfg_path.read_text())
+    data["suites"]["obs_noise"]["obs_noise"]["linear"] = 0.03
+    cfg_path.write_text(yaml.safe_dump(data))
+    cells, stats = run_leaderboard(load_config(cfg_path), out, agent_names=agents, progress=False)
+    assert set(stats.recomputed) == {("Unicycle-v0", a, "obs_noise") for a in agents}
+    assert set(stats.recomputed.values()) == {"stale (suite definition changed)"}
+    # 5. a new agent version makes that agent's cells stale
+    lba.PolarAgent.version = "2"
+    try:
+        cells, stats = run_leaderboard(load_config(cfg_path), out, agent_names=agents, progress=False)
+    finally:
+        del lba.PolarAgent.version
+    assert set(stats.recomputed) == {("Unicycle-v0", "lbt_polar", s) for s in SUITES}
+    assert set(stats.recomputed.values()) == {"stale (agent version changed)"}
+
+
+def test_same_seed_same_table_other_seed_other_starts(tmp_path):
+    cfg = small_config(tmp_path, horizon=40, episodes=4)
+    args = ["--config", str(cfg), "--agents", "lbt_polar", "random", "--no-progress", "--no-plots"]
+    assert main(["leaderboard", "--out", str(tmp_path / "a"), *args]) == 0
+    assert main(["leaderboard", "--out", str(tmp_path / "b"), *args]) == 0
+    a, b = read_csv(tmp_path / "a" / "leaderboard.csv"), read_csv(tmp_path / "b" / "leaderboard.csv")
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_time"} for r in rows]  # noqa: E731
+    assert strip(a) == strip(b) and len(a) == 2 * len(SUITES)
+    c1 = resolve(load_config(cfg), "Unicycle-v0", "nominal")
+    c2 = resolve(load_config(small_config(tmp_path, horizon=40, episodes=4, seed=1)), "Unicycle-v0", "nominal")
+    assert np.array_equal(c1.starts[:2], c2.starts[:2])  # the chapter's cases
+    assert not np.array_equal(c1.starts[2:], c2.starts[2:]) and c1.hash != c2.hash
+
+
+def test_failing_agents_are_recorded_not_fatal(tmp_path, capsys):
+    cfg = small_config(tmp_path, horizon=30, episodes=1)
+    out = tmp_path / "lb"
+    assert main(["leaderboard", "--config", str(cfg), "--out", str(out), "--agents", "lbt_crash", "lbt_nan", "--suite", "nominal",
+                 "--no-progress"]) == 0
+    rows = {r["agent"]: r for r in read_csv(out / "leaderboard.csv")}
+    assert rows["lbt_crash"]["status"] == "error" and "lbt_crash always fails" in capsys.readouterr().err
+    assert rows["lbt_nan"]["status"] == "ok"
+    cell = json.loads(CellStore(out).path("Unicycle-v0", "lbt_nan", "nominal").read_text())["payload"]
+    assert cell["episodes"]["end_reasons"] == {"non-finite action": 1}  # episodes 1 of 0..2
+    assert "agent failed" in (out / "LEADERBOARD.md").read_text()
+
+
+def test_bad_arguments_are_clear_errors(tmp_path, capsys):
+    cfg = small_config(tmp_path)
+    assert main(["leaderboard", "--config", str(cfg), "--out", str(tmp_path), "--suite", "nope"]) == 2
+    assert "unknown suite 'nope'" in capsys.readouterr().err
+    assert main(["leaderboard", "--config", str(cfg), "--out", str(tmp_path), "--agents", "nope"]) == 2
+    assert "unknown agent 'nope'" in capsys.readouterr().err
+    assert main(["leaderboard", "--config", str(cfg), "--out", str(tmp_path), "--envs", "Nope-v0"]) == 2
+    assert "unknown env id 'Nope-v0'" in capsys.readouterr().err
+    assert main(["leaderboard", "--config", str(tmp_path / "missing.yaml"), "--out", str(tmp_path)]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["leaderboard", "--plugin", "no_such_module_xyz", "--out", str(tmp_path)]) == 2
+    assert "cannot be imported" in capsys.readouterr().err
+
+
+def test_progress_bar_reports_cells(tmp_path, capsys):
+    cfg = small_config(tmp_path, horizon=20, episodes=1)
+    assert main(["leaderboard", "--config", str(cfg), "--out", str(tmp_path / "lb"), "--agents", "zero", "--suite", "nominal",
+                 "--no-plots"]) == 0
+    err = capsys.readouterr().err
+    assert "cells" in err and "1/1" in err

@@ -303,6 +303,7 @@ def plot_errors(env_id: str, cells: list[CellResult], suites: list[str], path: P
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
+    from matplotlib.ticker import LogLocator, NullLocator
 
     suites = [s for s in suites if any(c.suite == s and c.ok for c in cells)]
     agents = list(dict.fromkeys(c.agent for c in rank([c for c in cells if c.suite == suites[0]])))
@@ -326,7 +327,10 @@ def plot_errors(env_id: str, cells: list[CellResult], suites: list[str], path: P
             ax.axhline(tol, color="k", lw=0.8, ls=":")
         ax.set_title(f"suite {s}", fontsize=10)
         ax.set_xlabel("t [s]")
-        ax.grid(alpha=0.3, which="both")
+        # major decades only: log minor ticks on many panels dominate the drawing time
+        ax.yaxis.set_major_locator(LogLocator(base=10.0, numticks=8))
+        ax.yaxis.set_minor_locator(NullLocator())
+        ax.grid(alpha=0.3)
     for ax in axes[:, 0]:
         ax.set_ylabel("|e| median (band: 10-90 %)")
     for ax in axes.ravel()[len(suites):]:
@@ -334,7 +338,9 @@ def plot_errors(env_id: str, cells: list[CellResult], suites: list[str], path: P
     handles, labels = axes.ravel()[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=min(6, max(1, len(labels))), fontsize=8, frameon=False)
     fig.suptitle(f"{env_id}: goal-frame error vs time (solid classical, dashed learned, dotted builtin)", fontsize=11)
-    fig.tight_layout(rect=(0, 0.06 + 0.02 * (len(labels) // 6), 1, 0.96))
+    # fixed margins (tight_layout costs seconds per figure)
+    fig.subplots_adjust(left=0.07, right=0.98, top=0.9 - 0.02 * (nrow - 1), bottom=0.12 + 0.03 * (len(labels) // 6) + 0.02 * (nrow - 1),
+                        wspace=0.08, hspace=0.35)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -381,7 +387,7 @@ def plot_trajectories(env_id: str, cells: list[CellResult], path: Path, suites: 
     fig.legend(handles, labels, loc="lower center", ncol=min(6, len(labels)), fontsize=8, frameon=False)
     extra = f"; dashed: suite {suites[1]}" if any(c.suite == suites[1] for c in cells) else ""
     fig.suptitle(f"{env_id}: paths (solid: suite {suites[0]}{extra}; o start, * goal)", fontsize=11)
-    fig.tight_layout(rect=(0, 0.05, 1, 0.95))
+    fig.subplots_adjust(left=0.06, right=0.98, top=0.86 if nrow == 1 else 0.92, bottom=0.2 if nrow == 1 else 0.1, wspace=0.3, hspace=0.35)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
     plt.close(fig)

@@ -1,0 +1,100 @@
+"""Benchmark: wall time of the default leaderboard over all classical agents (issue 8: <= 60 s).
+
+    python benchmarks/bench_leaderboard.py [--agents NAME ...] [--plugin MODULE[:FUNC] ...]
+                                           [--episodes N] [--repeat R]
+
+Runs `nonholonomic-envs leaderboard` on the shipped `configs/leaderboard.yaml` (every suite,
+every registered env with a classical agent; learned agents are left out, as the target is
+stated for the classical ones) into a fresh temporary directory with `--force`, so nothing is
+reused, and reports
+* the total wall time (evaluation + LEADERBOARD.md + CSV + plots) and the evaluation alone;
+* the simulated episode-steps per second of the batched evaluation;
+* in the same run, Gymnasium's own `Pendulum-v1` stepped one episode-step at a time (with a
+  constant action, the cheapest agent there is) for reference: the ratio says how much faster
+  the batched leaderboard simulates (agent included) than a plain per-step Gymnasium loop.
+With `--agents`, those agents instead of the classical ones (e.g. when none is registered).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+
+
+def pendulum_steps_per_second(n_steps: int) -> float:
+    import gymnasium as gym
+    import numpy as np
+
+    env = gym.make("Pendulum-v1")
+    env.reset(seed=0)
+    a = np.zeros(1, dtype=np.float32)
+    t0 = time.perf_counter()
+    for _ in range(n_steps):
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+    dt = time.perf_counter() - t0
+    env.close()
+    return n_steps / dt
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--agents", nargs="+", default=None)
+    p.add_argument("--plugin", nargs="+", default=[])
+    p.add_argument("--episodes", type=int, default=None)
+    p.add_argument("--repeat", type=int, default=1)
+    args = p.parse_args(argv)
+
+    import nonholonomic_envs  # noqa: F401
+    from baselines.agents import _load_plugins
+    from baselines.leaderboard.report import write_report
+    from baselines.leaderboard.runner import applicable_agents, run_leaderboard
+    from baselines.leaderboard.suites import load_config
+    from nonholonomic_envs.cli.leaderboard import load_plugin
+    from nonholonomic_envs.envs.registry import ENVS
+
+    for spec in args.plugin:
+        load_plugin(spec)
+    _load_plugins()
+    config = load_config()
+    agents = args.agents
+    if agents is None:
+        agents = sorted({a.name for e in ENVS for a, _ in applicable_agents(config, e.id) if a.kind == "classical"})
+        if not agents:
+            print("no classical agents are registered; pass --agents (and --plugin)", file=sys.stderr)
+            return 2
+    best = None
+    for r in range(args.repeat):
+        with tempfile.TemporaryDirectory() as out:
+            t0 = time.perf_counter()
+            cells, stats = run_leaderboard(config, out, agent_names=agents, episodes=args.episodes, progress=False, force=True)
+            t_eval = time.perf_counter() - t0
+            write_report(cells, stats.specs, out, plots=True)
+            t_total = time.perf_counter() - t0
+        steps = sum(stats.specs[(c.env_id, c.suite)].episodes * stats.specs[(c.env_id, c.suite)].horizon for c in cells)
+        if best is None or t_total < best[1]:
+            best = (t_eval, t_total, steps, len(cells), sorted({c.env_id for c in cells}))
+        print(f"run {r + 1}: {len(cells)} cells, {steps} episode-steps, evaluation {t_eval:.2f} s, total with report {t_total:.2f} s")
+    t_eval, t_total, steps, n_cells, envs = best
+    pend = pendulum_steps_per_second(min(steps, 200_000))
+    lb_rate = steps / t_eval
+    print(f"agents: {' '.join(agents)}")
+    print(f"envs: {' '.join(envs)}")
+    print(f"default leaderboard: {n_cells} cells, {steps} episode-steps: evaluation {t_eval:.2f} s, total {t_total:.2f} s "
+          f"(target <= 60 s: {'met' if t_total <= 60 else 'NOT met'})")
+    print(f"batched evaluation: {lb_rate:,.0f} episode-steps/s (agent included); Gymnasium Pendulum-v1 per-step loop: "
+          f"{pend:,.0f} steps/s; ratio {lb_rate / pend:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -50,6 +50,23 @@ def load_plugin(spec: str) -> None:
         fn()
 
 
+def canonical_command(args: argparse.Namespace) -> str:
+    """The command line that reproduces this run (non-default options only)."""
+    parts = ["nonholonomic-envs", "leaderboard"]
+    for flag, value in (("--suite", args.suite), ("--envs", args.envs), ("--agents", args.agents), ("--plugin", args.plugin or None)):
+        if value:
+            parts += [flag, *value]
+    if args.episodes is not None:
+        parts += ["--episodes", str(args.episodes)]
+    if args.config is not None:
+        parts += ["--config", str(args.config)]
+    if args.include_builtins:
+        parts.append("--include-builtins")
+    if str(args.out) != "leaderboard":
+        parts += ["--out", str(args.out)]
+    return " ".join(shlex.quote(p) for p in parts)
+
+
 def run(args: argparse.Namespace) -> int:
     import nonholonomic_envs  # noqa: F401
     from baselines.leaderboard.report import write_report
@@ -70,12 +87,12 @@ def run(args: argparse.Namespace) -> int:
         log(f"note: {note}")
     if not cells:
         raise ValueError("no cells to evaluate (no applicable agents for the selected envs); see `nonholonomic-envs list`")
-    command = "nonholonomic-envs leaderboard" + ("" if len(sys.argv) <= 2 else " " + " ".join(shlex.quote(a) for a in sys.argv[2:]))
+    command = canonical_command(args)
     paths = write_report(cells, stats.specs, args.out, plots=not args.no_plots, command=command)
     failed = [c for c in cells if not c.ok]
     print(f"{len(cells)} cells ({len(stats.computed)} computed, {len(stats.reused)} reused"
           + (f", {len(stats.recomputed)} stale or corrupt recomputed" if stats.recomputed else "")
-          + f") in {stats.wall_time:.1f} s; wrote {paths['markdown']} and {paths['csv']}")
+          + f") in {stats.wall_time:.1f} s; wrote {paths['markdown']}, {paths['csv']} and {paths['excerpt']}")
     for c in failed:
         print(f"warning: {c.env_id} {c.agent} {c.suite}: agent failed: {c.payload['message'].splitlines()[0]}", file=sys.stderr)
     return 0

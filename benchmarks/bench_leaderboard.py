@@ -76,21 +76,30 @@ def main(argv: list[str] | None = None) -> int:
     for r in range(args.repeat):
         with tempfile.TemporaryDirectory() as out:
             t0 = time.perf_counter()
+            c0 = time.process_time()
             cells, stats = run_leaderboard(config, out, agent_names=agents, episodes=args.episodes, progress=False, force=True)
             t_eval = time.perf_counter() - t0
+            c_eval = time.process_time() - c0
             write_report(cells, stats.specs, out, plots=True)
             t_total = time.perf_counter() - t0
+            c_total = time.process_time() - c0
         steps = sum(stats.specs[(c.env_id, c.suite)].episodes * stats.specs[(c.env_id, c.suite)].horizon for c in cells)
+        per_agent: dict[str, float] = {}
+        for c in cells:
+            per_agent[c.agent] = per_agent.get(c.agent, 0.0) + c.row.get("wall_time", 0.0)
         if best is None or t_total < best[1]:
-            best = (t_eval, t_total, steps, len(cells), sorted({c.env_id for c in cells}))
-        print(f"run {r + 1}: {len(cells)} cells, {steps} episode-steps, evaluation {t_eval:.2f} s, total with report {t_total:.2f} s")
-    t_eval, t_total, steps, n_cells, envs = best
+            best = (t_eval, t_total, steps, len(cells), sorted({c.env_id for c in cells}), c_eval, c_total, per_agent)
+        print(f"run {r + 1}: {len(cells)} cells, {steps} episode-steps, evaluation {t_eval:.2f} s (CPU {c_eval:.2f} s), "
+              f"total with report {t_total:.2f} s (CPU {c_total:.2f} s)")
+    t_eval, t_total, steps, n_cells, envs, c_eval, c_total, per_agent = best
     pend = pendulum_steps_per_second(min(steps, 200_000))
     lb_rate = steps / t_eval
     print(f"agents: {' '.join(agents)}")
+    print("wall time per agent over its cells: " + ", ".join(f"{a} {t:.2f} s" for a, t in sorted(per_agent.items(), key=lambda kv: -kv[1])))
+    print(f"load average during the run: {os.getloadavg()[0]:.2f} (2 cores shared)")
     print(f"envs: {' '.join(envs)}")
     print(f"default leaderboard: {n_cells} cells, {steps} episode-steps: evaluation {t_eval:.2f} s, total {t_total:.2f} s "
-          f"(target <= 60 s: {'met' if t_total <= 60 else 'NOT met'})")
+          f"(CPU {c_total:.2f} s; target <= 60 s: {'met' if t_total <= 60 else 'NOT met'})")
     print(f"batched evaluation: {lb_rate:,.0f} episode-steps/s (agent included); Gymnasium Pendulum-v1 per-step loop: "
           f"{pend:,.0f} steps/s; ratio {lb_rate / pend:.2f}")
     return 0

@@ -66,3 +66,34 @@ envs:
     # agents that need them, e.g. a learned policy trained with clock features
     observation_variants:
       - {clock: true}
+
+  # ----- envs of the kinematic branch (entries are used once the env is registered) -------
+  RollingDisk-v0:
+    env_kwargs: {dt: 0.05, u_max: [8.0, 4.0]}
+    horizon: 400          # 20 s
+    driving_velocity: {input: 0}    # the wheel's spin rate phidot (driving velocity rho phidot)
+    mismatch: {params: {rho: 1.1}}  # the agent believes the disk radius 10 % larger
+  CarLike-v0:
+    env_kwargs: {dt: 0.05, u_max: [2.0, 2.0]}
+    horizon: 600          # 30 s
+    cases:                # a lateral (parallel-parking) offset: the hardest direction
+      - {name: parallel parking, state: [0.0, 1.0, 0.0, 0.0], goal: [0.0, 0.0, 0.0, 0.0]}
+    driving_velocity: {input: 0}
+    mismatch: {params: {l: 1.1}}    # wheelbase
+  NTrailer-v0:
+    env_kwargs: {dt: 0.05, u_max: [1.0, 2.0]}
+    horizon: 800          # 40 s
+    driving_velocity: {input: 0}
+    mismatch: {params: {l: 1.1}}    # the car's wheelbase
+  ChainedForm-v0:
+    env_kwargs: {dt: 0.05, u_max: [2.0, 2.0]}
+    horizon: 400          # 20 s
+    driving_velocity: {input: 0}    # v1
+    mismatch: {input_gain: [1.1, 0.9090909090909091]}  # no physical parameters
+  PPR-v0:
+    env_kwargs: {dt: 0.05, u_max: [2.0, 2.0]}
+    horizon: 200          # 10 s; the chapter's cycle takes T = 4 s
+    cases:                # section 7.8.2, Fig. 7.12: the reconfiguration gamma = pi/3
+      - {name: section 7.8.2, state: [1.0, 1.0, pi/3], goal: [2.0, 1.0, 2*pi/3]}
+    driving_velocity: {input: 0}
+    mismatch: {params: {l: 1.1}}    # length of the third link

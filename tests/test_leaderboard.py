@@ -224,3 +224,29 @@ def test_progress_bar_reports_cells(tmp_path, capsys):
                  "--no-plots"]) == 0
     err = capsys.readouterr().err
     assert "cells" in err and "1/1" in err
+
+
+def test_batched_cell_equals_single_env_episodes(tmp_path):
+    """The batched rollout reproduces, episode by episode, the plain gym loop (same agent,
+    same starts, terminate_on_success=False): final error and the env's own is_success."""
+    import gymnasium as gym
+
+    from baselines.agents import make_agent
+    from baselines.leaderboard.runner import agent_constants, cell_metrics, rollout
+    from baselines.leaderboard.suites import make_env
+
+    cfg = load_config(small_config(tmp_path, horizon=100, episodes=4))
+    spec = resolve(cfg, "Unicycle-v0", "nominal")
+    env = make_env("Unicycle-v0", spec.env_kwargs)
+    ro = rollout(env, make_agent("lbt_polar", agent_constants(env, spec)), spec)
+    row, extra = cell_metrics(env, spec, ro)
+    single = gym.make("Unicycle-v0", dt=0.05, u_max=(2.0, 4.0), terminate_on_success=False, max_episode_steps=10_000)
+    for i in range(spec.episodes):
+        agent = make_agent("lbt_polar", single)
+        obs, info = single.reset(options={"state": spec.starts[i], "goal": spec.goals[i]})
+        for k in range(spec.horizon):
+            a, _ = agent.predict(obs, episode_start=np.array([k == 0]))
+            obs, r, term, trunc, info = single.step(a)
+        assert info["error"] == pytest.approx(extra["episodes"]["final_error"][i], rel=1e-9, abs=1e-12)
+        assert info["is_success"] == extra["episodes"]["success_nominal"][i]
+    single.close()

@@ -30,6 +30,7 @@ that is a file gets that file hashed automatically).
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import inspect
 import json
@@ -203,6 +204,20 @@ def _trail_points(env, q: np.ndarray) -> np.ndarray:
     return out.reshape(B, T1, -1)
 
 
+def _success(task, e: np.ndarray, mask: tuple[bool, ...], tol) -> np.ndarray:
+    """The task's own success test (`is_success`, which a task may override) at tolerance `tol`.
+
+    Tasks read their tolerances from `pos_tol` / `ang_tol`; a shallow copy with those replaced
+    evaluates the same test at the suite's levels. Without them, the generic test of
+    `metrics.within_tolerance` is used.
+    """
+    if hasattr(task, "pos_tol") and hasattr(task, "ang_tol"):
+        t = copy.copy(task)
+        t.pos_tol, t.ang_tol = tol.pos, tol.ang
+        return np.asarray(t.is_success(e), dtype=bool)
+    return M.within_tolerance(e, mask, tol.pos, tol.ang)
+
+
 def _finite_or_none(x: float) -> float | None:
     return float(x) if np.isfinite(x) else None
 
@@ -213,10 +228,10 @@ def cell_metrics(env, spec: CellSpec, ro: Rollout) -> tuple[dict[str, Any], dict
     mask = tuple(bool(a) for a in system.angle_mask)
     size = ro.q.shape[-1]
     mask = mask + (False,) * (size - len(mask))
-    err = np.sqrt(np.sum(np.square(ro.e), axis=-1))  # (B, T+1), as info["error"]
+    err = np.asarray(env.task.error_norm(ro.e), dtype=float)  # (B, T+1), as info["error"]
     final_alive = ro.alive[:, -1]
     final_err = np.where(final_alive, err[:, -1], np.inf)
-    ok = {tol.name: M.within_tolerance(ro.e, mask, tol.pos, tol.ang) & ro.alive for tol in spec.tolerances}
+    ok = {tol.name: _success(env.task, ro.e, mask, tol) & ro.alive for tol in spec.tolerances}
     success = {name: ok[name][:, -1] for name in ok}
     ttt = M.time_to_tolerance(ok["nominal"], ro.t)
     effort = M.control_effort(ro.u, env.dt)

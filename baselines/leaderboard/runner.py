@@ -91,6 +91,17 @@ def _pad(v: tuple[float, ...] | None, size: int) -> np.ndarray | None:
     return a
 
 
+def plant_of(env):
+    """The model the env integrates: `env.plant` (order-2 and dynamic envs) or `env.system`."""
+    return getattr(env, "plant", None) or env.system
+
+
+def configuration(env, x: np.ndarray) -> np.ndarray:
+    """The configuration q of plant states x (x itself for kinematic envs)."""
+    plant = plant_of(env)
+    return plant.configuration(x) if hasattr(plant, "configuration") else np.asarray(x, dtype=float)
+
+
 def agent_constants(env, spec: CellSpec) -> EnvConstants:
     """The constants an agent gets on this cell (the suite may give it a mismatched model)."""
     c = constants_of(env)
@@ -109,16 +120,17 @@ def rollout(env, agent, spec: CellSpec, progress: Callable[[int], None] | None =
     arena, reaches a model singularity, faults numerically or gets a non-finite action.
     """
     system = env.system
+    plant = plant_of(env)
     B, T = spec.episodes, spec.horizon
     p = spec.perturbation
     rng = np.random.default_rng(spec.noise_seed)
     goals = spec.goals.copy()
     nominal = spec.starts.copy()
     size = nominal.shape[-1]
-    m = system.m
+    m = plant.m
     # every random draw up front: identical for every agent (common random numbers)
     start_std = _pad(p.start_std, size)
-    true_start = nominal if start_std is None else system.wrap(nominal + rng.normal(size=(B, size)) * start_std)
+    true_start = nominal if start_std is None else plant.wrap(nominal + rng.normal(size=(B, size)) * start_std)
     obs_std = _pad(p.obs_std, size)
     obs_noise = None if obs_std is None else rng.normal(size=(T, B, size)) * obs_std
     gain = None if p.input_gain is None else np.asarray(p.input_gain, dtype=float)
@@ -136,7 +148,8 @@ def rollout(env, agent, spec: CellSpec, progress: Callable[[int], None] | None =
     state = true_start.copy()
     q[:, 0] = state
     # a perturbed true start can itself be outside the arena or singular
-    bad0 = np.asarray(env.task.out_of_bounds(state)) | np.asarray(system.singular(state))
+    q0 = configuration(env, state)
+    bad0 = np.asarray(env.task.out_of_bounds(q0)) | np.asarray(system.singular(q0))
     alive[:, 0] = ~bad0
     reason[bad0] = "invalid start"
     live = alive[:, 0].copy()
@@ -145,7 +158,7 @@ def rollout(env, agent, spec: CellSpec, progress: Callable[[int], None] | None =
     for k in range(T):
         measured = nominal if (k == 0 and start_std is not None) else state
         if obs_noise is not None:
-            measured = system.wrap(measured + obs_noise[k])
+            measured = plant.wrap(measured + obs_noise[k])
         obs = env.observe(measured, goals, t[k])
         a, _ = agent.predict(obs, episode_start=start_flags if k == 0 else no_start, deterministic=True)
         a = np.asarray(a, dtype=float).reshape(B, m)
@@ -174,7 +187,7 @@ def rollout(env, agent, spec: CellSpec, progress: Callable[[int], None] | None =
         alive[:, k + 1] = live
         if progress is not None:
             progress(1)
-    e = np.asarray(env.task.error(q, goals[:, None, :]))
+    e = np.asarray(env.task.error(configuration(env, q), goals[:, None, :]))
     return Rollout(t=t, q=q, e=e, u=u_rec, alive=alive, end_reason=reason)
 
 
@@ -226,8 +239,7 @@ def cell_metrics(env, spec: CellSpec, ro: Rollout) -> tuple[dict[str, Any], dict
     """(scalar metrics for the CSV row, per-episode arrays / curves / trajectories for plots)."""
     system = env.system
     mask = tuple(bool(a) for a in system.angle_mask)
-    size = ro.q.shape[-1]
-    mask = mask + (False,) * (size - len(mask))
+    qc = configuration(env, ro.q)
     err = np.asarray(env.task.error_norm(ro.e), dtype=float)  # (B, T+1), as info["error"]
     final_alive = ro.alive[:, -1]
     final_err = np.where(final_alive, err[:, -1], np.inf)
@@ -235,14 +247,14 @@ def cell_metrics(env, spec: CellSpec, ro: Rollout) -> tuple[dict[str, Any], dict
     success = {name: ok[name][:, -1] for name in ok}
     ttt = M.time_to_tolerance(ok["nominal"], ro.t)
     effort = M.control_effort(ro.u, env.dt)
-    points = _trail_points(env, ro.q)
+    points = _trail_points(env, qc)
     plen = M.path_length(points)
     dk, di = spec.driving
     v = ro.u[..., di] if dk == "input" else ro.q[:, 1:, di]
     scale = spec.u_max[di] if dk == "input" else 1.0
     rev = M.motion_reversals(v, 1e-3 * scale)
     peak = M.peak_input(ro.u)
-    resid = M.constraint_residual(system, ro.q, env.dt, ro.alive)
+    resid = M.constraint_residual(system, qc, env.dt, ro.alive)
     sat = np.mean(np.any(np.abs(ro.u) >= np.asarray(spec.u_max) * (1 - 1e-9), axis=-1) & ro.alive[:, 1:]) if ro.u.size else 0.0
     init_err = err[:, 0]
     row = {
@@ -275,7 +287,7 @@ def cell_metrics(env, spec: CellSpec, ro: Rollout) -> tuple[dict[str, Any], dict
     named = [i for i, nm in enumerate(spec.names) if not nm.startswith("random ")]
     rand = [i for i, nm in enumerate(spec.names) if nm.startswith("random ")][:TRAJ_RANDOM]
     tidx = np.unique(np.linspace(0, ro.t.size - 1, min(TRAJ_POINTS, ro.t.size)).round().astype(int))
-    goal_pts = _trail_points(env, spec.goals[:, None, :])[:, 0]
+    goal_pts = _trail_points(env, configuration(env, spec.goals)[:, None, :])[:, 0]
     trajectories = [
         {
             "name": spec.names[i],

@@ -344,8 +344,10 @@ def _per_coordinate(spec: dict[str, Any], angle_mask: tuple[bool, ...], name: st
 
 def _resolve_perturbation(kind: str | None, value: Any, env, env_entry: dict[str, Any]) -> Perturbation:
     sys = env.system
+    plant = getattr(env, "plant", None) or sys
+    # noise and offsets act on the configuration q; velocity states (order 2) get none
     mask = tuple(bool(a) for a in sys.angle_mask)
-    m = sys.m
+    m = plant.m
     u_max = np.asarray(env.u_max, dtype=float)
     if kind is None:
         return Perturbation()
@@ -417,11 +419,14 @@ def resolve(config: LeaderboardConfig, env_id: str, suite: str, episodes: int | 
         if n_random < 0:
             raise ValueError(f"episodes must be >= 0, got {n_random}")
         starts, goals, names = [], [], []
+        state_dim = int(np.shape(env.state)[-1])
         for c in entry.get("cases") or []:
             if set(c) - {"name", "state", "goal"} or "state" not in c:
                 raise ValueError(f"{env_id}: a case is {{name, state, goal}}, got {c!r}")
             goal = env.task.validate_state(_vector(c.get("goal", env.task.goal.tolist()), "goal", sys.n), "goal")
-            starts.append(env.task.validate_state(_vector(c["state"], "state", sys.n), "state"))
+            q0 = env.task.validate_state(_vector(c["state"], "state", sys.n), "state")
+            # a case gives the configuration; plants with velocity states start at rest
+            starts.append(np.concatenate([q0, np.zeros(state_dim - sys.n)]))
             goals.append(goal)
             names.append(str(c.get("name", f"case {len(names) + 1}")))
         # the same starts for every suite of the env (keys: seed, env id)
@@ -443,7 +448,7 @@ def resolve(config: LeaderboardConfig, env_id: str, suite: str, episodes: int | 
         if not isinstance(drv, dict) or len(drv) != 1 or set(drv) - {"input", "state"}:
             raise ValueError(f"{env_id}: driving_velocity must be {{input: i}} or {{state: i}}, got {drv!r}")
         (dkind, didx), = drv.items()
-        limit = sys.m if dkind == "input" else env.state.shape[-1]
+        limit = (getattr(env, "plant", None) or sys).m if dkind == "input" else state_dim
         if not isinstance(didx, int) or not 0 <= didx < limit:
             raise ValueError(f"{env_id}: driving_velocity.{dkind} must be an index in [0, {limit}), got {didx!r}")
         sdef = config.suites[suite]

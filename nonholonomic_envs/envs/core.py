@@ -272,11 +272,15 @@ class NonholonomicEnv(gym.Env):
         unknown = set(options) - {"state", "goal"}
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: ['goal', 'state']")
+        has_state = options.get("state") is not None
         if options.get("goal") is not None:
             goal = self.task.validate_state(options["goal"], "goal")
+        elif has_state:
+            # a task whose goal depends on the start (PPR-v0's reconfiguration) derives it
+            goal = self.task.sample_goal_given_start(rng, self.task.validate_state(options["state"], "state"))
         else:
             goal = self.task.sample_goal(rng)
-        if options.get("state") is not None:
+        if has_state:
             q0 = self.task.validate_state(options["state"], "state")
         else:
             q0 = self.task.sample_start(rng, goal)

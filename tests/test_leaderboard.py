@@ -54,7 +54,7 @@ def test_small_suite_end_to_end(tmp_path, capsys):
     cfg = small_config(tmp_path)
     out = tmp_path / "lb"
     agents = ["lbt_polar", "lbt_openloop", "lbt_learned", "zero"]
-    assert main(["leaderboard", "--config", str(cfg), "--out", str(out), "--agents", *agents, "--no-progress"]) == 0
+    assert main(["leaderboard", "--envs", "Unicycle-v0", "--config", str(cfg), "--out", str(out), "--agents", *agents, "--no-progress"]) == 0
     assert "20 cells (20 computed, 0 reused)" in capsys.readouterr().out
     rows = read_csv(out / "leaderboard.csv")
     # the schema: the issue's columns at least, one row per env x agent x suite
@@ -106,7 +106,7 @@ def test_resume_after_kill_recomputes_only_missing_cells(tmp_path):
     out = tmp_path / "lb"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests")]), "LBT_SLEEP": "0.02"}
     cmd = [sys.executable, "-m", "nonholonomic_envs.cli", "leaderboard", "--config", str(cfg), "--out", str(out),
-           "--agents", "lbt_slow", "--plugin", "test_leaderboard_agents:register", "--no-progress", "--no-plots"]
+           "--envs", "Unicycle-v0", "--agents", "lbt_slow", "--plugin", "test_leaderboard_agents:register", "--no-progress", "--no-plots"]
     proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.time() + 120
@@ -127,7 +127,7 @@ def test_resume_after_kill_recomputes_only_missing_cells(tmp_path):
     (out / "cells" / "Unicycle-v0__lbt_slow__nominal.json.12345.tmp").write_text('{"trunc')
     os.environ["LBT_SLEEP"] = "0"
     try:
-        cells, stats = run_leaderboard(load_config(cfg), out, agent_names=["lbt_slow"], progress=False)
+        cells, stats = run_leaderboard(load_config(cfg), out, env_ids=["Unicycle-v0"], agent_names=["lbt_slow"], progress=False)
     finally:
         del os.environ["LBT_SLEEP"]
     done = {CellStore(out).path(*k).name for k in stats.reused}
@@ -142,7 +142,7 @@ def test_corrupt_and_stale_cells_are_recomputed(tmp_path):
     cfg_path = small_config(tmp_path, horizon=30, episodes=1)
     out = tmp_path / "lb"
     agents = ["lbt_polar", "lbt_openloop"]
-    run_leaderboard(load_config(cfg_path), out, agent_names=agents, progress=False)
+    run_leaderboard(load_config(cfg_path), out, env_ids=["Unicycle-v0"], agent_names=agents, progress=False)
     store = CellStore(out)
     # 1. truncated file; 2. a number edited (checksum mismatch); 3. a file of another cell copied over
     p1 = store.path("Unicycle-v0", "lbt_polar", "nominal")
@@ -153,7 +153,7 @@ def test_corrupt_and_stale_cells_are_recomputed(tmp_path):
     p2.write_text(json.dumps(d))
     p3 = store.path("Unicycle-v0", "lbt_openloop", "nominal")
     p3.write_bytes(store.path("Unicycle-v0", "lbt_openloop", "obs_noise").read_bytes())
-    cells, stats = run_leaderboard(load_config(cfg_path), out, agent_names=agents, progress=False)
+    cells, stats = run_leaderboard(load_config(cfg_path), out, env_ids=["Unicycle-v0"], agent_names=agents, progress=False)
     assert stats.recomputed == {
         ("Unicycle-v0", "lbt_polar", "nominal"): "corrupt (unreadable)",
         ("Unicycle-v0", "lbt_polar", "obs_noise"): "corrupt (checksum mismatch)",
@@ -164,13 +164,13 @@ def test_corrupt_and_stale_cells_are_recomputed(tmp_path):
     data = yaml.safe_load(cfg_path.read_text())
     data["suites"]["obs_noise"]["obs_noise"]["linear"] = 0.03
     cfg_path.write_text(yaml.safe_dump(data))
-    cells, stats = run_leaderboard(load_config(cfg_path), out, agent_names=agents, progress=False)
+    cells, stats = run_leaderboard(load_config(cfg_path), out, env_ids=["Unicycle-v0"], agent_names=agents, progress=False)
     assert set(stats.recomputed) == {("Unicycle-v0", a, "obs_noise") for a in agents}
     assert set(stats.recomputed.values()) == {"stale (suite definition changed)"}
     # 5. a new agent version makes that agent's cells stale
     lba.PolarAgent.version = "2"
     try:
-        cells, stats = run_leaderboard(load_config(cfg_path), out, agent_names=agents, progress=False)
+        cells, stats = run_leaderboard(load_config(cfg_path), out, env_ids=["Unicycle-v0"], agent_names=agents, progress=False)
     finally:
         del lba.PolarAgent.version
     assert set(stats.recomputed) == {("Unicycle-v0", "lbt_polar", s) for s in SUITES}
@@ -180,8 +180,8 @@ def test_corrupt_and_stale_cells_are_recomputed(tmp_path):
 def test_same_seed_same_table_other_seed_other_starts(tmp_path):
     cfg = small_config(tmp_path, horizon=40, episodes=4)
     args = ["--config", str(cfg), "--agents", "lbt_polar", "random", "--no-progress", "--no-plots"]
-    assert main(["leaderboard", "--out", str(tmp_path / "a"), *args]) == 0
-    assert main(["leaderboard", "--out", str(tmp_path / "b"), *args]) == 0
+    assert main(["leaderboard", "--envs", "Unicycle-v0", "--out", str(tmp_path / "a"), *args]) == 0
+    assert main(["leaderboard", "--envs", "Unicycle-v0", "--out", str(tmp_path / "b"), *args]) == 0
     a, b = read_csv(tmp_path / "a" / "leaderboard.csv"), read_csv(tmp_path / "b" / "leaderboard.csv")
     strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_time"} for r in rows]  # noqa: E731
     assert strip(a) == strip(b) and len(a) == 2 * len(SUITES)
@@ -194,7 +194,7 @@ def test_same_seed_same_table_other_seed_other_starts(tmp_path):
 def test_failing_agents_are_recorded_not_fatal(tmp_path, capsys):
     cfg = small_config(tmp_path, horizon=30, episodes=1)
     out = tmp_path / "lb"
-    assert main(["leaderboard", "--config", str(cfg), "--out", str(out), "--agents", "lbt_crash", "lbt_nan", "--suite", "nominal",
+    assert main(["leaderboard", "--envs", "Unicycle-v0", "--config", str(cfg), "--out", str(out), "--agents", "lbt_crash", "lbt_nan", "--suite", "nominal",
                  "--no-progress"]) == 0
     rows = {r["agent"]: r for r in read_csv(out / "leaderboard.csv")}
     assert rows["lbt_crash"]["status"] == "error" and "lbt_crash always fails" in capsys.readouterr().err
@@ -206,11 +206,11 @@ def test_failing_agents_are_recorded_not_fatal(tmp_path, capsys):
 
 def test_bad_arguments_are_clear_errors(tmp_path, capsys):
     cfg = small_config(tmp_path)
-    assert main(["leaderboard", "--config", str(cfg), "--out", str(tmp_path), "--suite", "nope"]) == 2
+    assert main(["leaderboard", "--envs", "Unicycle-v0", "--config", str(cfg), "--out", str(tmp_path), "--suite", "nope"]) == 2
     assert "unknown suite 'nope'" in capsys.readouterr().err
-    assert main(["leaderboard", "--config", str(cfg), "--out", str(tmp_path), "--agents", "nope"]) == 2
+    assert main(["leaderboard", "--envs", "Unicycle-v0", "--config", str(cfg), "--out", str(tmp_path), "--agents", "nope"]) == 2
     assert "unknown agent 'nope'" in capsys.readouterr().err
-    assert main(["leaderboard", "--config", str(cfg), "--out", str(tmp_path), "--envs", "Nope-v0"]) == 2
+    assert main(["leaderboard", "--envs", "Unicycle-v0", "--config", str(cfg), "--out", str(tmp_path), "--envs", "Nope-v0"]) == 2
     assert "unknown env id 'Nope-v0'" in capsys.readouterr().err
     assert main(["leaderboard", "--config", str(tmp_path / "missing.yaml"), "--out", str(tmp_path)]) == 2
     assert "does not exist" in capsys.readouterr().err
@@ -220,7 +220,7 @@ def test_bad_arguments_are_clear_errors(tmp_path, capsys):
 
 def test_progress_bar_reports_cells(tmp_path, capsys):
     cfg = small_config(tmp_path, horizon=20, episodes=1)
-    assert main(["leaderboard", "--config", str(cfg), "--out", str(tmp_path / "lb"), "--agents", "zero", "--suite", "nominal",
+    assert main(["leaderboard", "--envs", "Unicycle-v0", "--config", str(cfg), "--out", str(tmp_path / "lb"), "--agents", "zero", "--suite", "nominal",
                  "--no-plots"]) == 0
     err = capsys.readouterr().err
     assert "cells" in err and "1/1" in err

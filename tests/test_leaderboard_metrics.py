@@ -217,3 +217,18 @@ def test_non_finite_actions_end_only_those_episodes():
     assert not ro.alive[1, 1] and ro.alive[0].all()
     assert extra["episodes"]["end_reasons"] == {"non-finite action": 1}
     assert extra["episodes"]["final_error"][1] is None  # inf: an ended episode fails
+
+
+def test_params_mismatch_changes_only_the_agents_model():
+    """CarLike-v0's param_mismatch suite: the agent's EnvConstants.params has the wheelbase
+    1.1 l, the env integrates with l (the registered 0.5 m)."""
+    from baselines.leaderboard.runner import agent_constants
+
+    cfg = load_config()  # the shipped suites
+    spec = resolve(cfg, "CarLike-v0", "param_mismatch")
+    env = make_env("CarLike-v0", spec.env_kwargs)
+    c = agent_constants(env, spec)
+    assert c.params.l == pytest.approx(1.1 * env.system.params.l) and env.system.params.l == 0.5
+    assert c.params.phi_max == env.system.params.phi_max
+    nominal = agent_constants(env, resolve(cfg, "CarLike-v0", "nominal"))
+    assert nominal.params == env.system.params

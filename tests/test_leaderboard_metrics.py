@@ -232,3 +232,27 @@ def test_params_mismatch_changes_only_the_agents_model():
     assert c.params.phi_max == env.system.params.phi_max
     nominal = agent_constants(env, resolve(cfg, "CarLike-v0", "nominal"))
     assert nominal.params == env.system.params
+
+
+def test_trail_points_agree_for_every_drawer_style():
+    """Row-first, coordinate-first and one-at-a-time drawers give the same path points."""
+    from types import SimpleNamespace
+
+    from baselines.leaderboard.runner import _trail_points
+
+    def one_only(system, q):
+        q = np.asarray(q, dtype=float)
+        if q.ndim != 1:
+            raise TypeError("one configuration at a time")
+        return np.array([q[0] + math.cos(q[2]), q[1]])
+
+    styles = {
+        "row-first": lambda system, q: np.stack([np.asarray(q)[..., 0] + np.cos(np.asarray(q)[..., 2]), np.asarray(q)[..., 1]], -1),
+        "coordinate-first": lambda system, q: np.asarray([q[0] + np.cos(q[2]), q[1]]),
+        "one-only": one_only,
+    }
+    q = np.random.default_rng(1).uniform(-2, 2, size=(3, 11, 3))
+    expected = np.stack([q[..., 0] + np.cos(q[..., 2]), q[..., 1]], -1)
+    for name, fn in styles.items():
+        env = SimpleNamespace(drawer=SimpleNamespace(trail_point=fn), system=None)
+        assert np.allclose(_trail_points(env, q), expected, rtol=0, atol=1e-15), name

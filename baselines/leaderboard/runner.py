@@ -195,22 +195,25 @@ def rollout(env, agent, spec: CellSpec, progress: Callable[[int], None] | None =
 def _trail_points(env, q: np.ndarray) -> np.ndarray:
     """Drawer trail points (the path the renderer traces) for q (B, T+1, n) -> (B, T+1, d).
 
-    Drawers define `trail_point(system, q)` for one configuration; if it also works on a batch
-    (checked on a few rows against the one-by-one result) the batched call is used.
+    Drawers define `trail_point(system, q)` for one configuration q (n,). Written with
+    `q[..., i]` it also takes a batch (N, n); written with `q[i]` (as most are) it takes the
+    coordinate-first batch (n, N) and returns (d, N). Either batched form is used when it
+    reproduces the one-by-one result on a probe of rows; otherwise the drawer is called per row.
     """
     drawer = env.drawer
     B, T1, n = q.shape
     flat = q.reshape(-1, n)
     if drawer is None:
         return flat[:, :2].reshape(B, T1, -1)
-    probe = flat[: min(5, flat.shape[0])]
+    probe = flat[np.linspace(0, flat.shape[0] - 1, min(7, flat.shape[0])).astype(int)]
     one = np.asarray([np.asarray(drawer.trail_point(env.system, r), dtype=float) for r in probe])
-    try:
-        batched = np.asarray(drawer.trail_point(env.system, probe), dtype=float)
-    except Exception:  # a drawer written for one configuration only
-        batched = None
-    if batched is not None and batched.shape == one.shape and np.allclose(batched, one, rtol=0, atol=0):
-        return np.asarray(drawer.trail_point(env.system, flat), dtype=float).reshape(B, T1, -1)
+    for call in (lambda x: drawer.trail_point(env.system, x), lambda x: np.asarray(drawer.trail_point(env.system, x.T)).T):
+        try:
+            got = np.asarray(call(probe), dtype=float)
+        except Exception:  # a drawer written for one configuration only
+            continue
+        if got.shape == one.shape and np.array_equal(got, one):
+            return np.asarray(call(flat), dtype=float).reshape(B, T1, -1)
     out = np.empty((flat.shape[0], one.shape[-1]))
     for i in range(flat.shape[0]):
         out[i] = drawer.trail_point(env.system, flat[i])
@@ -539,6 +542,7 @@ def plan_cells(
         if s not in config.suites:
             raise ValueError(f"unknown suite {s!r}; suites in {config.path}: {config.suite_names}")
     registered = _registered_env_ids()
+    explicit_envs = bool(env_ids)
     if env_ids:
         env_ids = list(env_ids)
         for e in env_ids:
@@ -555,7 +559,13 @@ def plan_cells(
     cells: list[PlannedCell] = []
     used: set[str] = set()
     for env_id in env_ids:
-        apps = applicable_agents(config, env_id)
+        try:
+            apps = applicable_agents(config, env_id)
+        except Exception as exc:  # an env that cannot be built with the suite's kwargs
+            if explicit_envs:
+                raise ValueError(f"{env_id} cannot be evaluated: {type(exc).__name__}: {exc}") from exc
+            notes.append(f"{env_id}: cannot be built with the suite's env kwargs ({type(exc).__name__}: {exc}); skipped")
+            continue
         if wanted:
             chosen = [(a, v) for a, v in apps if a.name in wanted]
         else:

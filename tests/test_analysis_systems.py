@@ -212,3 +212,53 @@ def test_ntrailer_sufficient_condition_fails_from_two_trailers():
         sf, i = special_form(env_system("NTrailer-v0", n_trailers=N))
         r = sufficient_test(sf)
         assert not r.satisfied and not r.Delta2_involutive
+
+
+def _exact_dims(fields, q, point, max_len):
+    """dim Delta_i at a point by exact sympy arithmetic (symbolic brackets, exact substitution)."""
+    from nonholonomic_envs.analysis.lie import lyndon_words, symbolic_word, word_length
+
+    cache: dict = {}
+    cols, dims = [], []
+    for L in range(1, max_len + 1):
+        for w in lyndon_words(2, L):
+            if word_length(w) == L:
+                cols.append(symbolic_word(w, fields, q, cache, simplify=False).subs(point))
+        dims.append(sp.Matrix.hstack(*cols).applyfunc(sp.nsimplify).rank(simplify=True))
+    return dims
+
+
+def _front_scaled(system):
+    """The distribution of (7.28) extended to phi = +-pi/2 by u1 = cos(phi) u1' (span unchanged for |phi| < pi/2)."""
+    from nonholonomic_envs.systems.base import SymbolicModel
+
+    sym = system.symbolic()
+    ph = sym.q[2]
+    G = sp.Matrix.hstack((sym.G[:, 0] * sp.cos(ph)).applyfunc(sp.simplify), sym.G[:, 1])
+    return SymbolicModel(q=sym.q, G=G)
+
+
+def test_ntrailer_degree_at_the_excluded_steering_singularity_exact():
+    """N = 1 at phi = pi/2: dims (2, 3, 4, 4, 5), degree 5 = F_5 (the chapter's conjectured maximum),
+    by the jets and by exact sympy arithmetic; inside (7.28)'s domain the degree stays 4."""
+    from nonholonomic_envs.analysis.filtration import filtration_at, generators
+
+    s = env_system("NTrailer-v0", n_trailers=1)
+    model = _front_scaled(s)
+    q = model.q
+    point = {q[0]: 0, q[1]: 0, q[2]: sp.pi / 2, q[3]: sp.Rational(1, 3), q[4]: sp.Rational(1, 3)}
+    jets = filtration_at(generators(model), np.array([0, 0, math.pi / 2, 1 / 3, 1 / 3]), 5, stop_on_stall=False).dims
+    assert jets == [2, 3, 4, 4, 5]
+    assert _exact_dims([model.G[:, 0], model.G[:, 1]], q, point, 5) == jets
+    for rel in (0.0, math.pi / 2, math.pi, 1.0):
+        assert analyze(s, at=[0.0, 0.0, 0.0, 0.3, 0.3 - rel], check_regularity=False).degree_of_nonholonomy == 4
+
+
+def test_ntrailer_irregular_point_exact():
+    """N = 2, first trailer perpendicular to the car (phi = 0): dims (2, 3, 4, 5, 5, 6) exactly."""
+    s = env_system("NTrailer-v0", n_trailers=2)
+    sym = s.symbolic()
+    q = sym.q
+    point = {q[0]: 0, q[1]: 0, q[2]: 0, q[3]: sp.pi / 2, q[4]: 0, q[5]: 0}
+    assert _exact_dims([sym.G[:, 0], sym.G[:, 1]], q, point, 6) == [2, 3, 4, 5, 5, 6]
+    assert analyze(s, at=[0, 0, 0, math.pi / 2, 0, 0], check_regularity=False).growth_vector == [2, 3, 4, 5, 5, 6]

@@ -40,6 +40,14 @@ def test_analyze_example_with_kwargs_json(capsys):
     assert d["integrals"] == ["q3 + q4/12 + q5/12 + q6/12"]
 
 
+def test_analyze_env_with_kwargs(capsys):
+    d = _json(capsys, ["analyze", "NTrailer-v0", "--kwarg", "n_trailers=1", "--json"])
+    assert d["n"] == 5 and d["growth_vector"] == [2, 3, 4, 5] and d["degree_of_nonholonomy"] == 4
+    assert d["chained_form_convertible"] is True
+    d = _json(capsys, ["analyze", "PPR-v0", "--kwarg", "inverse=holonomic", "--json"])
+    assert d["classification"] == "holonomic" and d["integrable_constraints"] == 1 and len(d["integrals"]) == 1
+
+
 def test_analyze_at_a_point(capsys):
     d = _json(capsys, ["analyze", "dynamic-unicycle", "--at", "0,0,pi/4,0,0", "--json"])
     assert d["generic"] is False and d["point"][2] == pytest.approx(0.7853981633974483)
@@ -62,6 +70,8 @@ def test_analyze_text_output(capsys):
         (["analyze", "Unicycle-v0", "--at", "0,1,foo"], "not a number"),
         (["analyze", "omni", "--kwarg", "r=-1"], "r must be"),
         (["analyze", "omni", "--kwarg", "rr=1"], "unknown parameter"),
+        (["analyze", "CarLike-v0", "--at", "0,0,0,pi/2"], "singular"),
+        (["analyze", "NTrailer-v0", "--kwarg", "n_trailers=-1"], "n_trailers"),
     ],
 )
 def test_analyze_errors(capsys, argv, message):

@@ -123,8 +123,8 @@ def test_reset_options_state_goal(env_id):
 def test_numerical_fault_ends_episode_with_finite_observation(env_id, monkeypatch):
     env = gym.make(env_id)
     obs0, _ = env.reset(seed=0)
-    system = env.unwrapped.system
-    monkeypatch.setattr(system, "step", lambda q, u, dt: np.full(np.shape(q), np.nan))
+    plant = env.unwrapped.plant  # the model the env integrates (the system itself at order 1)
+    monkeypatch.setattr(plant, "step", lambda x, u, dt: np.full(np.shape(x), np.nan))
     obs, r, term, trunc, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
     assert term and info["numerical_fault"]
     assert np.all(np.isfinite(obs)) and np.isfinite(r)

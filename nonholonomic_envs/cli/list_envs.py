@@ -1,4 +1,8 @@
-"""`nonholonomic-envs list`: the registered env IDs with n, m, order and a description."""
+"""`nonholonomic-envs list`: the registered env IDs with n, m, order and a description.
+
+n, m: configuration and input dimensions; order: the default model order (1 kinematic,
+2 second-order/dynamic); orders: the orders the env accepts through its `order` kwarg.
+"""
 
 from __future__ import annotations
 
@@ -20,7 +24,8 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(rows, indent=2))
         return 0
     w = max(len(r["id"]) for r in rows)
-    print(f"{'ID':<{w}}  {'n':>3} {'m':>3} {'order':>5}  description")
+    print(f"{'ID':<{w}}  {'n':>3} {'m':>3} {'order':>5} {'orders':>6}  description")
     for r in rows:
-        print(f"{r['id']:<{w}}  {r['n']:>3} {r['m']:>3} {r['order']:>5}  {r['description']}")
+        orders = ",".join(str(o) for o in r.get("orders", [r["order"]]))
+        print(f"{r['id']:<{w}}  {r['n']:>3} {r['m']:>3} {r['order']:>5} {orders:>6}  {r['description']}")
     return 0

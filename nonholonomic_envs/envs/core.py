@@ -6,13 +6,37 @@ defaults and their drawer, plus a docstring that is their specification (see
 
 Keyword arguments given to `gym.make(ID, **kwargs)` are split three ways: env options
 (`ENV_OPTIONS` below), task parameters (`TaskConfig` fields) and system parameters (the
-system's `Params` fields). Unknown names raise `ValueError` at `make` time, listing what is
-allowed.
+system's `Params` fields, and the plant's for dynamic envs). Unknown names raise
+`ValueError` at `make` time, listing what is allowed.
+
+Model order (the `plant` the env integrates; `env.unwrapped.plant`, `.order`):
+    order=1 (default of the kinematic envs): the kinematic model qdot = f(q) + G(q) u of the
+        `System`; the state is x = q and the action is the velocity input u (bound u_max).
+    order=2: the second-order kinematic model (7.43) of section 7.6, qdot = G(q) v,
+        vdot = a (`systems.second_order.SecondOrder`), available for EVERY kinematic env:
+        the state is x = (q, v), v in R^m the reduced velocities (v_i is the order-1 input
+        u_i), the action is the reduced acceleration a = vdot (bound a_max). Dynamic envs
+        (e.g. UnicycleDynamic-v0) have a dynamic plant (`systems.dynamics.DynamicSystem`):
+        x = (q, v) and the action is the generalized force tau (bound tau_max).
+    At order 2 the task still sees the configuration q (error, success, bounds); the
+    observation is the order-1 observation of the error followed by v (m entries, unbounded
+    in the Box, as CartPole's velocities), then the clock features if any. Success further
+    needs max_i |v_i| < vel_tol, and the reward adds -dt * velocity_weight * |v|^2 (task
+    parameters used only at order 2). Episodes start at rest, v = 0; reset options
+    `state` may be q (then v = 0) or the full x = (q, v). `env.unwrapped.state` is x,
+    `env.unwrapped.q` its configuration, `env.unwrapped.system` the kinematic system.
 
 Env options:
     dt (float > 0): control period; inputs are held constant over it (zero-order hold).
-    u_max (m floats > 0): the action bounds; the action space is Box(-u_max, u_max) and
-        out-of-bound actions are clipped to it (as Pendulum does).
+    order (1 or 2): the model order, see above.
+    u_max (m floats > 0, order 1): the action bounds; the action space is Box(-u_max, u_max)
+        and out-of-bound actions are clipped to it (as Pendulum does).
+    a_max (m floats > 0, order 2): bounds of the acceleration actions a, clipped likewise;
+        default 2 * (the env's default u_max) per second (rest to the order-1 velocity
+        bound in 0.5 s) unless the env documents another.
+    tau_max (p floats > 0, dynamic envs): bounds of the force/torque actions tau.
+    Whatever its name, the action bound is stored as `env.unwrapped.u_max`; giving the
+    bound of another order (e.g. u_max with order=2) raises ValueError.
     clock (bool): append 2 * len(clock_frequencies) time features
         [sin(w t), cos(w t)] for w in clock_frequencies to the observation. Brockett's
         theorem (Theorem 4, Proposition 3 of section 7.8) rules out smooth static
@@ -33,8 +57,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from nonholonomic_envs.envs.tasks import PointStabilization, TaskConfig
+from nonholonomic_envs.envs.tasks import ORDER2_TASK_FIELDS, PointStabilization, TaskConfig
 from nonholonomic_envs.systems.base import System, check_positive
+from nonholonomic_envs.systems.second_order import SecondOrder
 
 __all__ = ["NonholonomicEnv", "ENV_OPTIONS", "Transition", "validate_action"]
 
@@ -42,7 +67,7 @@ __all__ = ["NonholonomicEnv", "ENV_OPTIONS", "Transition", "validate_action"]
 class Transition(NamedTuple):
     """Result of `NonholonomicEnv.transition` for a batch (leading shape (...)).
 
-    state (..., n), t, reward, error (= |e|_2), and boolean flags success, terminated,
+    state (..., state_dim) (the plant state x), t, reward, error (= |e|_2), and boolean flags success, terminated,
     out_of_bounds, singular (the system's `singular_reason()`), fault (numerical fault).
     """
 
@@ -58,7 +83,10 @@ class Transition(NamedTuple):
 
 ENV_OPTIONS = (
     "dt",
+    "order",
     "u_max",
+    "a_max",
+    "tau_max",
     "clock",
     "clock_frequencies",
     "terminate_on_success",
@@ -95,7 +123,10 @@ def _as_bool(name: str, value: Any) -> bool:
 
 
 class NonholonomicEnv(gym.Env):
-    """Generic env: state q of a `System`, goal and reward from a task. See module docstring."""
+    """Generic env: state x of a plant (a `System` or its order-2 lift), goal and reward from a task.
+
+    See the module docstring.
+    """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
 
@@ -108,11 +139,25 @@ class NonholonomicEnv(gym.Env):
     system_kwargs: ClassVar[tuple[str, ...]] = ()
     #: The drawer module/object with `draw(canvas, system, q, ghost=False)` and `trail_point(system, q)`.
     drawer: ClassVar[Any] = None
+    #: A dynamic plant class (`systems.dynamics.DynamicSystem`), or None for the kinematic
+    #: model and its order-2 lift `SecondOrder(system)`.
+    plant_cls: ClassVar[type[System] | None] = None
+    #: The model orders this env supports; the first is the default.
+    orders: ClassVar[tuple[int, ...]] = (1, 2)
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
         super().__init__()
         env_kw, task_kw, sys_kw = self._split_kwargs(kwargs)
+        self.order: int = self._parse_order(env_kw.get("order", self.env_defaults.get("order", self.orders[0])))
+        if self.order == 1:
+            given = sorted(set(task_kw) & set(ORDER2_TASK_FIELDS))
+            if given:
+                raise ValueError(f"{given} apply only with order=2 (velocity states); this env has order=1")
+        plant_names = set(self.plant_cls.Params.field_names()) if self.plant_cls is not None else set()
+        plant_kw = {k: v for k, v in sys_kw.items() if k in plant_names}
+        sys_kw = {k: v for k, v in sys_kw.items() if k not in plant_names}
         self.system: System = self.make_system(**sys_kw)
+        self.plant: System = self.make_plant(self.system, self.order, **plant_kw)
         self.task = self.make_task(self.system, **task_kw)
         opts = {
             "dt": 0.05,
@@ -125,20 +170,26 @@ class NonholonomicEnv(gym.Env):
             **self.env_defaults,
             **env_kw,
         }
-        self._configure(opts)
+        # order 2: reach the env's default velocity bound from rest in 0.5 s
+        opts.setdefault("a_max", 2.0 * np.asarray(self.env_defaults.get("u_max", np.ones(self.system.m)), dtype=float))
+        opts.setdefault("tau_max", np.ones(self.plant.m))
+        self._configure(opts, explicit=set(env_kw))
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
 
-        m = self.system.m
+        m = self.plant.m
         self.action_space = spaces.Box(-self.u_max.astype(np.float32), self.u_max.astype(np.float32), (m,), np.float32)
         lo, hi = self.task.obs_bounds()
+        if self.order == 2:
+            k = self.system.m  # the reduced velocities v, unbounded (cf. CartPole)
+            lo, hi = np.concatenate([lo, np.full(k, -np.inf)]), np.concatenate([hi, np.full(k, np.inf)])
         if self.clock:
             k = 2 * len(self.clock_frequencies)
             lo, hi = np.concatenate([lo, -np.ones(k)]), np.concatenate([hi, np.ones(k)])
         self.observation_space = spaces.Box(lo.astype(np.float32), hi.astype(np.float32), dtype=np.float32)
 
-        self.state: np.ndarray = np.zeros(self.system.n)
+        self.state: np.ndarray = np.zeros(self.plant.state_dim)
         self.goal: np.ndarray = self.task.goal.copy()
         self.t: float = 0.0
         self._trail: list[np.ndarray] = []
@@ -152,17 +203,36 @@ class NonholonomicEnv(gym.Env):
         return cls.system_cls(**kwargs)
 
     @classmethod
+    def make_plant(cls, system: System, order: int, **kwargs: Any) -> System:
+        """The model the env integrates: the system (order 1), SecondOrder(system) (7.43),
+        or `plant_cls(system=system, **kwargs)` for dynamic envs."""
+        if cls.plant_cls is not None:
+            return cls.plant_cls(system=system, **kwargs)
+        return system if order == 1 else SecondOrder(system)
+
+    @classmethod
     def make_task(cls, system: System, **kwargs: Any) -> PointStabilization:
         return cls.task_cls(system, **kwargs)
 
     @classmethod
+    def _plant_param_names(cls) -> tuple[str, ...]:
+        return cls.plant_cls.Params.field_names() if cls.plant_cls is not None else ()
+
+    @classmethod
     def allowed_kwargs(cls) -> tuple[str, ...]:
-        return ENV_OPTIONS + TaskConfig.field_names() + cls.system_cls.Params.field_names() + cls.system_kwargs
+        return ENV_OPTIONS + TaskConfig.field_names() + cls.system_cls.Params.field_names() + cls._plant_param_names() + cls.system_kwargs
+
+    @classmethod
+    def _parse_order(cls, order: Any) -> int:
+        ok = isinstance(order, (int, np.integer)) and not isinstance(order, (bool, np.bool_)) and int(order) in cls.orders
+        if not ok:
+            raise ValueError(f"order must be one of {list(cls.orders)} for {cls.__name__} (1: kinematic, 2: second-order/dynamic), got {order!r}")
+        return int(order)
 
     @classmethod
     def _split_kwargs(cls, kwargs: dict[str, Any]) -> tuple[dict, dict, dict]:
         env_kw, task_kw, sys_kw = {}, {}, {}
-        sys_names = set(cls.system_cls.Params.field_names()) | set(cls.system_kwargs)
+        sys_names = set(cls.system_cls.Params.field_names()) | set(cls._plant_param_names()) | set(cls.system_kwargs)
         unknown = []
         for k, v in kwargs.items():
             if k in ENV_OPTIONS:
@@ -177,18 +247,24 @@ class NonholonomicEnv(gym.Env):
             raise ValueError(f"unknown keyword argument(s) {sorted(unknown)} for {cls.__name__}; allowed: {sorted(cls.allowed_kwargs())}")
         return env_kw, task_kw, sys_kw
 
-    def _configure(self, opts: dict[str, Any]) -> None:
+    def _configure(self, opts: dict[str, Any], explicit: set[str] = frozenset()) -> None:
         check_positive("dt", opts["dt"])
         self.dt = float(opts["dt"])
-        m = self.system.m
+        m = self.plant.m
+        name = self.plant.action_bound_name
+        for other in ("u_max", "a_max", "tau_max"):
+            if other != name and other in explicit:
+                meaning = {"u_max": "velocity inputs u (order=1)", "a_max": "accelerations a (order=2)", "tau_max": "forces/torques tau (dynamic envs)"}
+                raise ValueError(f"{other} bounds the {meaning[other]}; this env's actions are bounded by {name} (order={self.order})")
         try:
-            u_max = np.asarray(opts["u_max"], dtype=float)
+            u_max = np.asarray(opts[name], dtype=float)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"u_max must be {m} positive numbers, got {opts['u_max']!r}") from exc
+            raise ValueError(f"{name} must be {m} positive numbers, got {opts[name]!r}") from exc
         if u_max.ndim == 0:
             u_max = np.full(m, float(u_max))
         if u_max.shape != (m,) or not np.all(np.isfinite(u_max)) or np.any(u_max <= 0):
-            raise ValueError(f"u_max must be {m} finite numbers > 0, got {np.asarray(opts['u_max']).tolist()}")
+            raise ValueError(f"{name} must be {m} finite numbers > 0, got {np.asarray(opts[name]).tolist()}")
+        #: the action bound, whatever its kwarg name (u_max, a_max or tau_max)
         self.u_max = u_max
         self.clock = _as_bool("clock", opts["clock"])
         freqs = tuple(opts["clock_frequencies"]) if np.ndim(opts["clock_frequencies"]) else (opts["clock_frequencies"],)
@@ -208,9 +284,16 @@ class NonholonomicEnv(gym.Env):
         self.render_size = size
 
     # ----- batched transition (shared by the single env and the native vector env) -----
+    @property
+    def q(self) -> np.ndarray:
+        """The current configuration q (the first system.n entries of the state x)."""
+        return self.plant.configuration(self.state)
+
     def observe(self, state: np.ndarray, goal: np.ndarray, t: np.ndarray | float) -> np.ndarray:
-        """Observation of a batch: state, goal (..., n), t (...,) -> float32 (..., obs_dim)."""
-        obs = self.task.observe(state, goal)
+        """Observation of a batch: state (..., state_dim), goal (..., n), t (...,) -> float32 (..., obs_dim)."""
+        obs = self.task.observe(self.plant.configuration(state), goal)
+        if self.order == 2:
+            obs = np.concatenate([obs, self.plant.velocity(state)], axis=-1)
         if self.clock:
             obs = np.concatenate([obs, self.clock_features(np.broadcast_to(t, obs.shape[:-1]))], axis=-1)
         return obs.astype(np.float32)
@@ -227,16 +310,21 @@ class NonholonomicEnv(gym.Env):
         A non-finite integration result (a numerical fault) keeps the previous state and ends
         the episode, so no NaN ever reaches an observation.
         """
-        state_new = self.system.step(state, u, self.dt)
+        state_new = self.plant.step(state, u, self.dt)
         fault = ~np.all(np.isfinite(state_new), axis=-1)
         if np.any(fault):
             state_new = np.where(fault[..., None], state, state_new)
         t_new = np.asarray(t, dtype=float) + self.dt
-        e = self.task.error(state_new, goal)
-        oob = np.asarray(self.task.out_of_bounds(state_new))
-        singular = np.asarray(self.system.singular(state_new))
+        q_new = self.plant.configuration(state_new)
+        e = self.task.error(q_new, goal)
+        oob = np.asarray(self.task.out_of_bounds(q_new))
+        singular = np.asarray(self.plant.singular(state_new))
         success = np.asarray(self.task.is_success(e))
         reward = np.asarray(self.task.reward(e, u, self.u_max, self.dt, oob), dtype=float)
+        if self.order == 2:
+            v_new = self.plant.velocity(state_new)
+            success = success & np.asarray(self.task.velocity_settled(v_new))
+            reward = reward - self.dt * np.asarray(self.task.velocity_cost(v_new), dtype=float)
         terminated = oob | singular | fault
         if self.terminate_on_success:
             terminated = terminated | success
@@ -249,6 +337,12 @@ class NonholonomicEnv(gym.Env):
         """Clip validated actions to the action bounds (documented behaviour)."""
         return np.clip(a, -self.u_max, self.u_max)
 
+    def _is_success(self, state: np.ndarray, e: np.ndarray) -> np.ndarray:
+        ok = np.asarray(self.task.is_success(e))
+        if self.order == 2:
+            ok = ok & np.asarray(self.task.velocity_settled(self.plant.velocity(state)))
+        return ok
+
     def _info(self, e: np.ndarray, success: bool) -> dict[str, Any]:
         return {"error": float(self.task.error_norm(e)), "is_success": bool(success), "t": self.t}
 
@@ -257,15 +351,19 @@ class NonholonomicEnv(gym.Env):
         super().reset(seed=seed)
         self.goal, self.state = self.sample_reset(self.np_random, options)
         self.t = 0.0
-        self._trail = [self.drawer.trail_point(self.system, self.state)] if self.drawer is not None else []
-        e = self.task.error(self.state, self.goal)
-        info = self._info(e, bool(self.task.is_success(e)))
+        self._trail = [self.drawer.trail_point(self.system, self.q)] if self.drawer is not None else []
+        e = self.task.error(self.q, self.goal)
+        info = self._info(e, bool(self._is_success(self.state, e)))
         if self.render_mode == "human":
             self.render()
         return self.observe(self.state, self.goal, self.t), info
 
     def sample_reset(self, rng: np.random.Generator, options: dict[str, Any] | None) -> tuple[np.ndarray, np.ndarray]:
-        """(goal, start state) for a new episode: from `options` if given, else sampled with rng."""
+        """(goal, start state x) for a new episode: from `options` if given, else sampled with rng.
+
+        At order 2 the sampled start is at rest (v = 0); `options["state"]` may be q (v = 0)
+        or the full state x = (q, v).
+        """
         options = dict(options or {})
         unknown = set(options) - {"state", "goal"}
         if unknown:
@@ -275,23 +373,43 @@ class NonholonomicEnv(gym.Env):
         else:
             goal = self.task.sample_goal(rng)
         if options.get("state") is not None:
-            q0 = self.task.validate_state(options["state"], "state")
+            x0 = self._validate_start(options["state"])
         else:
-            q0 = self.task.sample_start(rng, goal)
-        return np.asarray(goal, dtype=float), np.asarray(q0, dtype=float)
+            x0 = self._lift(self.task.sample_start(rng, goal))
+        return np.asarray(goal, dtype=float), np.asarray(x0, dtype=float)
+
+    def _lift(self, q: np.ndarray) -> np.ndarray:
+        """The plant state at rest at configuration q (order 1: q itself)."""
+        return np.asarray(q, dtype=float) if self.order == 1 else self.plant.join(q)
+
+    def _validate_start(self, state: Any) -> np.ndarray:
+        n = self.system.n
+        if self.order == 2:
+            try:
+                arr = np.asarray(state, dtype=float)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"state must be q ({n} numbers) or (q, v) ({self.plant.state_dim} numbers), got {state!r}") from exc
+            if arr.shape == (self.plant.state_dim,):
+                v = arr[n:]
+                if not np.all(np.isfinite(v)):
+                    raise ValueError(f"state: the velocities v must be finite, got {v.tolist()}")
+                return self.plant.join(self.task.validate_state(arr[:n], "state"), v)
+            if arr.shape != (n,):
+                raise ValueError(f"state must have shape ({n},) (q, v = 0) or ({self.plant.state_dim},) (q, v), got shape {arr.shape}")
+        return self._lift(self.task.validate_state(state, "state"))
 
     def step(self, action: Any):
-        u = self.clip_action(validate_action(action, self.system.m))
+        u = self.clip_action(validate_action(action, self.plant.m))
         tr = self.transition(self.state, self.goal, self.t, u)
         self.state = tr.state
         self.t = float(tr.t)
         info = {"error": float(tr.error), "is_success": bool(tr.success), "t": self.t, "out_of_bounds": bool(tr.out_of_bounds)}
         if tr.singular:
-            info[self.system.singular_reason()] = True
+            info[self.plant.singular_reason()] = True
         if tr.fault:
             info["numerical_fault"] = True
         if self.drawer is not None:
-            self._trail.append(self.drawer.trail_point(self.system, self.state))
+            self._trail.append(self.drawer.trail_point(self.system, self.q))
             if len(self._trail) > 2000:
                 del self._trail[:1000]
         if self.render_mode == "human":
@@ -313,10 +431,11 @@ class NonholonomicEnv(gym.Env):
         self.drawer.draw(c, self.system, self.goal, ghost=True)
         if len(self._trail) >= 2:
             c.polyline(np.asarray(self._trail), Colors.trail, 2)
-        self.drawer.draw(c, self.system, self.state, ghost=False)
+        self.drawer.draw(c, self.system, self.q, ghost=False)
         c.scale_bar(1.0)
-        e = self.task.error(self.state, self.goal)
-        c.text(f"{self.spec.id if self.spec else type(self).__name__}  t = {self.t:5.2f} s  |e| = {float(self.task.error_norm(e)):.3f}", (8, 6))
+        e = self.task.error(self.q, self.goal)
+        speed = f"  |v| = {float(np.linalg.norm(self.plant.velocity(self.state))):.2f}" if self.order == 2 else ""
+        c.text(f"{self.spec.id if self.spec else type(self).__name__}  t = {self.t:5.2f} s  |e| = {float(self.task.error_norm(e)):.3f}{speed}", (8, 6))
         if self.render_mode == "rgb_array":
             return c.to_array()
         pg = c.pg

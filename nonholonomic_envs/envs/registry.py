@@ -1,6 +1,8 @@
 """The table of registered envs: one row per ID, registered on `import nonholonomic_envs`.
 
-Adding an env is one row here. `nonholonomic-envs list` prints this table.
+Adding an env is one row here. `nonholonomic-envs list` prints this table. Every kinematic
+env supports `order=2` (the second-order model (7.43), see `envs.core`); give each row an
+`{"order": 2}` variant so the generic tests cover it.
 """
 
 from __future__ import annotations
@@ -32,7 +34,14 @@ ENVS: list[EnvEntry] = [
         entry_point="nonholonomic_envs.envs.unicycle:UnicycleEnv",
         max_episode_steps=400,
         description="kinematic unicycle (7.26), pose stabilization",
-        variants=({}, {"clock": True}),
+        variants=({}, {"clock": True}, {"order": 2}),
+    ),
+    EnvEntry(
+        id="UnicycleDynamic-v0",
+        entry_point="nonholonomic_envs.envs.unicycle_dynamic:UnicycleDynamicEnv",
+        max_episode_steps=400,
+        description="dynamic unicycle (7.7), force/torque inputs, pose stabilization at rest",
+        variants=({}, {"clock": True}, {"m": 3.0, "J": 0.4, "tau_max": (10.0, 2.0)}),
     ),
 ]
 
@@ -54,7 +63,7 @@ def register_all() -> None:
 
 
 def describe(env_id: str) -> dict[str, Any]:
-    """n, m, order and description of a registered env (instantiates it once)."""
+    """n, m, order (the default), orders (supported), state_dim and description of a registered env."""
     e = entry(env_id)
     env = gym.make(env_id)
     try:
@@ -64,6 +73,8 @@ def describe(env_id: str) -> dict[str, Any]:
             "n": int(u.system.n),
             "m": int(u.system.m),
             "order": int(getattr(u, "order", 1)),
+            "orders": [int(o) for o in getattr(u, "orders", (1,))],
+            "state_dim": int(u.plant.state_dim) if hasattr(u, "plant") else int(u.system.n),
             "max_episode_steps": e.max_episode_steps,
             "description": e.description,
         }

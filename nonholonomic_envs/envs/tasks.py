@@ -11,7 +11,10 @@ Conventions shared by every env of the suite:
 * observation of the error: every angle coordinate of e is encoded as (cos, sin) so the
   observation is continuous across the wrap;
 * info["error"] = |e|_2 (angles in rad, lengths in m);
-* success: |linear part of e|_2 < pos_tol and max |angular part of e| < ang_tol.
+* success: |linear part of e|_2 < pos_tol and max |angular part of e| < ang_tol;
+* at order 2 (state x = (q, v), see `envs.core`) the task still sees q; the env adds the
+  velocity terms `velocity_settled(v)` (max_i |v_i| < vel_tol) to success and
+  `velocity_cost(v)` (velocity_weight |v|^2) to the running cost.
 """
 
 from __future__ import annotations
@@ -24,7 +27,11 @@ import numpy as np
 
 from nonholonomic_envs.systems.base import System, check_positive
 
-__all__ = ["TaskConfig", "PointStabilization", "encode_angles", "encoded_dim"]
+__all__ = ["TaskConfig", "PointStabilization", "encode_angles", "encoded_dim", "ORDER2_TASK_FIELDS"]
+
+#: TaskConfig fields that only make sense with velocity states (order 2); giving them to an
+#: order-1 env is a ValueError (nothing is silently ignored).
+ORDER2_TASK_FIELDS = ("vel_tol", "velocity_weight")
 
 
 def encode_angles(e: np.ndarray, angle_mask: Sequence[bool]) -> np.ndarray:
@@ -74,6 +81,8 @@ class TaskConfig:
     error_weights: diagonal weights W of the quadratic cost e^T W e.
     input_weight: weight c_u of the normalized input cost |u / u_max|^2.
     out_of_bounds_penalty: reward subtracted once when the state leaves the bounds.
+    vel_tol: (order 2 only) success also needs max_i |v_i| < vel_tol (units of v).
+    velocity_weight: (order 2 only) weight c_v of the velocity cost |v|^2.
     """
 
     start_low: Sequence[float] | None = None
@@ -87,6 +96,8 @@ class TaskConfig:
     error_weights: Sequence[float] | None = None
     input_weight: float = 0.01
     out_of_bounds_penalty: float = 1000.0
+    vel_tol: float = 0.1
+    velocity_weight: float = 0.1
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:
@@ -142,6 +153,10 @@ class PointStabilization:
             raise ValueError(f"input_weight must be a finite number >= 0, got {c.input_weight!r}")
         if not (math.isfinite(c.out_of_bounds_penalty) and c.out_of_bounds_penalty >= 0):
             raise ValueError(f"out_of_bounds_penalty must be a finite number >= 0, got {c.out_of_bounds_penalty!r}")
+        check_positive("vel_tol", c.vel_tol)
+        if not (isinstance(c.velocity_weight, (int, float)) and math.isfinite(c.velocity_weight) and c.velocity_weight >= 0):
+            raise ValueError(f"velocity_weight must be a finite number >= 0, got {c.velocity_weight!r}")
+        self.vel_tol = float(c.vel_tol)
         self.pos_tol = float(c.pos_tol)
         self.ang_tol = float(c.ang_tol)
         self._check_goal_in_bounds(self.goal, "goal")
@@ -216,3 +231,12 @@ class PointStabilization:
         cost = np.sum(self.error_weights * np.square(e), axis=-1)
         cost = cost + self.config.input_weight * np.sum(np.square(np.asarray(u) / u_max), axis=-1)
         return -dt * cost - self.config.out_of_bounds_penalty * np.asarray(out_of_bounds, dtype=float)
+
+    # ----- velocity terms (order 2: the env's state carries the reduced velocities v) -----
+    def velocity_cost(self, v: np.ndarray) -> np.ndarray:
+        """Running cost of the velocities, c_v |v|^2, shape (...,)."""
+        return self.config.velocity_weight * np.sum(np.square(v), axis=-1)
+
+    def velocity_settled(self, v: np.ndarray) -> np.ndarray:
+        """True where max_i |v_i| < vel_tol (the system is at rest), shape (...,)."""
+        return np.max(np.abs(v), axis=-1) < self.vel_tol

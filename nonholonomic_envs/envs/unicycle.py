@@ -76,12 +76,17 @@ class UnicycleEnv(NonholonomicEnv):
 
     ## Arguments
 
-    `gym.make("Unicycle-v0", dt=0.05, u_max=(2.0, 4.0), clock=False, clock_frequencies=(1.0, 2.0),
+    `gym.make("Unicycle-v0", dt=0.05, order=1, u_max=(2.0, 4.0), clock=False, clock_frequencies=(1.0, 2.0),
     terminate_on_success=True, goal=None, goal_low=None, goal_high=None, start_low=None,
     start_high=None, pos_tol=0.05, ang_tol=0.1, state_bound=10.0, error_weights=None,
     input_weight=0.01, out_of_bounds_penalty=1000.0, render_mode=None)`
 
     Invalid values raise `ValueError` naming the argument.
+
+    With `order=2` the model is the second-order kinematic model (7.43): state
+    (x, y, theta, v1, v2) with (v1, v2) the velocities (v, w) above, action the
+    accelerations (a1, a2) = (v1dot, v2dot) bounded by `a_max` (default (4.0, 8.0)), the
+    observation followed by (v1, v2), success also at rest; see `envs.core`.
     """
 
     system_cls = Unicycle

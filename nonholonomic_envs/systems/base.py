@@ -166,6 +166,31 @@ class System(ABC):
             raise ValueError(f"params must be a {self.Params.__name__}, got {type(params).__name__}")
         self.params = params
 
+    # ----- plant interface ------------------------------------------------------------
+    # The env core integrates a *plant*: for the kinematic model (order 1) the plant is the
+    # System itself and its state x is the configuration q; `systems.second_order` wraps a
+    # System into the second-order model (7.43) or a reduced dynamic model (7.39)-(7.42),
+    # whose state is x = (q, v). The env core only uses the members below plus
+    # `step`, `n` (= dim x), `m`, `input_names`, `singular` and `singular_reason`.
+    #: 1: kinematic model (x = q, inputs are velocities); 2: x = (q, v), see `SecondOrder`.
+    order: ClassVar[int] = 1
+    #: The env keyword that bounds this plant's inputs ("u_max", "a_max" or "tau_max").
+    action_bound_name: ClassVar[str] = "u_max"
+
+    @property
+    def system(self) -> "System":
+        """The kinematic system whose configuration q the task sees (order 1: self)."""
+        return self
+
+    @property
+    def state_dim(self) -> int:
+        """Dimension of the plant state x (order 1: n)."""
+        return self.n
+
+    def configuration(self, x: np.ndarray) -> np.ndarray:
+        """The configuration q of a plant state x, (..., state_dim) -> (..., system.n)."""
+        return np.asarray(x, dtype=float)
+
     # ----- description -------------------------------------------------------------
     @property
     @abstractmethod

@@ -32,7 +32,7 @@ def run_episode(env, agent, *, seed: int, steps: int | None, options: dict | Non
     obs, info = env.reset(seed=seed, options=options)
     u = env.unwrapped
     limit = steps if steps is not None else (env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else 400)
-    qs, ts, errs, acts, trail = [u.state.copy()], [u.t], [info["error"]], [], [u.drawer.trail_point(u.system, u.state)]
+    qs, ts, errs, acts, trail = [u.state.copy()], [u.t], [info["error"]], [], [u.drawer.trail_point(u.system, u.q)]
     succ = [info["is_success"]]
     if frames is not None:
         frames.append(env.render())
@@ -43,7 +43,7 @@ def run_episode(env, agent, *, seed: int, steps: int | None, options: dict | Non
         obs, r, term, trunc, info = env.step(a[0])
         qs.append(u.state.copy()); ts.append(u.t); errs.append(info["error"]); acts.append(np.asarray(a[0], dtype=float))
         succ.append(info["is_success"])
-        trail.append(u.drawer.trail_point(u.system, u.state))
+        trail.append(u.drawer.trail_point(u.system, u.q))
         if frames is not None:
             frames.append(env.render())
         if term or trunc:

@@ -228,6 +228,13 @@ def _numeric_rank(M: sp.Matrix, q: Sequence[sp.Symbol], trials: int = 3) -> int:
     return max(ranks)
 
 
+def _numeric_max(M: sp.Matrix, q: Sequence[sp.Symbol], trials: int = 4) -> float:
+    """max |M(q)| over random points (a cheap test for an identically zero matrix)."""
+    rng = np.random.default_rng(54321)
+    f = sp.lambdify([tuple(q)], M, modules="numpy")
+    return max(float(np.max(np.abs(np.asarray(f(tuple(rng.uniform(-1.0, 1.0, len(q)))), dtype=float)), initial=0.0)) for _ in range(trials))
+
+
 # ---------------------------------------------------------------------------------------
 # the reduction
 # ---------------------------------------------------------------------------------------
@@ -329,9 +336,11 @@ def reduce(
     if _numeric_rank(G, model.q + model.parameters) != m:
         raise ValueError("G must have full column rank")
     if model.A is not None:
-        AtG = sp.simplify(model.A.T * G)
-        if AtG != sp.zeros(*AtG.shape):
-            raise ValueError(f"G must span ker A^T: A^T G = {AtG} != 0")
+        # numeric check first (cheap for large models), symbolic only when simplifying
+        if _numeric_max(model.A.T * G, model.q + model.parameters) > 1e-9 or (
+            simplify and sp.simplify(model.A.T * G) != sp.zeros(model.A.shape[1], m)
+        ):
+            raise ValueError("G must span ker A^T: A^T G != 0")
         k = _numeric_rank(model.A, model.q + model.parameters)
         if n - k != m:
             raise ValueError(f"G has m = {m} columns but ker A^T has dimension n - k = {n - k}")

@@ -16,6 +16,7 @@ import math
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import gymnasium as gym
 import numpy as np
@@ -93,9 +94,10 @@ def test_property_rollouts_stay_finite_and_valid(variant, seed, data):
 
 def _ranged_fields(env_id: str):
     cls = _env_class(env_id)
-    params_cls = cls.system_cls.Params
-    defaults = params_cls()
-    return params_cls, defaults, params_cls.ranges()
+    # dynamic envs also take the plant's physical parameters (masses, inertias)
+    classes = [cls.system_cls.Params] + ([cls.plant_cls.Params] if getattr(cls, "plant_cls", None) is not None else [])
+    defaults = SimpleNamespace(**{k: getattr(p(), k) for p in classes for k in p.field_names()})
+    return classes, defaults, {k: r for p in classes for k, r in p.ranges().items()}
 
 
 def _valid_value(rng, low, high, default):
@@ -190,6 +192,8 @@ def _probe(env_id: str, kwargs: dict, seed: int, steps: int, agent: str = "rando
     import os
 
     env = dict(os.environ, PYTHONHASHSEED=hashseed, SDL_VIDEODRIVER="dummy")
+    # the code under test (this checkout), not whatever copy is installed
+    env["PYTHONPATH"] = os.pathsep.join([str(PROBE.parent.parent)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
     out = subprocess.run([sys.executable, str(PROBE), env_id, json.dumps(kwargs), str(seed), str(steps), agent],
                          capture_output=True, text=True, env=env, check=True, cwd=str(PROBE.parent.parent))
     return out.stdout.strip().splitlines()[-1]

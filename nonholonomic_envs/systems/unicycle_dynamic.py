@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from nonholonomic_envs.systems.base import Params, check_positive
+from nonholonomic_envs.systems.base import Params, param
 from nonholonomic_envs.systems.dynamics import DynamicSystem, LagrangianModel
 from nonholonomic_envs.systems.unicycle import Unicycle
 
@@ -33,12 +33,8 @@ __all__ = ["UnicycleDynamics", "UnicycleDynamicParams"]
 class UnicycleDynamicParams(Params):
     """m: mass [kg] (> 0); J: moment of inertia about the vertical axis [kg m^2] (> 0)."""
 
-    m: float = 1.0
-    J: float = 0.1
-
-    def validate(self) -> None:
-        check_positive("m", self.m)
-        check_positive("J", self.J)
+    m: float = param(1.0, 0.0, None, closed=(False, True), doc="mass [kg]")
+    J: float = param(0.1, 0.0, None, closed=(False, True), doc="moment of inertia about the vertical axis [kg m^2]")
 
 
 class UnicycleDynamics(DynamicSystem):

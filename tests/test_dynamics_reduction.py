@@ -14,7 +14,7 @@ import sympy as sp
 from scipy.integrate import solve_ivp
 
 from dynamics_models import constrained_lagrange_rhs, offset_unicycle, space_robot
-from nonholonomic_envs.systems.dynamics import LagrangianModel, fused_lambdify, reduce
+from nonholonomic_envs.systems.dynamics import LagrangianModel, fused_lambdify, reduce, solve_small
 from nonholonomic_envs.systems.second_order import SecondOrder
 from nonholonomic_envs.systems.unicycle import Unicycle
 from nonholonomic_envs.systems.unicycle_dynamic import UnicycleDynamics
@@ -313,3 +313,18 @@ def test_kernels_batched_equals_rowwise():
     ct = k.computed_torque(x[..., :3], x[..., 3:], tau)
     assert ct.shape == (4, 3, 2)
     assert np.allclose(ct[1, 2], k.computed_torque(x[1, 2, :3], x[1, 2, 3:], tau[1, 2]), atol=1e-15)
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
+def test_solve_small_matches_lapack(k):
+    rng = np.random.default_rng(k)
+    M = rng.normal(size=(6, 5, k, k)) + 2.0 * np.eye(k)
+    b = rng.normal(size=(6, 5, k))
+    Bm = rng.normal(size=(6, 5, k, 3))
+    assert np.allclose(solve_small(M, b), np.linalg.solve(M, b[..., None])[..., 0], rtol=1e-10, atol=1e-12)
+    assert np.allclose(solve_small(M, Bm), np.linalg.solve(M, Bm), rtol=1e-10, atol=1e-12)
+    assert np.allclose(solve_small(M[2, 1], b[2, 1]), solve_small(M, b)[2, 1], rtol=0, atol=1e-15)
+    # a singular matrix in the batch gives non-finite entries there only (no exception)
+    M[0, 0] = 0.0
+    x = solve_small(M, b)
+    assert not np.all(np.isfinite(x[0, 0])) and np.all(np.isfinite(x[1:]))

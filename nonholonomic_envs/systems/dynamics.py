@@ -78,6 +78,7 @@ __all__ = [
     "DynamicSystem",
     "reduce",
     "fused_lambdify",
+    "solve_small",
 ]
 
 
@@ -136,6 +137,45 @@ def fused_lambdify(
         return out
 
     return evaluate
+
+
+def solve_small(M: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Batched solve of M x = b, M (..., k, k), b (..., k) or (..., k, p).
+
+    Closed form (Cramer's rule) for k <= 3, where numpy's batched LAPACK call is dominated
+    by its per-matrix overhead; `np.linalg.solve` otherwise. A singular M gives inf/NaN
+    entries (which the env treats as a numerical fault) instead of raising.
+    """
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        return _solve_small(np.asarray(M, dtype=float), np.asarray(b, dtype=float))
+
+
+def _solve_small(M: np.ndarray, b: np.ndarray) -> np.ndarray:
+    k = M.shape[-1]
+    vec = b.ndim == M.ndim - 1
+    B = b[..., None] if vec else b
+    if k == 1:
+        x = B / M[..., :1, :1]
+    elif k == 2:
+        a, c_, d_, e = M[..., 0, 0], M[..., 0, 1], M[..., 1, 0], M[..., 1, 1]
+        inv_det = 1.0 / (a * e - c_ * d_)
+        x0 = (e[..., None] * B[..., 0, :] - c_[..., None] * B[..., 1, :]) * inv_det[..., None]
+        x1 = (a[..., None] * B[..., 1, :] - d_[..., None] * B[..., 0, :]) * inv_det[..., None]
+        x = np.stack([x0, x1], axis=-2)
+    elif k == 3:
+        r0, r1, r2 = M[..., 0, :], M[..., 1, :], M[..., 2, :]
+        c0, c1, c2 = np.cross(r1, r2), np.cross(r2, r0), np.cross(r0, r1)  # adjugate columns
+        inv_det = 1.0 / np.sum(r0 * c0, axis=-1)
+        adj = np.stack([c0, c1, c2], axis=-1)  # inverse = adj * inv_det
+        x = np.einsum("...ij,...jp->...ip", adj, B) * inv_det[..., None, None]
+    else:
+        batch = np.broadcast_shapes(M.shape[:-2], B.shape[:-2])
+        M = np.broadcast_to(M, batch + M.shape[-2:])
+        bad = ~np.isfinite(np.linalg.cond(M)) if M.size else np.zeros(batch, dtype=bool)
+        Msafe = np.where(bad[..., None, None], np.eye(k), M)
+        x = np.linalg.solve(Msafe, np.broadcast_to(B, batch + B.shape[-2:]))
+        x = np.where(bad[..., None, None], np.nan, x)
+    return x[..., 0] if vec else x
 
 
 # ---------------------------------------------------------------------------------------
@@ -407,7 +447,7 @@ class ReducedKernels:
         """Forward dynamics M^{-1} (G^T S tau - m(q, v)), (..., m)."""
         _, M, GtS, mvec = self.terms(q, v)
         rhs = np.einsum("...ij,...j->...i", GtS, np.asarray(tau, dtype=float)) - mvec
-        return np.linalg.solve(M, rhs[..., None])[..., 0]
+        return solve_small(M, rhs)
 
     def computed_torque(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """The computed torque (7.42): tau = (G^T S)^{-1} (M a + m(q, v)), (..., p)."""
@@ -415,7 +455,7 @@ class ReducedKernels:
             self.model.computed_torque  # raises the explanatory ValueError
         _, M, GtS, mvec = self.terms(q, v)
         rhs = np.einsum("...ij,...j->...i", M, np.asarray(a, dtype=float)) + mvec
-        return np.linalg.solve(GtS, rhs[..., None])[..., 0]
+        return solve_small(GtS, rhs)
 
     def xdot(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Right-hand side (G v, vdot) of the reduced state-space model, (..., n + m)."""
@@ -423,7 +463,7 @@ class ReducedKernels:
         q, v = x[..., : self.n], x[..., self.n :]
         G, M, GtS, mvec = self.terms(q, v)
         rhs = np.einsum("...ij,...j->...i", GtS, np.asarray(tau, dtype=float)) - mvec
-        vdot = np.linalg.solve(M, rhs[..., None])[..., 0]
+        vdot = solve_small(M, rhs)
         qdot = np.einsum("...ij,...j->...i", G, v)
         return np.concatenate([qdot, np.broadcast_to(vdot, qdot.shape[:-1] + vdot.shape[-1:])], axis=-1)
 
@@ -494,14 +534,14 @@ class DynamicSystem(SecondOrder):
         x = np.asarray(x, dtype=float)
         _, M, GtS, _ = self.kernels.terms(self.configuration(x), self.velocity(x))
         out = np.zeros(x.shape[:-1] + (self.n, GtS.shape[-1]))
-        out[..., self.system.n :, :] = np.linalg.solve(M, GtS)
+        out[..., self.system.n :, :] = solve_small(M, GtS)
         return out
 
     def f(self, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float)
         q, v = self.configuration(x), self.velocity(x)
         _, M, _, mvec = self.kernels.terms(q, v)
-        return np.concatenate([self.system.qdot(q, v), -np.linalg.solve(M, mvec[..., None])[..., 0]], axis=-1)
+        return np.concatenate([self.system.qdot(q, v), -solve_small(M, mvec)], axis=-1)
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Forward dynamics vdot = M^{-1} (G^T S tau - m(q, v))."""

@@ -140,14 +140,21 @@ class SecondOrder(System):
         return np.concatenate([Aq, np.zeros(x.shape[:-1] + (self._system.m, Aq.shape[-1]))], axis=-2)
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """vdot as a function of (q, v, input): here the input itself, a."""
-        return np.broadcast_to(np.asarray(u, dtype=float), np.broadcast_shapes(np.shape(v), np.shape(u))).copy()
+        """vdot as a function of (q, v, input): here the input itself, a (not copied)."""
+        return np.asarray(u, dtype=float)
 
     def qdot(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """xdot = (f(q) + G(q) v, vdot(q, v, u)), shape (..., n)."""
         x = np.asarray(x, dtype=float)
-        q, v = self.configuration(x), self.velocity(x)
-        return np.concatenate([self._system.qdot(q, v), self.acceleration(q, v, np.asarray(u, dtype=float))], axis=-1)
+        n = self._system.n
+        q, v = x[..., :n], x[..., n:]
+        qd = self._system.qdot(q, v)
+        acc = self.acceleration(q, v, u)
+        batch = qd.shape[:-1] if acc.shape[:-1] == qd.shape[:-1] else np.broadcast_shapes(qd.shape[:-1], acc.shape[:-1])
+        out = np.empty(batch + (n + self._system.m,))
+        out[..., :n] = qd
+        out[..., n:] = acc
+        return out
 
     # ----- integration and charts ------------------------------------------------------------
     def wrap(self, x: np.ndarray) -> np.ndarray:

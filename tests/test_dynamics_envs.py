@@ -304,3 +304,30 @@ def test_list_shows_order():
         assert main(["list"]) == 0
     line = next(ln for ln in buf.getvalue().splitlines() if ln.startswith("UnicycleDynamic-v0"))
     assert line.split()[1:5] == ["3", "2", "2", "2"]
+
+
+@pytest.mark.parametrize("env_id", ORDER2_IDS)
+def test_batched_transition_and_observe_equal_rowwise_at_order_2(env_id):
+    """The native vector env calls transition/observe with batches: same results as rows."""
+    env = gym.make(env_id, clock=True, **_kw2(env_id))
+    u = env.unwrapped
+    rng = np.random.default_rng(9)
+    goals, states = [], []
+    for i in range(6):
+        g, x = u.sample_reset(rng, None)
+        x = x.copy()
+        x[u.system.n :] = rng.uniform(-0.5, 0.5, u.system.m)
+        goals.append(g)
+        states.append(x)
+    goals, states = np.stack(goals), np.stack(states)
+    t = rng.uniform(0, 3, 6)
+    acts = u.clip_action(rng.uniform(-1.5, 1.5, (6, u.plant.m)) * u.u_max)
+    tr = u.transition(states, goals, t, acts)
+    obs = u.observe(tr.state, goals, tr.t)
+    for i in range(6):
+        tri = u.transition(states[i], goals[i], t[i], acts[i])
+        assert np.array_equal(tri.state, tr.state[i])
+        for name in ("reward", "terminated", "success", "error"):
+            assert np.array_equal(np.asarray(getattr(tri, name)), np.asarray(getattr(tr, name))[i]), name
+        assert np.array_equal(u.observe(tri.state, goals[i], tri.t), obs[i])
+    env.close()

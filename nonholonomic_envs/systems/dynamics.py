@@ -485,6 +485,9 @@ class ReducedKernels:
 # ---------------------------------------------------------------------------------------
 # the dynamic plant
 # ---------------------------------------------------------------------------------------
+_REDUCTIONS: dict[tuple, tuple["ReducedModel", "ReducedKernels"]] = {}
+
+
 class DynamicSystem(SecondOrder):
     """A reduced dynamic model as a plant: x = (q, v), input tau (generalized forces).
 
@@ -510,11 +513,24 @@ class DynamicSystem(SecondOrder):
         ks = system.symbolic()
         if ks.f is not None:
             raise ValueError(f"{type(self).__name__}: the reduction of section 7.6 needs a driftless kinematic model")
-        model = self._build_lagrangian(tuple(ks.q))
-        if model.A is None and ks.A is not None:
-            model = LagrangianModel(q=model.q, B=model.B, S=model.S, A=ks.A, U=model.U)
-        self.reduced = reduce(model, ks.G, v=self._velocity_symbols(), simplify=self.simplify)
-        self.kernels = self.reduced.kernels()
+        # the reduction is pure sympy work that depends only on these: compute it once per
+        # (plant class, parameters, kinematic system) and share it between env instances
+        key = (type(self), dyn_params, type(system), system.params)
+        try:
+            cached = _REDUCTIONS.get(key)
+        except TypeError:  # unhashable parameter values: no sharing
+            key, cached = None, None
+        if cached is None:
+            model = self._build_lagrangian(tuple(ks.q))
+            if model.A is None and ks.A is not None:
+                model = LagrangianModel(q=model.q, B=model.B, S=model.S, A=ks.A, U=model.U)
+            red = reduce(model, ks.G, v=self._velocity_symbols(), simplify=self.simplify)
+            cached = (red, red.kernels())
+            if key is not None:
+                if len(_REDUCTIONS) >= 64:
+                    _REDUCTIONS.pop(next(iter(_REDUCTIONS)))
+                _REDUCTIONS[key] = cached
+        self.reduced, self.kernels = cached
 
     @abstractmethod
     def _build_lagrangian(self, q: tuple[sp.Symbol, ...]) -> LagrangianModel:

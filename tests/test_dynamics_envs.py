@@ -331,3 +331,34 @@ def test_batched_transition_and_observe_equal_rowwise_at_order_2(env_id):
             assert np.array_equal(np.asarray(getattr(tri, name)), np.asarray(getattr(tr, name))[i]), name
         assert np.array_equal(u.observe(tri.state, goals[i], tri.t), obs[i])
     env.close()
+
+
+def test_computed_torque_wrapper_turns_unicycle_dynamic_into_order_2():
+    from nonholonomic_envs.envs.computed_torque import ComputedTorque
+
+    dyn = ComputedTorque(gym.make("UnicycleDynamic-v0", m=1.7, J=0.3, tau_max=(100.0, 100.0), terminate_on_success=False), a_max=(4.0, 8.0))
+    kin = gym.make("Unicycle-v0", order=2, terminate_on_success=False)  # default a_max = (4, 8)
+    assert dyn.action_space == kin.action_space
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        gym_check_env(dyn, skip_render_check=True)
+    rng = np.random.default_rng(1)
+    dyn.reset(seed=4)
+    kin.reset(seed=4)
+    for _ in range(40):
+        a = rng.uniform(-6, 6, 2).astype(np.float32)  # beyond a_max too: both clip alike
+        o1, _, _, _, info = dyn.step(a)
+        o2, *_ = kin.step(a)
+        assert not info["torque_saturated"]
+        assert np.allclose(dyn.unwrapped.state, kin.unwrapped.state, rtol=0, atol=1e-12)
+        assert np.allclose(o1, o2, atol=1e-6)
+    sat = ComputedTorque(gym.make("UnicycleDynamic-v0", tau_max=(0.1, 0.1)), a_max=4.0)
+    sat.reset(seed=0)
+    assert sat.step(np.array([4.0, 0.0], dtype=np.float32))[4]["torque_saturated"]
+    for bad in (0.0, -1.0, (1.0, 2.0, 3.0), "x"):
+        with pytest.raises(ValueError, match="a_max"):
+            ComputedTorque(gym.make("UnicycleDynamic-v0"), a_max=bad)
+    with pytest.raises(ValueError, match="dynamic env"):
+        ComputedTorque(gym.make("Unicycle-v0", order=2), a_max=1.0)
+    with pytest.raises(ValueError, match="action"):
+        sat.step(np.array([np.nan, 0.0]))

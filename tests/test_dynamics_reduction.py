@@ -328,3 +328,22 @@ def test_solve_small_matches_lapack(k):
     M[0, 0] = 0.0
     x = solve_small(M, b)
     assert not np.all(np.isfinite(x[0, 0])) and np.all(np.isfinite(x[1:]))
+
+
+def test_change_of_coordinates_space_robot_theta_to_q():
+    """Writing the space robot in theta (B(theta), A = B 1, S = P^T) and moving it to
+    q = (theta_1, phi) gives the model built directly in q (the route for (7.31))."""
+    model_q, Gq, red, B_th, th, P, Tm = _space3()
+    n = len(th)
+    model_th = LagrangianModel(q=th, B=B_th, S=P.T, A=B_th * sp.ones(n, 1))
+    moved = model_th.in_coordinates(model_q.q, list(Tm * sp.Matrix(model_q.q)))
+    rng = np.random.default_rng(11)
+    parts = [(moved.B, model_q.B), (moved.S, model_q.S), (moved.A, model_q.A)]
+    for a_, b_ in parts:
+        fa, fb = sp.lambdify([model_q.q], a_, "numpy"), sp.lambdify([model_q.q], b_, "numpy")
+        for _ in range(3):
+            q = rng.uniform(-np.pi, np.pi, n)
+            assert np.allclose(np.asarray(fa(q), dtype=float), np.asarray(fb(q), dtype=float), atol=1e-12)
+    assert _zero(moved.S - sp.Matrix.vstack(sp.zeros(1, n - 1), sp.eye(n - 1)))
+    with pytest.raises(ValueError, match="old coordinates"):
+        model_th.in_coordinates(model_q.q, list(model_q.q)[:2])

@@ -49,11 +49,13 @@ Build a `LagrangianModel` (sympy) and reduce it with a kinematic basis G(q)::
     k.vdot(q, v, tau) (..., m); k.computed_torque(q, v, a) (..., p); k.xdot(x, tau) (..., n+m)
     k.kinetic_energy(q, v), k.potential(q), k.power(q, v, tau)   # T, U, qdot^T S tau  (...,)
 
-For the n-body space robot of section 7.7: B = B(theta) of (7.31) expressed in the
-coordinates q = (theta_1, phi) (B_q = T^T B T with theta = T q = [1 S] q), A_q = T^T B 1
-(the zero angular momentum constraint (7.30)), generalized forces P^T tau in theta, i.e.
-S_q = T^T P^T = [0; I_{n-1}], and G the columns of (7.33). `reduce(..., simplify=False)`
-skips sympy simplification for large models.
+For the n-body space robot of section 7.7: write the model in theta, B = B(theta) of
+(7.31), A = B(theta) 1 (zero angular momentum (7.30)), S = P^T (joint torques, (7.32)),
+then move it to q = (theta_1, phi) with `model.in_coordinates(q, T q)`, theta = T q = [1 S] q
+(this gives B_q = T^T B T, A_q = T^T B 1, S_q = T^T P^T = [0; I_{n-1}]), and reduce it with
+G the columns of (7.33). `reduce(..., simplify=False)` skips sympy simplification for large
+models. Note the chapter's M(phi) = P B P^T is a misprint: M = G^T B G = (P B^{-1} P^T)^{-1}
+(docs/errata.md).
 
 `DynamicSystem` wraps a reduced model into a plant (a `SecondOrder` `System` whose input
 is tau) that the env core integrates; see `systems/unicycle_dynamic.py` for an example.
@@ -233,6 +235,25 @@ class LagrangianModel:
         A = None if self.A is None else self.A.subs(values)
         rest = tuple(p for p in self.parameters if p not in values)
         return LagrangianModel(q=self.q, B=self.B.subs(values), S=self.S.subs(values), A=A, U=self.U.subs(values), parameters=rest)
+
+    def in_coordinates(self, new_q: Sequence[sp.Symbol], old_of_new: Sequence[sp.Expr]) -> "LagrangianModel":
+        """The same mechanical system in coordinates new_q, with q_old = old_of_new(new_q).
+
+        With J = d q_old / d new_q: B' = J^T B J, S' = J^T S, A' = J^T A (the constraint
+        A^T qdot_old = 0 becomes A'^T qdot_new = 0), U' = U(q_old(new_q)). E.g. the n-body
+        space robot: from theta to q = (theta_1, phi) with theta = [1 S] q (section 7.5.2).
+        """
+        new_q = tuple(new_q)
+        old = sp.Matrix(list(old_of_new))
+        if old.shape[0] != self.n:
+            raise ValueError(f"old_of_new must give the {self.n} old coordinates, got {old.shape[0]}")
+        J = old.jacobian(sp.Matrix(new_q))
+        sub = dict(zip(self.q, list(old)))
+        B = J.T * self.B.subs(sub, simultaneous=True) * J
+        S = J.T * self.S.subs(sub, simultaneous=True)
+        A = None if self.A is None else J.T * self.A.subs(sub, simultaneous=True)
+        U = sp.sympify(self.U).subs(sub, simultaneous=True)
+        return LagrangianModel(q=new_q, B=B, S=S, A=A, U=U, parameters=self.parameters)
 
     def qdot_symbols(self) -> tuple[sp.Symbol, ...]:
         return tuple(sp.Symbol(f"{s.name}_dot", real=True) for s in self.q)

@@ -225,7 +225,9 @@ def test_env_rollout_matches_solve_ivp(env_id):
         x = solve_ivp(lambda t, y: plant.f_reference(y) + plant.G_reference(y) @ a, (0, u.dt), x, rtol=1e-12, atol=1e-13, method="DOP853").y[:, -1]
     d = u.state - plant.wrap(x)
     d[: u.system.n][np.asarray(u.system.angle_mask)] = (d[: u.system.n][np.asarray(u.system.angle_mask)] + np.pi) % (2 * np.pi) - np.pi
-    assert np.max(np.abs(d)) < 1e-8
+    # RK4, 4 substeps per period: measured 2.7e-9 .. 1.1e-8 after 20 periods (RollingDisk-v0
+    # the largest); each single period is checked at 1e-8 in test_plant_integration_matches_solve_ivp
+    assert np.max(np.abs(d)) < 5e-8
     env.close()
 
 

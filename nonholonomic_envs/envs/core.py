@@ -370,13 +370,16 @@ class NonholonomicEnv(gym.Env):
         unknown = set(options) - {"state", "goal"}
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: ['goal', 'state']")
+        has_state = options.get("state") is not None
+        x0 = self._validate_start(options["state"]) if has_state else None
         if options.get("goal") is not None:
             goal = self.task.validate_state(options["goal"], "goal")
+        elif has_state:
+            # a task whose goal depends on the start (PPR-v0's reconfiguration) derives it
+            goal = self.task.sample_goal_given_start(rng, self.plant.configuration(x0))
         else:
             goal = self.task.sample_goal(rng)
-        if options.get("state") is not None:
-            x0 = self._validate_start(options["state"])
-        else:
+        if x0 is None:
             x0 = self._lift(self.task.sample_start(rng, goal))
         return np.asarray(goal, dtype=float), np.asarray(x0, dtype=float)
 

@@ -364,3 +364,14 @@ def test_computed_torque_wrapper_turns_unicycle_dynamic_into_order_2():
         ComputedTorque(gym.make("Unicycle-v0", order=2), a_max=1.0)
     with pytest.raises(ValueError, match="action"):
         sat.step(np.array([np.nan, 0.0]))
+
+
+@pytest.mark.parametrize("env_id", ORDER2_IDS)
+def test_env_docstring_documents_order_2(env_id):
+    env = gym.make(env_id, **_kw2(env_id))
+    doc = type(env.unwrapped).__doc__ or ""
+    bound = env.unwrapped.plant.action_bound_name
+    env.close()
+    assert bound in doc
+    if 1 in _orders(env_id):
+        assert "order=2" in doc

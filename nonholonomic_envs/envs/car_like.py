@@ -151,6 +151,10 @@ class CarLikeEnv(NonholonomicEnv):
     `gym.make("CarLike-v0", drive="rear", l=0.5, phi_max=pi/4, dt=0.05, u_max=(2.0, 2.0), ...)`
     plus the task arguments of `Unicycle-v0`. drive in {"rear", "front"}; l (wheelbase, m) > 0;
     phi_max (rad) in (0, pi/2). Invalid values raise `ValueError` naming the argument.
+
+    With `order=2`: the second-order kinematic model (7.43), state (q, v1, v2) with v_i the
+    order-1 input u_i, action the accelerations (a1, a2) = (v1dot, v2dot) bounded by `a_max`
+    (default (4, 4)), observation followed by (v1, v2), success also at rest; see `envs.core`.
     """
 
     system_cls = CarLike

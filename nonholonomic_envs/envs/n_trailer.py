@@ -122,6 +122,10 @@ class NTrailerEnv(NonholonomicEnv):
     integer >= 0 (0: the car alone, in these coordinates); l > 0; l_i > 0, one length or one
     per trailer; phi_max in (0, pi/2); jackknife_angle in (0, pi). Invalid values raise
     `ValueError` naming the argument.
+
+    With `order=2`: the second-order kinematic model (7.43), state (q, v1, v2) with v_i the
+    order-1 input u_i, action the accelerations (a1, a2) = (v1dot, v2dot) bounded by `a_max`
+    (default (2, 4)), observation followed by (v1, v2), success also at rest; see `envs.core`.
     """
 
     system_cls = NTrailer

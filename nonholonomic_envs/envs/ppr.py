@@ -152,6 +152,10 @@ class PPREnv(NonholonomicEnv):
     plus the task arguments of `Unicycle-v0` except start_low/start_high. inverse in
     {"pseudoinverse", "holonomic"}; l (link length, m) > 0; w (joint-3 weight, m) > 0.
     Invalid values raise `ValueError` naming the argument.
+
+    With `order=2`: the second-order kinematic model (7.43), state (q, v1, v2) with v_i the
+    order-1 input u_i, action the accelerations (a1, a2) = (v1dot, v2dot) bounded by `a_max`
+    (default (4, 4)), observation followed by (v1, v2), success also at rest; see `envs.core`.
     """
 
     system_cls = PPR

@@ -83,6 +83,10 @@ class RollingDiskEnv(NonholonomicEnv):
     task arguments of `Unicycle-v0` (goal, goal_low/high, start_low/high, pos_tol, ang_tol,
     state_bound, error_weights, input_weight, out_of_bounds_penalty). rho (disk radius, m)
     must be > 0. Invalid values raise `ValueError` naming the argument.
+
+    With `order=2`: the second-order kinematic model (7.43), state (q, v1, v2) with v_i the
+    order-1 input u_i, action the accelerations (a1, a2) = (v1dot, v2dot) bounded by `a_max`
+    (default (16, 8)), observation followed by (v1, v2), success also at rest; see `envs.core`.
     """
 
     system_cls = RollingDisk

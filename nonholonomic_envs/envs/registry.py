@@ -34,6 +34,13 @@ ENVS: list[EnvEntry] = [
         description="kinematic unicycle (7.26), pose stabilization",
         variants=({}, {"clock": True}),
     ),
+    EnvEntry(
+        id="SpaceRobot-v0",
+        entry_point="nonholonomic_envs.envs.space_robot:SpaceRobotEnv",
+        max_episode_steps=600,
+        description="free-floating planar n-body space robot (7.33), reconfiguration",
+        variants=({}, {"n_bodies": 2}, {"n_bodies": 4}, {"clock": True}),
+    ),
 ]
 
 

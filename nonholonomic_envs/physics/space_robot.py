@@ -1,0 +1,196 @@
+"""pymunk twin of the planar free-floating n-body space robot (section 7.5.2, 7.7).
+
+The chain is simulated as rigid bodies, independently of the chapter's equations:
+
+* body i is a pymunk `Body(m_i, J_i)` (mass and central moment of inertia of the
+  configured `SpaceRobotParams`; the bodies have no shapes, so they never collide - the
+  chapter's planar model ignores self-collision too), its position the body's centre of
+  mass and its angle theta_i;
+* a `PivotJoint` at each hinge (joint i joins bodies i and i+1 at distance l_i - d_i from
+  the centre of mass of body i and d_{i+1} from that of body i+1);
+* zero gravity, no damping (`space.damping = 1`), no external force.
+
+Two drives:
+
+* **torque** (`step_torque`): the joint torque tau_i acts as +tau_i on body i+1 and -tau_i on
+  body i (generalized force P^T tau of section 7.7), set before every substep (pymunk
+  clears body torques after each step);
+* **velocity** (`step_velocity`): a `SimpleMotor` per joint enforces the relative angular
+  velocity phidot_i. Chipmunk's motor drives w_a - w_b to `rate`, so rate = -phidot_i.
+
+Substepping and timing. `space.step(h)` first moves the positions with the current
+velocities and then solves the velocities (forces, then constraint impulses) at the new
+positions, so positions and velocities are staggered by half a substep (a leapfrog /
+symplectic-Euler scheme). The velocity drive therefore sets, in the call that advances
+time from t to t + h, the motor rate of the *next* position update, i.e. phidot(t + 3h/2),
+and the initial body velocities are those of phidot(h/2): the joint angles then follow the
+midpoint rule (second order in h). Defaults: substep h = 1e-3 s, 50 solver iterations.
+
+Measured accuracy (tests/test_space_robot.py, tests/test_space_robot_physics.py,
+docs/space_robot_validation.md): with h = 1e-3 s the body-1 orientation agrees with the
+kinematic model (7.33) to ~3e-5 rad over 5 s and the error halves when h halves (first
+order: the hinge drift of the iterative solver makes the pivot impulses act at slightly
+different points, a small internal couple that lets the angular momentum drift by O(h)).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+import pymunk
+
+from nonholonomic_envs.systems.space_robot import SpaceRobot
+
+__all__ = ["PymunkSpaceRobot", "DEFAULT_SUBSTEP", "DEFAULT_ITERATIONS"]
+
+DEFAULT_SUBSTEP = 1e-3
+DEFAULT_ITERATIONS = 50
+
+
+class PymunkSpaceRobot:
+    """The n-body chain in a pymunk space, started at configuration q with joint rates v.
+
+    q = (theta_1, phi_1, ..., phi_{n-1}); v = phidot (n-1 joint velocities). The initial
+    body velocities are those of zero linear and angular momentum (the chapter's setting):
+    thetadot = [1 S] G(q) v, rdot_i = sum_j k_ij thetadot_j e_j^perp. The system centre of
+    mass is at the origin.
+    """
+
+    def __init__(
+        self,
+        system: SpaceRobot,
+        q: np.ndarray,
+        v: np.ndarray | None = None,
+        *,
+        substep: float = DEFAULT_SUBSTEP,
+        iterations: int = DEFAULT_ITERATIONS,
+        motors: bool = False,
+    ) -> None:
+        if not (np.isfinite(substep) and substep > 0):
+            raise ValueError(f"substep must be a finite number > 0, got {substep!r}")
+        if int(iterations) < 1:
+            raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
+        self.system = system
+        self.n = system.n_bodies
+        self.substep = float(substep)
+        q = np.asarray(q, dtype=float)
+        v = np.zeros(self.n - 1) if v is None else np.asarray(v, dtype=float)
+        if q.shape != (self.n,) or v.shape != (self.n - 1,):
+            raise ValueError(f"q must have shape ({self.n},) and v shape ({self.n - 1},), got {q.shape}, {v.shape}")
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, 0.0)
+        self.space.damping = 1.0
+        self.space.iterations = int(iterations)
+        self.bodies: list[pymunk.Body] = []
+        for i in range(self.n):
+            b = pymunk.Body(float(system.masses[i]), float(system.inertias[i]))
+            self.space.add(b)
+            self.bodies.append(b)
+        self.set_state(q, v, build_constraints=True, motors=motors)
+        self.t = 0.0
+
+    # ----- state -----------------------------------------------------------------------------
+    def set_state(self, q: np.ndarray, v: np.ndarray, *, build_constraints: bool = False, motors: bool = False) -> None:
+        """Place the bodies at q with zero-momentum velocities of joint rates v."""
+        sysm = self.system
+        q = np.asarray(q, dtype=float)
+        v = np.asarray(v, dtype=float)
+        th = sysm.theta(q)
+        thd = sysm.theta(sysm.qdot(q, v))
+        r = sysm.com_positions(q)
+        eperp = np.stack([-np.sin(th), np.cos(th)], axis=-1)
+        rd = sysm.K @ (thd[:, None] * eperp)
+        for i, b in enumerate(self.bodies):
+            b.position = (float(r[i, 0]), float(r[i, 1]))
+            b.angle = float(th[i])
+            b.velocity = (float(rd[i, 0]), float(rd[i, 1]))
+            b.angular_velocity = float(thd[i])
+        if build_constraints:
+            pts = sysm.joint_positions(q)
+            self.joints = []
+            self.motors = []
+            for i in range(self.n - 1):
+                a, b = self.bodies[i], self.bodies[i + 1]
+                # anchors in body coordinates: joint i+1 at +(l_i - d_i) along body i, -d_{i+1} along body i+1
+                j = pymunk.PivotJoint(a, b, (float(sysm.lengths[i] - sysm.com_offsets[i]), 0.0), (-float(sysm.com_offsets[i + 1]), 0.0))
+                self.space.add(j)
+                self.joints.append(j)
+                if motors:
+                    mo = pymunk.SimpleMotor(a, b, 0.0)
+                    self.space.add(mo)
+                    self.motors.append(mo)
+            assert np.allclose([(self.bodies[i].local_to_world((float(sysm.lengths[i] - sysm.com_offsets[i]), 0.0))) for i in range(self.n - 1)], pts[1:-1], atol=1e-12)
+
+    @property
+    def theta(self) -> np.ndarray:
+        return np.array([b.angle for b in self.bodies])
+
+    @property
+    def omega(self) -> np.ndarray:
+        return np.array([b.angular_velocity for b in self.bodies])
+
+    def q(self) -> np.ndarray:
+        """(theta_1, phi) from the body angles (unwrapped)."""
+        return self.system.q_from_theta(self.theta)
+
+    def v(self) -> np.ndarray:
+        """Joint velocities phidot = P omega."""
+        return np.diff(self.omega)
+
+    def angular_momentum(self) -> float:
+        """sum_i J_i w_i + m_i (r_i - r_c) x rdot_i about the system centre of mass."""
+        m = self.system.masses
+        p = np.array([tuple(b.position) for b in self.bodies])
+        vel = np.array([tuple(b.velocity) for b in self.bodies])
+        c = (m[:, None] * p).sum(0) / m.sum()
+        vc = (m[:, None] * vel).sum(0) / m.sum()
+        rel, vrel = p - c, vel - vc
+        return float(np.sum(self.system.inertias * self.omega) + np.sum(m * (rel[:, 0] * vrel[:, 1] - rel[:, 1] * vrel[:, 0])))
+
+    def linear_momentum(self) -> np.ndarray:
+        return np.sum([b.mass * np.array(tuple(b.velocity)) for b in self.bodies], axis=0)
+
+    def kinetic_energy(self) -> float:
+        return float(sum(b.kinetic_energy for b in self.bodies))
+
+    def hinge_error(self) -> float:
+        """max distance between the two anchors of a pivot (solver drift), metres."""
+        errs = [np.hypot(*(j.a.local_to_world(j.anchor_a) - j.b.local_to_world(j.anchor_b))) for j in self.joints]
+        return float(max(errs, default=0.0))
+
+    # ----- drives --------------------------------------------------------------------------------
+    def step_torque(self, tau: np.ndarray, duration: float) -> None:
+        """Advance by `duration` (a whole number of substeps) under constant joint torques tau."""
+        tau = np.asarray(tau, dtype=float)
+        body_torque = np.zeros(self.n)
+        body_torque[1:] += tau  # +tau_i on body i+1
+        body_torque[:-1] -= tau  # -tau_i on body i
+        for _ in range(self._substeps(duration)):
+            for b, tq in zip(self.bodies, body_torque):
+                b.torque = float(tq)
+            self.space.step(self.substep)
+            self.t += self.substep
+
+    def step_velocity(self, phidot: Callable[[float], np.ndarray], duration: float) -> None:
+        """Advance by `duration` with the joint velocities prescribed by phidot(t) (motors).
+
+        Requires `motors=True` at construction. The motor rate set in the call advancing
+        t -> t + h is phidot(t + 3h/2) (see the module docstring), so start the chain with
+        v = phidot(h/2).
+        """
+        if not self.motors:
+            raise ValueError("step_velocity needs a PymunkSpaceRobot built with motors=True")
+        h = self.substep
+        for _ in range(self._substeps(duration)):
+            rate = np.asarray(phidot(self.t + 1.5 * h), dtype=float)
+            for mo, r in zip(self.motors, rate):
+                mo.rate = -float(r)
+            self.space.step(h)
+            self.t += h
+
+    def _substeps(self, duration: float) -> int:
+        k = int(round(duration / self.substep))
+        if k < 1 or abs(k * self.substep - duration) > 1e-9 * max(1.0, duration):
+            raise ValueError(f"duration {duration!r} must be a positive multiple of the substep {self.substep!r}")
+        return k

@@ -24,6 +24,21 @@ class SpaceRobotReconfiguration(PointStabilization):
     wrapped, the observation is (cos, sin) of each error coordinate).
     """
 
+    #: Largest |angle| accepted in reset options (angles are wrapped to [-pi, pi); beyond this
+    #: the wrap loses precision and the value is almost surely a units mistake).
+    angle_limit: float = 1e4
+
+    def validate_state(self, q: Any, name: str) -> np.ndarray:
+        try:
+            raw = np.asarray(q, dtype=float)
+        except (TypeError, ValueError):
+            raw = None  # the base class reports it, naming `name`
+        if raw is not None and raw.shape == (self.system.n,) and np.all(np.isfinite(raw)):
+            mask = self.angle_mask
+            if np.any(np.abs(raw[mask]) > self.angle_limit):
+                raise ValueError(f"{name} angles must satisfy |angle| <= {self.angle_limit:g} rad (they are wrapped to [-pi, pi)), got {raw.tolist()}")
+        return super().validate_state(q, name)
+
     @classmethod
     def defaults_for(cls, system: System) -> dict[str, Any]:
         # Only the configuration part (theta_1, phi); dynamic states append velocities and

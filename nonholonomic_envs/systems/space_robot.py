@@ -51,7 +51,7 @@ from typing import Any, Sequence
 import numpy as np
 import sympy as sp
 
-from nonholonomic_envs.systems.base import Params, SymbolicModel, System
+from nonholonomic_envs.systems.base import Params, SymbolicModel, System, param
 
 __all__ = [
     "SpaceRobot",
@@ -97,11 +97,11 @@ class SpaceRobotParams(Params):
     Defaults: section 7.8.4, m_i = 10 kg, l_i = 1 m, d_i = 0.5 m.
     """
 
-    n_bodies: int = 3
-    m: Sequence[float] | float | None = None
-    l: Sequence[float] | float | None = None
-    d: Sequence[float] | float | None = None
-    J: Sequence[float] | float | None = None
+    n_bodies: int = param(3, 2, None, doc="number of bodies (integer)")
+    m: Sequence[float] | float | None = param(None, 0.0, None, closed=(False, True), doc="masses m_i [kg]")
+    l: Sequence[float] | float | None = param(None, 0.0, None, closed=(False, True), doc="hinge-to-hinge lengths l_i [m]")
+    d: Sequence[float] | float | None = param(None, 0.0, None, doc="CoM distance d_i from joint i-1, <= l_i [m]")
+    J: Sequence[float] | float | None = param(None, 0.0, None, closed=(False, True), doc="central inertias J_i [kg m^2]")
 
     def __post_init__(self) -> None:
         n = self.n_bodies
@@ -123,6 +123,7 @@ class SpaceRobotParams(Params):
         super().__post_init__()
 
     def validate(self) -> None:
+        super().validate()  # the declared ranges, element by element
         for i, v in enumerate(self.J):
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"J[{i}] (body {i + 1}) must be a finite number > 0, got {v!r}")

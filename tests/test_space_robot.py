@@ -21,6 +21,7 @@ import sympy as sp
 from scipy.integrate import quad, solve_ivp
 
 from nonholonomic_envs.physics import PymunkSpaceRobot
+from nonholonomic_envs.physics.validation import joint_profile
 from nonholonomic_envs.systems.space_robot import SpaceRobot, SpaceRobotParams, com_coefficients, symbolic_chain
 
 DEG = np.pi / 180
@@ -367,16 +368,6 @@ def test_bracket_g3_zero_set_for_equal_uniform_bodies():
 # ----------------------------------------------------------------------------------------
 # pymunk: the same rods, pivot joints, zero gravity, joint velocities enforced by motors
 # ----------------------------------------------------------------------------------------
-def joint_profile(n: int):
-    """A smooth joint-velocity profile with a net shape-space loop (nonzero holonomy)."""
-    k = np.arange(1, n)
-
-    def u(t):
-        return 0.8 * np.sin(k * t + 0.3 * k) + 0.3 * np.cos(0.7 * t * k) - 0.1 * k
-
-    return u
-
-
 #: |theta_1(pymunk) - theta_1(model)| over 5 s with substep 1e-3 s (measured 2.6e-5 rad for
 #: n = 3; the difference is first order in the substep, see the convergence test).
 PYMUNK_THETA1_TOL = 1e-4

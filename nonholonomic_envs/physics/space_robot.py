@@ -26,11 +26,17 @@ time from t to t + h, the motor rate of the *next* position update, i.e. phidot(
 and the initial body velocities are those of phidot(h/2): the joint angles then follow the
 midpoint rule (second order in h). Defaults: substep h = 1e-3 s, 50 solver iterations.
 
-Measured accuracy (tests/test_space_robot.py, tests/test_space_robot_physics.py,
-docs/space_robot_validation.md): with h = 1e-3 s the body-1 orientation agrees with the
-kinematic model (7.33) to ~3e-5 rad over 5 s and the error halves when h halves (first
-order: the hinge drift of the iterative solver makes the pivot impulses act at slightly
-different points, a small internal couple that lets the angular momentum drift by O(h)).
+Under the torque drive the same staggering makes the scheme symplectic Euler: the first
+position update uses v(0) instead of v(h/2), so the angles converge to the Lagrangian model
+at first order in h (the difference halves when h halves).
+
+Measured accuracy (tests/test_space_robot.py, tests/test_space_robot_dynamics.py,
+docs/space_robot_validation.md), substep h = 1e-3 s, 5 s of simulated time:
+* velocity drive vs the kinematic model (7.33): |theta_1 difference| ~3e-5 rad, first order
+  in h (the hinge drift of the iterative solver makes the pivot impulses act at slightly
+  different points, a small internal couple that lets the angular momentum drift by O(h));
+* torque drive vs the Lagrangian model of section 7.7: |theta_1|, |phi| differences
+  ~3e-4 to 6e-4 rad, first order in h; angular momentum drift ~2e-6 kg m^2/s (n = 3).
 """
 
 from __future__ import annotations
@@ -137,6 +143,12 @@ class PymunkSpaceRobot:
     def v(self) -> np.ndarray:
         """Joint velocities phidot = P omega."""
         return np.diff(self.omega)
+
+    def x(self) -> np.ndarray:
+        """The reduced state (theta_1, phi, v) of section 7.7, v = phidot (angles unwrapped).
+
+        Velocities lag the angles by half a substep (see the module docstring)."""
+        return np.concatenate([self.q(), self.v()])
 
     def angular_momentum(self) -> float:
         """sum_i J_i w_i + m_i (r_i - r_c) x rdot_i about the system centre of mass."""

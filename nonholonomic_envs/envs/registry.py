@@ -78,6 +78,13 @@ ENVS: list[EnvEntry] = [
         description="PPR robot under weighted pseudoinverse (7.37) or inverse='holonomic' (7.38); reconfiguration (7.48)",
         variants=({}, {"inverse": "holonomic"}, {"order": 2}),
     ),
+    EnvEntry(
+        id="SpaceRobot-v0",
+        entry_point="nonholonomic_envs.envs.space_robot:SpaceRobotEnv",
+        max_episode_steps=600,
+        description="free-floating planar n-body space robot (7.33), reconfiguration",
+        variants=({}, {"n_bodies": 2}, {"n_bodies": 4}, {"clock": True}),
+    ),
 ]
 
 

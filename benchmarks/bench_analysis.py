@@ -74,28 +74,26 @@ def ntrailer(N: int):
     return gym.make("NTrailer-v0", n_trailers=N).unwrapped.system
 
 
+def _timed(fn):
+    w, c = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, time.perf_counter() - w, time.process_time() - c
+
+
 def timing(repeats: int = 5) -> None:
+    """Wall and CPU (process) time: the machine is shared, so CPU time is the steadier number."""
     q = np.array([0.1, -0.2, 0.3, 0.4, 0.1, -0.3, 0.2])
-    t0 = time.perf_counter()
-    system = ntrailer(3)
-    a = analyze(system, at=q)
-    cold = time.perf_counter() - t0
-    warm = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        a = analyze(system, at=q)
-        warm.append(time.perf_counter() - t)
+    (system, a), cold_w, cold_c = _timed(lambda: (lambda s: (s, analyze(s, at=q)))(ntrailer(3)))
+    warm = [_timed(lambda: analyze(system, at=q))[1:] for _ in range(repeats)]
     gens = generators(system)
-    bare = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        pf = filtration_at(gens, q, system.n - system.m + 1, stop_on_stall=True)
-        bare.append(time.perf_counter() - t)
+    bare = [_timed(lambda: filtration_at(gens, q, system.n - system.m + 1, stop_on_stall=True))[1:] for _ in range(repeats)]
+    pf = filtration_at(gens, q, system.n - system.m + 1, stop_on_stall=True)
+    med = lambda xs, i: statistics.median(x[i] for x in xs)  # noqa: E731
     print(f"machine: {machine()}")
     print(f"NTrailer-v0 n_trailers=3 at q = {q.tolist()}: r = {a.growth_vector} (filtration_at: {pf.dims})")
-    print(f"  analyze(system, at=q), cold (incl. sympy model + jet tables): {cold:.3f} s")
-    print(f"  analyze(system, at=q), warm median of {repeats}: {statistics.median(warm):.3f} s (10 filtrations)")
-    print(f"  filtration_at (one point), warm median of {repeats}: {statistics.median(bare) * 1e3:.1f} ms")
+    print(f"  analyze(system, at=q), cold (incl. sympy model + jet tables): wall {cold_w:.3f} s, CPU {cold_c:.3f} s")
+    print(f"  analyze(system, at=q), warm median of {repeats} (10 filtrations): wall {med(warm, 0):.3f} s, CPU {med(warm, 1):.3f} s")
+    print(f"  filtration_at (one point), warm median of {repeats}: wall {med(bare, 0) * 1e3:.1f} ms, CPU {med(bare, 1) * 1e3:.1f} ms")
 
 
 def symbolic_reference(timeout: float = 300.0) -> None:

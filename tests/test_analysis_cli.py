@@ -48,6 +48,12 @@ def test_analyze_env_with_kwargs(capsys):
     assert d["classification"] == "holonomic" and d["integrable_constraints"] == 1 and len(d["integrals"]) == 1
 
 
+def test_analyze_env_plant(capsys):
+    d = _json(capsys, ["analyze", "Unicycle-v0", "--kwarg", "order=2", "--plant", "--json"])
+    assert d["system"] == "SecondOrder" and d["has_drift"] is True and d["n"] == 5
+    assert d["accessible"] is True and d["brockett"]["satisfied"] is False
+
+
 def test_analyze_at_a_point(capsys):
     d = _json(capsys, ["analyze", "dynamic-unicycle", "--at", "0,0,pi/4,0,0", "--json"])
     assert d["generic"] is False and d["point"][2] == pytest.approx(0.7853981633974483)

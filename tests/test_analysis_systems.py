@@ -262,3 +262,24 @@ def test_ntrailer_irregular_point_exact():
     point = {q[0]: 0, q[1]: 0, q[2]: 0, q[3]: sp.pi / 2, q[4]: 0, q[5]: 0}
     assert _exact_dims([sym.G[:, 0], sym.G[:, 1]], q, point, 6) == [2, 3, 4, 5, 5, 6]
     assert analyze(s, at=[0, 0, 0, math.pi / 2, 0, 0], check_regularity=False).growth_vector == [2, 3, 4, 5, 5, 6]
+
+
+# ----- second-order and dynamic plants (7.43), section 7.7 -------------------------------------------
+@pytest.mark.parametrize("env_id, kw", [("Unicycle-v0", {"order": 2}), ("UnicycleDynamic-v0", {})])
+def test_dynamic_unicycle_plants_are_accessible_and_not_smoothly_stabilizable(env_id, kw):
+    """The env plants (second-order model (7.43), reduced dynamics of section 7.7) agree with the
+    analysis example of section 7.7: accessible, r = (3, 4, 5), (2, 4, 4, 5) at rest, and the
+    Brockett obstruction of the kinematic unicycle is inherited."""
+    from nonholonomic_envs.analysis.examples import DynamicUnicycle
+
+    env = gym.make(env_id, **kw)
+    plant = env.unwrapped.plant
+    env.close()
+    a = analyze(plant)
+    assert a.has_drift and a.accessible and a.growth_vector == analyze(DynamicUnicycle()).growth_vector == [3, 4, 5]
+    rest = analyze(plant, at=[0.3, -0.2, 0.5, 0.0, 0.0])
+    assert rest.accessible and rest.growth_vector == [2, 4, 4, 5]
+    from nonholonomic_envs.analysis import brockett, kalman_rank
+
+    assert brockett(plant, np.zeros(5)).satisfied is False
+    assert kalman_rank(plant, np.zeros(5)).uncontrollable_modes == 1

@@ -94,18 +94,44 @@ def brockett(target, x_e: Sequence[float] | None = None, u_e: Sequence[float] | 
                 m,
             )
         return BrockettResult(None, f"the fields are dependent at x_e (rank G = {rank_G} < m = {m}): Theorem 4 is not decided by the independence argument here", x.tolist(), rank_G, n, m)
-    base = getattr(gens.system, "dynamic_extension_of", None) if gens.system is not None else None
-    if base is not None:
-        kin = base()
+    kin = _kinematic_model(gens.system)
+    if kin is not None:
         k = brockett(kin, x[: kin.n])
         if k.satisfied is False:
-            return BrockettResult(False, f"dynamic extension of {base.__name__}, whose kinematic model violates the condition; the obstruction is preserved under dynamic extension (section 7.3.3)", x.tolist(), rank_G, n, m)
+            return BrockettResult(
+                False,
+                f"dynamic extension of {type(kin).__name__}, whose kinematic model violates the condition; the obstruction is "
+                "preserved under dynamic extension (section 7.3.3) and under the computed-torque feedback (7.42), which "
+                "leaves the image of (x, u) -> f + G u unchanged",
+                x.tolist(),
+                rank_G,
+                n,
+                m,
+            )
     # Jacobian of (x, u) -> f(x) + G(x) u at (x_e, u_e)
     Jx = Jf + sum(u[j] * Jg[j] for j in range(m))
     J = np.hstack([Jx, B])
     if np.linalg.matrix_rank(J) == n:
         return BrockettResult(True, "the map (x, u) -> f(x) + G(x) u is a submersion at (x_e, u_e): its image contains a neighbourhood of 0", x.tolist(), rank_G, n, m)
     return BrockettResult(None, "with drift and a rank-deficient Jacobian of (x, u) -> f + G u, this test does not decide Theorem 4", x.tolist(), rank_G, n, m)
+
+
+def _kinematic_model(system):
+    """The kinematic model a system with drift is the dynamic extension of, if it says so:
+    `dynamic_extension_of` (a System class, the analysis examples) or a second-order /
+    reduced dynamic model wrapping its kinematic `system` (systems.second_order, (7.43))."""
+    if system is None:
+        return None
+    base = getattr(system, "dynamic_extension_of", None)
+    if base is not None:
+        return base()
+    try:
+        from nonholonomic_envs.systems.second_order import SecondOrder
+    except ImportError:  # pragma: no cover - older trees
+        return None
+    if isinstance(system, SecondOrder):
+        return system.system
+    return None
 
 
 def linearization(target, x_e: Sequence[float] | None = None, u_e: Sequence[float] | None = None) -> tuple[np.ndarray, np.ndarray]:

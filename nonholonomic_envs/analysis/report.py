@@ -17,8 +17,12 @@ from nonholonomic_envs.systems.base import System
 __all__ = ["resolve_target", "report"]
 
 
-def resolve_target(target: str, kwargs: dict[str, Any] | None = None) -> System:
-    """A registered env ID (its system, built with the env kwargs) or an example name."""
+def resolve_target(target: str, kwargs: dict[str, Any] | None = None, plant: bool = False) -> System:
+    """A registered env ID (its system, built with the env kwargs) or an example name.
+
+    plant=True takes the env's simulated plant instead of its kinematic system (they differ
+    for `order=2` and the dynamic envs: the second-order model (7.43) / the reduced dynamics).
+    """
     kwargs = dict(kwargs or {})
     from nonholonomic_envs.envs.registry import ENVS
 
@@ -28,7 +32,8 @@ def resolve_target(target: str, kwargs: dict[str, Any] | None = None) -> System:
 
         env = gym.make(target, **kwargs)
         try:
-            return env.unwrapped.system
+            u = env.unwrapped
+            return getattr(u, "plant", u.system) if plant else u.system
         finally:
             env.close()
     if target in EXAMPLES:
@@ -89,6 +94,10 @@ def report(
     except ValueError as exc:
         out["brockett"] = {"satisfied": None, "verdict": "undecided", "reason": str(exc)}
         out["kalman"] = None
-    if gens.n <= 5:
+    # sympy's solveset on large rational trigonometric entries (the space robot's 1^T B 1) is
+    # slow; the singular sets are only computed for small expressions
+    if max(sp.count_ops(e) for f in gens.fields for e in f) <= 40:
         out["field_singularities"] = {str(s): [str(v) for v in vals] for s, vals in field_singularities(system)}
+    else:
+        out.setdefault("notes", []).append("field singularities not computed (large symbolic entries)")
     return out

@@ -31,6 +31,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--max-length", type=int, default=None, help="longest bracket at a point (default adaptive)")
     p.add_argument("--symbolic", action="store_true", default=None, help="print the bracket fields symbolically")
     p.add_argument("--no-integrals", action="store_true", help="skip the sympy integration of holonomic constraints")
+    p.add_argument("--plant", action="store_true", help="analyse the env's simulated plant (order=2 / dynamic envs) instead of its kinematic system")
     return p
 
 
@@ -60,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.samples < 1:
         raise ValueError(f"--samples must be >= 1, got {args.samples}")
-    system = resolve_target(args.target, parse_kwargs(args.kwarg))
+    system = resolve_target(args.target, parse_kwargs(args.kwarg), plant=args.plant)
     at = None if args.at is None else parse_point(args.at, system.n)
     rep = report(system, at=at, samples=args.samples, seed=args.seed, max_length=args.max_length, symbolic=args.symbolic, with_integrals=not args.no_integrals)
     rep["target"] = args.target

@@ -17,8 +17,8 @@ chapter conjectures (section 7.5.1) that the maximum over q for (7.28) is F_{N+4
 (Fibonacci, F_1 = F_2 = 1), by analogy with the result F_{N+3} for Sordalen's unicycle with
 N trailers [42]. We evaluate it on the grid: steering phi in {0, random}, every relative
 angle theta_{i-1} - theta_i in {0, pi/2, random} (the degree depends on which joints are
-perpendicular; pi and -pi/2 give the same degrees as 0 and pi/2, checked for N <= 2 with
---full), plus random points. Because the maximum of the unicycle model is attained with the
+perpendicular; adding -pi/2 and pi with --full leaves the maxima unchanged for N <= 2),
+plus random points. Because the maximum of the unicycle model is attained with the
 first body perpendicular to the towing one, and for (7.28) the first "joint" is the steering
 angle phi, whose perpendicular position phi = +-pi/2 is the control singularity of the
 rear-drive model, we also evaluate the same distribution extended to phi = +-pi/2 by the
@@ -60,7 +60,8 @@ def machine() -> str:
                     break
     except OSError:
         pass
-    return f"{cpu}, {os.cpu_count()} cores (shared), Python {platform.python_version()}, numpy {np.__version__}, sympy {sp.__version__}"
+    load = ", load average %.1f" % os.getloadavg()[0] if hasattr(os, "getloadavg") else ""
+    return f"{cpu}, {os.cpu_count()} cores (shared{load}), Python {platform.python_version()}, numpy {np.__version__}, sympy {sp.__version__}"
 
 
 def fib(k: int) -> int:

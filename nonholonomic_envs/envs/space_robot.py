@@ -133,6 +133,11 @@ class SpaceRobotEnv(NonholonomicEnv):
       defaults to m l^2 / 12 (uniform thin rods). Defaults: section 7.8.4 (10 kg, 1 m, 0.5 m).
     * `render_extent` defaults to a square that fits the fully stretched chain.
 
+    With `order=2`: the second-order kinematic model (7.43), state (q, v) with v = phidot the
+    joint velocities, action the joint accelerations a = vdot bounded by `a_max` (default
+    2 u_max), observation followed by v, success also at rest; see `envs.core`. The
+    torque-level model is `SpaceRobotDynamic-v0`.
+
     Invalid values (n_bodies < 2, non-positive m, l, J, d outside [0, l]) raise `ValueError`
     naming the argument.
     """

@@ -36,14 +36,14 @@ def pendulum_steps_per_second(n_steps: int) -> float:
     env = gym.make("Pendulum-v1")
     env.reset(seed=0)
     a = np.zeros(1, dtype=np.float32)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(n_steps):
         _, _, term, trunc, _ = env.step(a)
         if term or trunc:
             env.reset()
-    dt = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     env.close()
-    return n_steps / dt
+    return n_steps / wall, n_steps / cpu
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -86,22 +86,23 @@ def main(argv: list[str] | None = None) -> int:
         steps = sum(stats.specs[(c.env_id, c.suite)].episodes * stats.specs[(c.env_id, c.suite)].horizon for c in cells)
         per_agent: dict[str, float] = {}
         for c in cells:
-            per_agent[c.agent] = per_agent.get(c.agent, 0.0) + c.row.get("wall_time", 0.0)
+            per_agent[c.agent] = per_agent.get(c.agent, 0.0) + c.row.get("cpu_time", 0.0)
         if best is None or t_total < best[1]:
             best = (t_eval, t_total, steps, len(cells), sorted({c.env_id for c in cells}), c_eval, c_total, per_agent)
         print(f"run {r + 1}: {len(cells)} cells, {steps} episode-steps, evaluation {t_eval:.2f} s (CPU {c_eval:.2f} s), "
               f"total with report {t_total:.2f} s (CPU {c_total:.2f} s)")
     t_eval, t_total, steps, n_cells, envs, c_eval, c_total, per_agent = best
-    pend = pendulum_steps_per_second(min(steps, 200_000))
-    lb_rate = steps / t_eval
+    pend, pend_cpu = pendulum_steps_per_second(min(steps, 200_000))
+    lb_rate, lb_cpu = steps / t_eval, steps / c_eval
     print(f"agents: {' '.join(agents)}")
-    print("wall time per agent over its cells: " + ", ".join(f"{a} {t:.2f} s" for a, t in sorted(per_agent.items(), key=lambda kv: -kv[1])))
+    print("CPU time per agent over its cells: " + ", ".join(f"{a} {t:.2f} s" for a, t in sorted(per_agent.items(), key=lambda kv: -kv[1])))
     print(f"load average during the run: {os.getloadavg()[0]:.2f} (2 cores shared)")
     print(f"envs: {' '.join(envs)}")
     print(f"default leaderboard: {n_cells} cells, {steps} episode-steps: evaluation {t_eval:.2f} s, total {t_total:.2f} s "
           f"(CPU {c_total:.2f} s; target <= 60 s: {'met' if t_total <= 60 else 'NOT met'})")
-    print(f"batched evaluation: {lb_rate:,.0f} episode-steps/s (agent included); Gymnasium Pendulum-v1 per-step loop: "
-          f"{pend:,.0f} steps/s; ratio {lb_rate / pend:.2f}")
+    print(f"batched evaluation: {lb_rate:,.0f} episode-steps/s wall, {lb_cpu:,.0f} per CPU-s (agent included); "
+          f"Gymnasium Pendulum-v1 per-step loop: {pend:,.0f} steps/s wall, {pend_cpu:,.0f} per CPU-s; "
+          f"ratio {lb_rate / pend:.2f} (wall), {lb_cpu / pend_cpu:.2f} (CPU)")
     return 0
 
 

@@ -183,7 +183,7 @@ def test_same_seed_same_table_other_seed_other_starts(tmp_path):
     assert main(["leaderboard", "--envs", "Unicycle-v0", "--out", str(tmp_path / "a"), *args]) == 0
     assert main(["leaderboard", "--envs", "Unicycle-v0", "--out", str(tmp_path / "b"), *args]) == 0
     a, b = read_csv(tmp_path / "a" / "leaderboard.csv"), read_csv(tmp_path / "b" / "leaderboard.csv")
-    strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_time"} for r in rows]  # noqa: E731
+    strip = lambda rows: [{k: v for k, v in r.items() if k not in ("wall_time", "cpu_time")} for r in rows]  # noqa: E731
     assert strip(a) == strip(b) and len(a) == 2 * len(SUITES)
     c1 = resolve(load_config(cfg), "Unicycle-v0", "nominal")
     c2 = resolve(load_config(small_config(tmp_path, horizon=40, episodes=4, seed=1)), "Unicycle-v0", "nominal")

@@ -43,6 +43,7 @@ CSV_COLUMNS = (
     "initial_error_median",
     "horizon_s",
     "wall_time",
+    "cpu_time",
     "status",
     "obs_variant",
     "suite_hash",

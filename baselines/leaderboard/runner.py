@@ -457,6 +457,7 @@ def evaluate_cell(spec: CellSpec, agent_name: str, entry: AgentEntry, variant: d
     """(payload, agent version) of one cell; an exception inside the agent is recorded, not raised."""
     env = make_env(spec.env_id, {**spec.env_kwargs, **variant})
     t0 = time.perf_counter()
+    c0 = time.process_time()
     version = "unbuilt"
     row: dict[str, Any] = {}
     extra: dict[str, Any] = {}
@@ -473,6 +474,7 @@ def evaluate_cell(spec: CellSpec, agent_name: str, entry: AgentEntry, variant: d
     finally:
         env.close()
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     payload = {
         "status": status,
         "message": message,
@@ -481,7 +483,7 @@ def evaluate_cell(spec: CellSpec, agent_name: str, entry: AgentEntry, variant: d
         "obs_variant": _variant_label(variant),
         "perturbation": spec.perturbation.describe(),
         "suite_description": spec.suite_description,
-        "row": {**row, "wall_time": wall},
+        "row": {**row, "wall_time": wall, "cpu_time": cpu},
         **extra,
     }
     return payload, version

@@ -97,3 +97,21 @@ envs:
       - {name: section 7.8.2, state: [1.0, 1.0, pi/3], goal: [2.0, 1.0, 2*pi/3]}
     driving_velocity: {input: 0}
     mismatch: {params: {l: 1.1}}    # length of the third link
+
+  # ----- dynamic level (section 7.6) and the space robot (section 7.5.2) ------------------
+  UnicycleDynamic-v0:
+    env_kwargs: {dt: 0.05, tau_max: [4.0, 0.8]}
+    horizon: 400          # 20 s
+    cases:                # the chapter's unicycle cases, starting at rest
+      - {name: case I, state: [-1.0, 3.0, pi/3], goal: [0.0, 0.0, 0.0]}
+      - {name: case II, state: [1.0, 3.0, pi/3], goal: [0.0, 0.0, 0.0]}
+    driving_velocity: {state: 3}    # v, the first reduced velocity
+    # the plant's mass and inertia are not among the agent's constants; a force/torque gain
+    # of 1/1.1 is exactly a robot 10 % heavier (m and J) than the agent's model
+    mismatch: {input_gain: [0.9090909090909091, 0.9090909090909091]}
+  SpaceRobot-v0:
+    env_kwargs: {dt: 0.05, u_max: 1.0}
+    horizon: 600          # 30 s
+    cases:                # section 7.8.4, Figs. 7.15-7.18: (30, -30, 30) deg -> (90, 30, -30) deg
+      - {name: section 7.8.4, state: [pi/6, -pi/6, pi/6], goal: [pi/2, pi/6, -pi/6]}
+    mismatch: {params: {m: 1.1}}    # every body's mass 10 % larger in the agent's model

@@ -226,27 +226,38 @@ def test_progress_bar_reports_cells(tmp_path, capsys):
     assert "cells" in err and "1/1" in err
 
 
-def test_batched_cell_equals_single_env_episodes(tmp_path):
+@pytest.mark.parametrize("env_id, agent, kwargs", [
+    ("Unicycle-v0", "lbt_polar", {"dt": 0.05, "u_max": (2.0, 4.0)}),
+    ("UnicycleDynamic-v0", "lbt_push", {"dt": 0.05, "tau_max": (4.0, 0.8)}),
+])
+def test_batched_cell_equals_single_env_episodes(tmp_path, env_id, agent, kwargs):
     """The batched rollout reproduces, episode by episode, the plain gym loop (same agent,
-    same starts, terminate_on_success=False): final error and the env's own is_success."""
+    same starts, terminate_on_success=False): final error and the env's own is_success
+    (at order 2 this includes the at-rest test)."""
     import gymnasium as gym
 
     from baselines.agents import make_agent
     from baselines.leaderboard.runner import agent_constants, cell_metrics, rollout
     from baselines.leaderboard.suites import make_env
 
-    cfg = load_config(small_config(tmp_path, horizon=100, episodes=4))
-    spec = resolve(cfg, "Unicycle-v0", "nominal")
-    env = make_env("Unicycle-v0", spec.env_kwargs)
-    ro = rollout(env, make_agent("lbt_polar", agent_constants(env, spec)), spec)
+    data = yaml.safe_load(small_config(tmp_path, horizon=100, episodes=4).read_text())
+    data["envs"].setdefault(env_id, {})["horizon"] = 100
+    data["envs"][env_id]["cases"] = [{"name": "at the goal", "state": [0.0, 0.0, 0.0], "goal": [0.0, 0.0, 0.0]}]
+    cfg = load_config(data=data)
+    spec = resolve(cfg, env_id, "nominal")
+    env = make_env(env_id, spec.env_kwargs)
+    ro = rollout(env, make_agent(agent, agent_constants(env, spec)), spec)
     row, extra = cell_metrics(env, spec, ro)
-    single = gym.make("Unicycle-v0", dt=0.05, u_max=(2.0, 4.0), terminate_on_success=False, max_episode_steps=10_000)
+    single = gym.make(env_id, terminate_on_success=False, max_episode_steps=10_000, **kwargs)
+    seen = set()
     for i in range(spec.episodes):
-        agent = make_agent("lbt_polar", single)
+        a = make_agent(agent, single)
         obs, info = single.reset(options={"state": spec.starts[i], "goal": spec.goals[i]})
         for k in range(spec.horizon):
-            a, _ = agent.predict(obs, episode_start=np.array([k == 0]))
-            obs, r, term, trunc, info = single.step(a)
+            u, _ = a.predict(obs, episode_start=np.array([k == 0]))
+            obs, r, term, trunc, info = single.step(u)
         assert info["error"] == pytest.approx(extra["episodes"]["final_error"][i], rel=1e-9, abs=1e-12)
         assert info["is_success"] == extra["episodes"]["success_nominal"][i]
+        seen.add(info["is_success"])
     single.close()
+    assert seen == {True, False} or env_id == "Unicycle-v0"  # both outcomes are exercised at order 2

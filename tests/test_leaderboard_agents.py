@@ -11,7 +11,9 @@ classical agents of `baselines.classical`:
 * `lbt_slow`: u = 0 with a sleep per step (for the interruption test);
 * `lbt_nan`: non-finite actions on the odd episodes of the batch;
 * `lbt_crash`: raises inside predict;
-* `lbt_learned`: the polar law again, registered with kind "learned" (schema tests).
+* `lbt_learned`: the polar law again, registered with kind "learned" (schema tests);
+* `lbt_push`: order-2 envs: a constant force for 10 steps, then braking a = -2 v (the
+  observation ends with the m reduced velocities v).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import numpy as np
 
 from baselines.agents import Agent, register_agent
 
-NAMES = ("lbt_polar", "lbt_openloop", "lbt_slow", "lbt_nan", "lbt_crash", "lbt_learned")
+NAMES = ("lbt_polar", "lbt_openloop", "lbt_slow", "lbt_nan", "lbt_crash", "lbt_learned", "lbt_push")
 
 
 def _pose(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -145,6 +147,24 @@ class CrashAgent(Agent):
         raise RuntimeError("lbt_crash always fails")
 
 
+class PushAgent(Agent):
+    name = "lbt_push"
+
+    def allocate(self, n_envs: int) -> None:
+        super().allocate(n_envs)
+        self.k = np.zeros(n_envs, dtype=int)
+
+    def reset_envs(self, mask: np.ndarray) -> None:
+        self.k[mask] = 0
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        m = self.constants.m
+        v = obs[:, -m:]
+        u = np.where((self.k < 10)[:, None], 0.02 * self.constants.u_max, -2.0 * v)
+        self.k += 1
+        return u
+
+
 def _unicycle(c) -> bool:
     return c.system == "unicycle" and not c.clock
 
@@ -156,6 +176,7 @@ def register() -> None:
     register_agent("lbt_nan", NanAgent, _unicycle, "test: NaN actions on odd episodes")
     register_agent("lbt_crash", CrashAgent, lambda c: True, "test: raises")
     register_agent("lbt_learned", LearnedPolarAgent, _unicycle, "test: polar law labelled learned", kind="learned")
+    register_agent("lbt_push", PushAgent, lambda c: c.order == 2 and not c.clock, "test: push, then brake (order 2)")
 
 
 def unregister() -> None:

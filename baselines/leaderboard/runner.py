@@ -102,12 +102,19 @@ def configuration(env, x: np.ndarray) -> np.ndarray:
     return plant.configuration(x) if hasattr(plant, "configuration") else np.asarray(x, dtype=float)
 
 
+def _scaled(value: Any, factor: float) -> Any:
+    """factor * value for a number or, elementwise, for a tuple (e.g. the space robot's masses)."""
+    if isinstance(value, (tuple, list)):
+        return tuple(float(v) * factor for v in value)
+    return value * factor
+
+
 def agent_constants(env, spec: CellSpec) -> EnvConstants:
     """The constants an agent gets on this cell (the suite may give it a mismatched model)."""
     c = constants_of(env)
     p = spec.perturbation
     if p.params_scale:
-        changes = {f: getattr(c.params, f) * s for f, s in p.params_scale}
+        changes = {f: _scaled(getattr(c.params, f), s) for f, s in p.params_scale}
         c = c.replace(params=c.params.replace(**changes))
     return c
 
@@ -149,7 +156,7 @@ def rollout(env, agent, spec: CellSpec, progress: Callable[[int], None] | None =
     q[:, 0] = state
     # a perturbed true start can itself be outside the arena or singular
     q0 = configuration(env, state)
-    bad0 = np.asarray(env.task.out_of_bounds(q0)) | np.asarray(system.singular(q0))
+    bad0 = np.asarray(env.task.out_of_bounds(q0)) | np.asarray(plant.singular(state))
     alive[:, 0] = ~bad0
     reason[bad0] = "invalid start"
     live = alive[:, 0].copy()
@@ -220,18 +227,25 @@ def _trail_points(env, q: np.ndarray) -> np.ndarray:
     return out.reshape(B, T1, -1)
 
 
-def _success(task, e: np.ndarray, mask: tuple[bool, ...], tol) -> np.ndarray:
+def _success(env, x: np.ndarray, e: np.ndarray, mask: tuple[bool, ...], tol) -> np.ndarray:
     """The task's own success test (`is_success`, which a task may override) at tolerance `tol`.
 
     Tasks read their tolerances from `pos_tol` / `ang_tol`; a shallow copy with those replaced
     evaluates the same test at the suite's levels. Without them, the generic test of
-    `metrics.within_tolerance` is used.
+    `metrics.within_tolerance` is used. At order 2 the env also requires the system at rest
+    (`task.velocity_settled`, the env's own vel_tol at every level), as `transition` does.
     """
+    task = env.task
     if hasattr(task, "pos_tol") and hasattr(task, "ang_tol"):
         t = copy.copy(task)
         t.pos_tol, t.ang_tol = tol.pos, tol.ang
-        return np.asarray(t.is_success(e), dtype=bool)
-    return M.within_tolerance(e, mask, tol.pos, tol.ang)
+        ok = np.asarray(t.is_success(e), dtype=bool)
+    else:
+        ok = M.within_tolerance(e, mask, tol.pos, tol.ang)
+    plant = plant_of(env)
+    if getattr(env, "order", 1) == 2 and hasattr(task, "velocity_settled") and hasattr(plant, "velocity"):
+        ok = ok & np.asarray(task.velocity_settled(plant.velocity(x)), dtype=bool)
+    return ok
 
 
 def _finite_or_none(x: float) -> float | None:
@@ -246,7 +260,7 @@ def cell_metrics(env, spec: CellSpec, ro: Rollout) -> tuple[dict[str, Any], dict
     err = np.asarray(env.task.error_norm(ro.e), dtype=float)  # (B, T+1), as info["error"]
     final_alive = ro.alive[:, -1]
     final_err = np.where(final_alive, err[:, -1], np.inf)
-    ok = {tol.name: _success(env.task, ro.e, mask, tol) & ro.alive for tol in spec.tolerances}
+    ok = {tol.name: _success(env, ro.q, ro.e, mask, tol) & ro.alive for tol in spec.tolerances}
     success = {name: ok[name][:, -1] for name in ok}
     ttt = M.time_to_tolerance(ok["nominal"], ro.t)
     effort = M.control_effort(ro.u, env.dt)

@@ -51,7 +51,7 @@ OBSERVATION_OPTIONS = ("clock", "clock_frequencies")
 #: Bump when the meaning of a stored cell changes (metrics, rollout semantics).
 EVAL_VERSION = 1
 
-_FALLBACK_ENV: dict[str, Any] = {"env_kwargs": {}, "horizon": None, "cases": [], "driving_velocity": {"input": 0}}
+_FALLBACK_ENV: dict[str, Any] = {"env_kwargs": {}, "horizon": None, "cases": []}
 
 
 def default_config_path() -> Path:
@@ -444,7 +444,8 @@ def resolve(config: LeaderboardConfig, env_id: str, suite: str, episodes: int | 
             horizon = spec.max_episode_steps if spec is not None and spec.max_episode_steps else 400
         if not isinstance(horizon, int) or horizon < 1:
             raise ValueError(f"{env_id}: horizon must be an integer >= 1, got {horizon!r}")
-        drv = entry.get("driving_velocity", {"input": 0})
+        # default: the first input, or at order 2 the first velocity state (v_1 = the order-1 u_1)
+        drv = entry.get("driving_velocity", {"input": 0} if getattr(env, "order", 1) == 1 else {"state": sys.n})
         if not isinstance(drv, dict) or len(drv) != 1 or set(drv) - {"input", "state"}:
             raise ValueError(f"{env_id}: driving_velocity must be {{input: i}} or {{state: i}}, got {drv!r}")
         (dkind, didx), = drv.items()

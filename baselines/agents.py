@@ -34,8 +34,10 @@ class EnvConstants:
     mismatched copy); dt: control period; u_max: action bounds; n, m: dimensions;
     angle_mask: which configuration coordinates are angles (cos/sin encoded in the
     observation); clock: whether clock features are appended, with their frequencies;
-    order: 1 (kinematic) or 2 (second-order / dynamic); extra: env-specific documented
-    constants (e.g. the goal for envs whose observation is not goal-relative).
+    order: 1 (kinematic) or 2 (second-order / dynamic); plant_params: the parameters of the
+    simulated plant when they differ from the kinematic system's (the mass and inertia of a
+    dynamic env, needed by computed-torque agents; None otherwise); extra: env-specific
+    documented constants (e.g. the goal for envs whose observation is not goal-relative).
     """
 
     env_id: str
@@ -49,6 +51,7 @@ class EnvConstants:
     clock: bool = False
     clock_frequencies: tuple[float, ...] = ()
     order: int = 1
+    plant_params: Any = None
     extra: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def replace(self, **changes: Any) -> "EnvConstants":
@@ -65,6 +68,10 @@ def constants_of(env: Any) -> EnvConstants:
     base = getattr(base, "unwrapped", base)
     spec = getattr(base, "spec", None)
     sys = base.system
+    plant = getattr(base, "plant", sys)
+    plant_params = getattr(plant, "params", None)
+    if plant_params is sys.params or plant_params == sys.params:
+        plant_params = None
     return EnvConstants(
         env_id=spec.id if spec is not None else type(base).__name__,
         system=sys.name,
@@ -77,6 +84,7 @@ def constants_of(env: Any) -> EnvConstants:
         clock=bool(getattr(base, "clock", False)),
         clock_frequencies=tuple(getattr(base, "clock_frequencies", ())),
         order=int(getattr(base, "order", 1)),
+        plant_params=plant_params,
         extra=dict(getattr(base, "agent_constants", lambda: {})()),
     )
 

@@ -1,204 +1,272 @@
-"""Reliability across the whole suite (issue 10), generated from the registry so that a new
-env or variant is covered without editing this file.
+"""Reliability (issue 10), part 1: property-based tests over every system and every registered
+env and documented variant, generated from the registry (`tests/_reliability.py`).
 
-* property-based rollouts (hypothesis): random seeds and actions including the action-space
-  extremes and far beyond them -> finite observations inside their spaces, wrapped angles,
-  A(q)^T G(q) = 0 along the visited states;
-* parameter sweeps from each system's declared ranges (`param(...)` fields): random valid
-  values give working envs; values outside the range raise ValueError naming the parameter;
-* determinism across processes (different hash seeds): identical SHA-256 of seeded rollouts.
+* env rollouts with random valid parameters (drawn from the `param(...)` ranges each system
+  declares), random env options (dt, action bounds), random start states and velocities,
+  and random actions including the action-space extremes and far beyond them: observations
+  finite and inside their spaces, rewards finite, angles wrapped, A(q)^T G(q) = 0 along the
+  visited states, every termination explained by an `info` flag;
+* system kernels at random configurations and inputs: A^T G = 0, admissible velocities,
+  wrapped and finite steps, batched == row-wise, the goal-frame error and its inverse;
+* identities of the models that provide them: zero angular momentum (space robot),
+  dE/dt = power (dynamic models), the integral h(q) of the holonomic PPR inversion,
+  qdot = G(q) v for second-order plants.
+
+Bad input, parameter sweeps, singularities and determinism are in the sibling files
+test_reliability_inputs.py, test_reliability_faults.py, test_reliability_determinism.py.
 """
 
 from __future__ import annotations
 
-import json
 import math
-import subprocess
-import sys
-from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from conftest import registered_variants, variant_id
-from nonholonomic_envs.envs.registry import ENVS
+from _reliability import (
+    VARIANT_IDS,
+    VARIANTS,
+    check_annihilation,
+    check_observation,
+    check_state,
+    check_termination_explained,
+    configuration,
+    env_class,
+    make_raw,
+    plant_of,
+    random_valid_params,
+)
 
-VARIANTS = registered_variants()
-ENV_IDS = [e.id for e in ENVS]
-PROBE = Path(__file__).with_name("_determinism_probe.py")
+SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much, HealthCheck.function_scoped_fixture])
 
+#: fractions of a parameter range (near both ends included: phi_max close to pi/2, tiny l)
+fraction = st.one_of(st.sampled_from([1e-4, 0.5, 1.0 - 1e-4]), st.floats(1e-3, 1.0 - 1e-3))
 
-def _env_class(env_id: str):
-    spec = gym.spec(env_id)
-    ep = spec.entry_point
-    if isinstance(ep, str):
-        mod, name = ep.split(":")
-        import importlib
-
-        return getattr(importlib.import_module(mod), name)
-    return ep
-
-
-def _configuration(env) -> np.ndarray:
-    u = env.unwrapped
-    return np.asarray(u.state)[..., : u.system.n]
-
-
-def _check_invariants(env, obs) -> None:
-    space = env.observation_space
-    if isinstance(obs, dict):
-        for k, v in obs.items():
-            assert np.all(np.isfinite(v)), k
-    else:
-        assert np.all(np.isfinite(obs))
-    assert space.contains(obs), (obs, space)
-    u = env.unwrapped
-    q = _configuration(env)
-    mask = np.asarray(u.system.angle_mask, dtype=bool)
-    assert np.all(q[mask] >= -np.pi) and np.all(q[mask] < np.pi), q
-    A, G = u.system.A(q), u.system.G(q)
-    scale = 1.0 + np.max(np.abs(A)) * np.max(np.abs(G))
-    assert np.max(np.abs(A.T @ G), initial=0.0) <= 1e-10 * scale
-
-
+#: action factors in units of the action bound: the extremes of the space and far beyond
 action_factor = st.one_of(
-    st.sampled_from([-1.0, 1.0, 0.0, -10.0, 10.0]),  # the extremes of the action space and beyond
+    st.sampled_from([-1.0, 1.0, 0.0, -10.0, 10.0, 1e6, -1e6]),
     st.floats(-3.0, 3.0, allow_nan=False, allow_infinity=False),
 )
 
 
-@pytest.mark.parametrize("variant", VARIANTS, ids=[variant_id(v) for v in VARIANTS])
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
-@given(seed=st.integers(0, 2**31 - 1), data=st.data())
-def test_property_rollouts_stay_finite_and_valid(variant, seed, data):
+def _make_with(env_id: str, kw: dict, fracs: list[float], dt_frac: float, umax_scale: float):
+    """An env with random valid parameters and options; None if a cross-field condition
+    rejects the combination (such a ValueError must name a parameter)."""
+    cls = env_class(env_id)
+    params = random_valid_params(cls, kw, fracs)
+    probe = make_raw(env_id, **kw)
+    bound_name = getattr(plant_of(probe), "action_bound_name", "u_max")
+    options = {"dt": 0.005 * 10.0 ** (2.0 * dt_frac), bound_name: tuple(float(v) * umax_scale for v in probe.u_max)}
+    try:
+        env = make_raw(env_id, **kw, **params, **options)
+    except ValueError as exc:
+        assert any(k in str(exc) for k in params), exc
+        return None
+    return env
+
+
+@pytest.mark.parametrize("variant", VARIANTS, ids=VARIANT_IDS)
+@settings(max_examples=8, **SETTINGS)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    fracs=st.lists(fraction, min_size=1, max_size=4),
+    dt_frac=st.floats(0.0, 1.0),
+    umax_scale=st.sampled_from([1.0, 0.1, 10.0]),
+    start=st.sampled_from(["sampled", "random_state"]),
+    data=st.data(),
+)
+def test_property_rollouts_stay_finite_and_valid(variant, seed, fracs, dt_frac, umax_scale, start, data):
     env_id, kw = variant
-    env = gym.make(env_id, **kw)
+    env = _make_with(env_id, kw, fracs, dt_frac, umax_scale)
+    assume(env is not None)
+    u = env.unwrapped
     obs, info = env.reset(seed=seed)
-    _check_invariants(env, obs)
+    if start == "random_state":
+        # a random configuration (and velocity, at order 2) inside the start box widened by 25%
+        rng = np.random.default_rng(seed)
+        lo, hi = u.task.start_low, u.task.start_high
+        mid, half = (lo + hi) / 2, (hi - lo) / 2 * 1.25
+        q = rng.uniform(mid - half, mid + half)
+        x = q
+        sd = getattr(plant_of(u), "state_dim", u.system.n)
+        if sd > u.system.n:
+            x = np.concatenate([q, rng.normal(0.0, 1.0, sd - u.system.n)])
+        try:
+            obs, info = env.reset(seed=seed, options={"state": x})
+        except ValueError as exc:  # outside the chart or the bounds: rejected, naming the option
+            assert "state" in str(exc), exc
+            obs, info = env.reset(seed=seed)
+    check_observation(env, obs)
+    check_state(u)
+    q0 = configuration(u)
+    assert not bool(u.system.singular(q0)), "a reset state is at a singularity"
+    assert not bool(u.task.out_of_bounds(q0)), "a reset state is out of bounds"
     m = env.action_space.shape[0]
     hi = env.action_space.high.astype(float)
-    for _ in range(25):
+    for _ in range(20):
         factors = np.array(data.draw(st.lists(action_factor, min_size=m, max_size=m)))
         obs, r, term, trunc, info = env.step((factors * hi).astype(np.float32))
-        assert math.isfinite(r)
+        assert math.isfinite(r), r
         assert math.isfinite(info["error"])
-        _check_invariants(env, obs)
+        check_observation(env, obs)
+        check_state(u)
+        check_termination_explained(u, info, term)
         if term or trunc:
-            obs, info = env.reset()
+            break
     env.close()
 
 
-def _ranged_fields(env_id: str):
-    cls = _env_class(env_id)
-    params_cls = cls.system_cls.Params
-    defaults = params_cls()
-    return params_cls, defaults, params_cls.ranges()
+# ----- system kernels at random configurations ---------------------------------------------------
+def _system_and_task(env_id, kw, fracs):
+    env = _make_with(env_id, kw, fracs, 0.5, 1.0)
+    assume(env is not None)
+    return env.unwrapped.system, env.unwrapped.task, env.unwrapped
 
 
-def _valid_value(rng, low, high, default):
-    lo = low if math.isfinite(low) else (default - 10.0 if isinstance(default, float) else -10.0)
-    if math.isfinite(high):
-        hi = high
-    else:
-        hi = max(lo, 0.0) + 2.0 * max(abs(default) if isinstance(default, (int, float)) else 1.0, 1.0)
-    # stay strictly inside and away from boundaries where models become singular
-    return float(lo + (hi - lo) * rng.uniform(0.1, 0.9))
+def _random_configurations(system, task, rng, size=32):
+    """Configurations far outside the start box too: linear coordinates within the bounds,
+    angles unwrapped in [-10, 10] (the kernels must accept them), plus special angles."""
+    n = system.n
+    mask = np.asarray(system.angle_mask, dtype=bool)
+    b = np.asarray(task.state_bound, dtype=float)
+    q = rng.uniform(-b, b, size=(size, n))
+    q[:, mask] = rng.uniform(-10.0, 10.0, size=(size, int(mask.sum())))
+    special = np.array([0.0, np.pi, -np.pi, np.pi / 2, -np.pi / 2, 1e-12])
+    q[: len(special), mask] = special[:, None]
+    return q[~np.asarray(system.singular(q))]
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
-def test_random_valid_parameters_give_working_envs(env_id):
-    params_cls, defaults, ranges = _ranged_fields(env_id)
-    rng = np.random.default_rng(0)
-    for _ in range(3):
-        kwargs = {}
-        for name, (low, high, _closed) in ranges.items():
-            d = getattr(defaults, name)
-            if isinstance(d, tuple):
-                kwargs[name] = tuple(_valid_value(rng, low, high, float(x)) for x in d)
-            elif isinstance(d, int) and not isinstance(d, bool):
-                continue  # structural integers (sizes) are covered by the registry variants
-            else:
-                kwargs[name] = _valid_value(rng, low, high, float(d))
-        try:
-            env = gym.make(env_id, **kwargs)
-        except ValueError as exc:  # a cross-field condition (e.g. d_i <= l_i): must name a field
-            assert any(k in str(exc) for k in kwargs), exc
-            continue
-        obs, _ = env.reset(seed=1)
-        for _ in range(10):
-            obs, r, term, trunc, _ = env.step(env.action_space.sample())
-            _check_invariants(env, obs)
-            if term or trunc:
-                break
-        env.close()
-
-
-def _invalid_values(low, high, closed, default):
-    bad = [float("nan"), float("inf") if not math.isinf(high) else float("-inf"), "abc"]
-    if math.isfinite(low):
-        bad.append(low if not closed[0] else low - max(1e-3, 1e-3 * abs(low)))
-    if math.isfinite(high):
-        bad.append(high if not closed[1] else high + max(1e-3, 1e-3 * abs(high)))
-    return bad
-
-
-@pytest.mark.parametrize("env_id", ENV_IDS)
-def test_parameter_sweep_out_of_range_raises_naming_parameter(env_id):
-    params_cls, defaults, ranges = _ranged_fields(env_id)
-    for name, (low, high, closed) in ranges.items():
-        d = getattr(defaults, name)
-        if isinstance(d, bool):
-            continue
-        for bad in _invalid_values(low, high, closed, d):
-            value = (bad,) + tuple(d[1:]) if isinstance(d, tuple) else bad
-            with pytest.raises(ValueError, match=name):
-                gym.make(env_id, **{name: value})
-
-
-@pytest.mark.parametrize("variant", VARIANTS, ids=[variant_id(v) for v in VARIANTS])
-def test_bad_reset_options_raise_and_env_stays_usable(variant):
+@pytest.mark.parametrize("variant", VARIANTS, ids=VARIANT_IDS)
+@settings(max_examples=6, **SETTINGS)
+@given(seed=st.integers(0, 2**31 - 1), fracs=st.lists(fraction, min_size=1, max_size=4))
+def test_property_system_kernels(variant, seed, fracs):
     env_id, kw = variant
-    env = gym.make(env_id, **kw)
-    env.reset(seed=0)
-    n = env.unwrapped.system.n
-    for bad in (np.full(n, np.nan), np.full(n, np.inf), np.full(n, 1e9), "abc", np.zeros((2, n))):
-        with pytest.raises(ValueError, match="state"):
-            env.reset(options={"state": bad})
-        with pytest.raises(ValueError, match="goal"):
-            env.reset(options={"goal": bad})
-    obs, _ = env.reset(seed=0)
-    _check_invariants(env, obs)
+    system, task, u_env = _system_and_task(env_id, kw, fracs)
+    rng = np.random.default_rng(seed)
+    q = _random_configurations(system, task, rng)
+    if len(q) == 0:
+        return
+    u = rng.uniform(-3.0, 3.0, size=(len(q), system.m)) * u_env.u_max[: system.m] if plant_of(u_env) is system else rng.uniform(-3.0, 3.0, size=(len(q), system.m))
+    # A(q)^T G(q) = 0 (7.2) and the model velocity is admissible
+    check_annihilation(system, q)
+    qd = system.qdot(q, u)
+    assert np.all(np.isfinite(qd))
+    scale = 1.0 + np.max(np.abs(system.A(q)), axis=(-2, -1)) * np.max(np.abs(qd), axis=-1)
+    assert np.all(system.constraint_residual(q, qd) <= 1e-10 * scale)
+    # one step: finite, angles wrapped; batched == row by row (one code path for single/vector)
+    dt = u_env.dt
+    q1 = system.step(q, u, dt)
+    assert np.all(np.isfinite(q1))
+    mask = np.asarray(system.angle_mask, dtype=bool)
+    assert np.all(q1[:, mask] >= -np.pi) and np.all(q1[:, mask] < np.pi)
+    rows = np.stack([system.step(q[i], u[i], dt) for i in range(min(len(q), 4))])
+    np.testing.assert_allclose(rows, q1[: len(rows)], rtol=1e-12, atol=1e-12)
+    # goal-frame error: zero at the goal, wrapped angles, and compose inverts it
+    goal = system.wrap(q[::-1])
+    e = system.relative(q, goal)
+    assert np.all(np.isfinite(e))
+    assert np.all(e[:, mask] >= -np.pi) and np.all(e[:, mask] < np.pi)
+    assert np.allclose(system.relative(goal, goal), 0.0, atol=1e-9)
+    back = system.compose(goal, e)
+    d = system.wrap(q) - system.wrap(back)
+    d[:, mask] = (d[:, mask] + np.pi) % (2 * np.pi) - np.pi
+    assert np.allclose(d, 0.0, atol=1e-7 * (1.0 + np.max(np.abs(q)) ** (max(system.n - 2, 1)))), np.max(np.abs(d))
 
 
-@pytest.mark.parametrize("variant", VARIANTS, ids=[variant_id(v) for v in VARIANTS])
-def test_wrong_dtype_actions_raise(variant):
+# ----- identities of the models that provide them ---------------------------------------------------
+def _variants_with(predicate):
+    out = []
+    for v in VARIANTS:
+        u = make_raw(v[0], **v[1])
+        if predicate(u):
+            out.append(v)
+        u.close()
+    return out
+
+
+MOMENTUM_VARIANTS = _variants_with(lambda u: hasattr(u.system, "angular_momentum"))
+
+
+@pytest.mark.parametrize("variant", MOMENTUM_VARIANTS, ids=[f"{v[0]}{v[1]}" for v in MOMENTUM_VARIANTS])
+@settings(max_examples=6, **SETTINGS)
+@given(seed=st.integers(0, 2**31 - 1), fracs=st.lists(fraction, min_size=1, max_size=4))
+def test_property_zero_angular_momentum(variant, seed, fracs):
+    """The space robot's kinematic model (7.33) keeps the angular momentum L(q, qdot) zero."""
     env_id, kw = variant
-    env = gym.make(env_id, **kw)
-    env.reset(seed=0)
-    m = env.action_space.shape[0]
-    for bad in (np.zeros(m, dtype=complex) + 1j, np.array([object()] * m), np.array(["a"] * m), np.ones(m, dtype=bool), None):
-        with pytest.raises(ValueError, match="action"):
-            env.step(bad)
-    env.step(np.zeros(m, dtype=np.float64))  # float64 and ints are accepted
-    env.step(np.zeros(m, dtype=np.int64))
+    system, task, _ = _system_and_task(env_id, kw, fracs)
+    rng = np.random.default_rng(seed)
+    q = _random_configurations(system, task, rng)
+    u = rng.uniform(-3.0, 3.0, size=(len(q), system.m))
+    qd = system.qdot(q, u)
+    L = system.angular_momentum(q, qd)
+    # scale: the momentum each joint rate alone would carry
+    scale = 1.0 + np.max(np.abs(system.angular_momentum(q, np.ones_like(qd)))) * np.max(np.abs(qd))
+    assert np.max(np.abs(L)) <= 1e-10 * scale
 
 
-def _probe(env_id: str, kwargs: dict, seed: int, steps: int, agent: str = "random", hashseed: str = "0") -> str:
-    import os
-
-    env = dict(os.environ, PYTHONHASHSEED=hashseed, SDL_VIDEODRIVER="dummy")
-    out = subprocess.run([sys.executable, str(PROBE), env_id, json.dumps(kwargs), str(seed), str(steps), agent],
-                         capture_output=True, text=True, env=env, check=True, cwd=str(PROBE.parent.parent))
-    return out.stdout.strip().splitlines()[-1]
+ENERGY_VARIANTS = _variants_with(lambda u: hasattr(plant_of(u), "energy") and hasattr(getattr(plant_of(u), "kernels", None), "power"))
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
-def test_determinism_across_processes(env_id):
-    a = _probe(env_id, {}, seed=11, steps=120, hashseed="1")
-    b = _probe(env_id, {}, seed=11, steps=120, hashseed="2")
-    c = _probe(env_id, {}, seed=12, steps=120, hashseed="1")
-    assert a == b
-    assert a != c  # the hash does depend on the seed (the test can fail)
+@pytest.mark.parametrize("variant", ENERGY_VARIANTS, ids=[f"{v[0]}{v[1]}" for v in ENERGY_VARIANTS])
+@settings(max_examples=6, **SETTINGS)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_property_energy_balance(variant, seed):
+    """Dynamic models: dE/dt along xdot = f(x) + G(x) tau equals the input power qdot^T S tau
+    (central difference of E along the model's own vector field vs the power kernel)."""
+    env_id, kw = variant
+    u = make_raw(env_id, **kw)
+    p = plant_of(u)
+    rng = np.random.default_rng(seed)
+    q = _random_configurations(u.system, u.task, rng, size=16)
+    v = rng.normal(0.0, 1.0, size=(len(q), u.system.m))
+    x = p.join(q, v)
+    tau = rng.uniform(-1.0, 1.0, size=(len(q), p.m)) * u.u_max
+    xd = p.qdot(x, tau)
+    h = 1e-6
+    dE = (p.energy(x + h * xd) - p.energy(x - h * xd)) / (2 * h)
+    power = p.kernels.power(q, v, tau)
+    assert np.allclose(dE, power, rtol=1e-5, atol=1e-6 * (1.0 + np.max(np.abs(power))))
+
+
+ORDER2_VARIANTS = _variants_with(lambda u: getattr(plant_of(u), "order", 1) == 2)
+
+
+@pytest.mark.parametrize("variant", ORDER2_VARIANTS, ids=[f"{v[0]}{v[1]}" for v in ORDER2_VARIANTS])
+@settings(max_examples=4, **SETTINGS)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_property_second_order_configuration_rate(variant, seed):
+    """Order-2 plants: the configuration moves with qdot = G(q) v, admissible (A^T qdot = 0)."""
+    env_id, kw = variant
+    u = make_raw(env_id, **kw)
+    p = plant_of(u)
+    rng = np.random.default_rng(seed)
+    q = _random_configurations(u.system, u.task, rng, size=16)
+    v = rng.normal(0.0, 1.0, size=(len(q), u.system.m))
+    a = rng.uniform(-1.0, 1.0, size=(len(q), p.m)) * u.u_max
+    xd = p.qdot(p.join(q, v), a)
+    qd = xd[..., : u.system.n]
+    np.testing.assert_allclose(qd, np.einsum("...ij,...j->...i", u.system.G(q), v), rtol=1e-10, atol=1e-10)
+    assert np.all(u.system.constraint_residual(q, qd) <= 1e-10 * (1.0 + np.max(np.abs(qd))))
+
+
+HOLONOMIC_VARIANTS = _variants_with(lambda u: hasattr(u.system, "holonomic_h") and getattr(u.system, "inverse", None) == "holonomic")
+
+
+@pytest.mark.parametrize("variant", HOLONOMIC_VARIANTS, ids=[f"{v[0]}{v[1]}" for v in HOLONOMIC_VARIANTS])
+@settings(max_examples=4, **SETTINGS)
+@given(seed=st.integers(0, 2**31 - 1), fracs=st.lists(fraction, min_size=1, max_size=2))
+def test_property_holonomic_integral_constant(variant, seed, fracs):
+    """PPR under (7.38): h(q) = q1 + q2 - w q3 + l (s3 + c3) is a first integral."""
+    env_id, kw = variant
+    system, task, _ = _system_and_task(env_id, kw, fracs)
+    rng = np.random.default_rng(seed)
+    q = _random_configurations(system, task, rng, size=16)
+    dt, w = 0.05, float(system.params.w)
+    # inputs for which one period turns q3 by at most 0.5 rad (q3dot = (u1 + u2) / w): the
+    # RK4 error then stays far below the tolerance, whatever l and w are
+    u = rng.uniform(-1.0, 1.0, size=(len(q), system.m)) * min(2.0, 0.25 * w / dt)
+    q1 = system.flow(q, u, dt)  # unwrapped q3
+    scale = 1.0 + np.abs(system.holonomic_h(q)) + float(system.params.l) + w
+    assert np.allclose(system.holonomic_h(q1), system.holonomic_h(q), rtol=0, atol=1e-7 * np.max(scale))

@@ -8,7 +8,7 @@ import numpy as np
 
 from nonholonomic_envs.envs.core import NonholonomicEnv
 from nonholonomic_envs.envs.rendering import car_like as car_like_drawer
-from nonholonomic_envs.envs.tasks import PointStabilization, encode_angles
+from nonholonomic_envs.envs.tasks import PointStabilization, _as_vector, encode_angles
 from nonholonomic_envs.systems.base import System
 from nonholonomic_envs.systems.car_like import CarLike
 
@@ -47,12 +47,13 @@ class SteeredStabilization(PointStabilization):
     def _check_phi(self, q: np.ndarray, name: str) -> None:
         phi = float(q[self.phi_index])
         if abs(phi) > self.phi_max:
-            raise ValueError(f"{name}: steering angle phi={phi:g} is beyond the steering stop phi_max={self.phi_max:g}")
+            raise ValueError(f"{name}: steering angle phi={phi:g} is beyond the steering stop (|phi| <= phi_max={self.phi_max:g} required)")
 
     def validate_state(self, q: Any, name: str) -> np.ndarray:
-        q = super().validate_state(q, name)
+        # the stop first: it is the binding limit (phi = +-pi/2, the rear-drive singularity, is beyond it)
+        q = _as_vector(name, q, self.system.n)
         self._check_phi(q, name)
-        return q
+        return super().validate_state(q, name)
 
     def shape(self, q: np.ndarray) -> np.ndarray:
         """Shape angles (..., k): here the steering angle phi."""

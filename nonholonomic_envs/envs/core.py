@@ -27,7 +27,7 @@ Env options:
 from __future__ import annotations
 
 import math
-from typing import Any, ClassVar, NamedTuple
+from typing import Any, ClassVar, Mapping, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -139,6 +139,10 @@ class NonholonomicEnv(gym.Env):
             k = 2 * len(self.clock_frequencies)
             lo, hi = np.concatenate([lo, -np.ones(k)]), np.concatenate([hi, np.ones(k)])
         self.observation_space = spaces.Box(lo.astype(np.float32), hi.astype(np.float32), dtype=np.float32)
+        # observations are clipped to the space: a step that leaves the arena (and ends the
+        # episode out of bounds) may overshoot the bounds, and no value may overflow float32
+        f32 = float(np.finfo(np.float32).max)
+        self._obs_clip = (np.maximum(lo, -f32), np.minimum(hi, f32))
 
         self.state: np.ndarray = np.zeros(self.system.n)
         self.goal: np.ndarray = self.task.goal.copy()
@@ -189,8 +193,10 @@ class NonholonomicEnv(gym.Env):
             raise ValueError(f"u_max must be {m} positive numbers, got {opts['u_max']!r}") from exc
         if u_max.ndim == 0:
             u_max = np.full(m, float(u_max))
-        if u_max.shape != (m,) or not np.all(np.isfinite(u_max)) or np.any(u_max <= 0):
-            raise ValueError(f"u_max must be {m} finite numbers > 0, got {np.asarray(opts['u_max']).tolist()}")
+        # the bound must be representable in the float32 action space (else Box(-inf, inf))
+        f32 = float(np.finfo(np.float32).max)
+        if u_max.shape != (m,) or not np.all(np.isfinite(u_max)) or np.any(u_max <= 0) or np.any(u_max > f32):
+            raise ValueError(f"u_max must be {m} finite numbers in (0, {f32:.4g}], got {np.asarray(opts['u_max']).tolist()}")
         self.u_max = u_max
         self.clock = _as_bool("clock", opts["clock"])
         freqs = tuple(opts["clock_frequencies"]) if np.ndim(opts["clock_frequencies"]) else (opts["clock_frequencies"],)
@@ -200,11 +206,17 @@ class NonholonomicEnv(gym.Env):
             check_positive("clock_frequencies", w)
         self.clock_frequencies = tuple(float(w) for w in freqs)
         self.terminate_on_success = _as_bool("terminate_on_success", opts["terminate_on_success"])
-        ext = tuple(float(v) for v in opts["render_extent"])
+        try:
+            ext = tuple(float(v) for v in opts["render_extent"])
+        except (TypeError, ValueError):
+            ext = ()
         if len(ext) != 4 or not all(math.isfinite(v) for v in ext) or ext[1] <= ext[0] or ext[3] <= ext[2]:
             raise ValueError(f"render_extent must be (xmin, xmax, ymin, ymax) with xmin < xmax, ymin < ymax, got {opts['render_extent']!r}")
         self.render_extent = ext
-        size = tuple(int(v) for v in opts["render_size"])
+        try:
+            size = tuple(int(v) for v in opts["render_size"])
+        except (TypeError, ValueError):
+            size = ()
         if len(size) != 2 or min(size) < 16:
             raise ValueError(f"render_size must be (width, height) of at least 16 pixels, got {opts['render_size']!r}")
         self.render_size = size
@@ -215,7 +227,7 @@ class NonholonomicEnv(gym.Env):
         obs = self.task.observe(state, goal)
         if self.clock:
             obs = np.concatenate([obs, self.clock_features(np.broadcast_to(t, obs.shape[:-1]))], axis=-1)
-        return obs.astype(np.float32)
+        return np.clip(obs, *self._obs_clip).astype(np.float32)
 
     def clock_features(self, t: float | np.ndarray) -> np.ndarray:
         """[sin(w t), cos(w t)] for each clock frequency w, shape (..., 2k)."""
@@ -226,24 +238,31 @@ class NonholonomicEnv(gym.Env):
     def transition(self, state: np.ndarray, goal: np.ndarray, t: np.ndarray | float, u: np.ndarray) -> Transition:
         """One control period for a batch: pure function of (state, goal, t, u), u already clipped.
 
-        A non-finite integration result (a numerical fault) keeps the previous state and ends
-        the episode, so no NaN ever reaches an observation.
+        A non-finite integration result, or a finite one whose cost overflows (a runaway step
+        under huge action bounds), is a numerical fault: the previous state is kept and the
+        episode ends, so no NaN/inf ever reaches an observation or a reward.
         """
         state_new = self.system.step(state, u, self.dt)
         fault = ~np.all(np.isfinite(state_new), axis=-1)
-        if np.any(fault):
-            state_new = np.where(fault[..., None], state, state_new)
+        for _ in range(2):
+            if np.any(fault):
+                state_new = np.where(fault[..., None], state, state_new)
+            e = self.task.error(state_new, goal)
+            oob = np.asarray(self.task.out_of_bounds(state_new))
+            singular = np.asarray(self.system.singular(state_new))
+            success = np.asarray(self.task.is_success(e))
+            reward = np.asarray(self.task.reward(e, u, self.u_max, self.dt, oob), dtype=float)
+            error = np.asarray(self.task.error_norm(e))
+            overflow = ~(np.isfinite(reward) & np.isfinite(error)) & ~fault
+            if not np.any(overflow):
+                break
+            fault = fault | overflow
         t_new = np.asarray(t, dtype=float) + self.dt
-        e = self.task.error(state_new, goal)
-        oob = np.asarray(self.task.out_of_bounds(state_new))
-        singular = np.asarray(self.system.singular(state_new))
-        success = np.asarray(self.task.is_success(e))
-        reward = np.asarray(self.task.reward(e, u, self.u_max, self.dt, oob), dtype=float)
         terminated = oob | singular | fault
         if self.terminate_on_success:
             terminated = terminated | success
         return Transition(
-            state=state_new, t=t_new, reward=reward, terminated=terminated, error=np.asarray(self.task.error_norm(e)),
+            state=state_new, t=t_new, reward=reward, terminated=terminated, error=error,
             success=success, out_of_bounds=oob, singular=singular, fault=fault,
         )
 
@@ -268,6 +287,8 @@ class NonholonomicEnv(gym.Env):
 
     def sample_reset(self, rng: np.random.Generator, options: dict[str, Any] | None) -> tuple[np.ndarray, np.ndarray]:
         """(goal, start state) for a new episode: from `options` if given, else sampled with rng."""
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"options must be a dict with the allowed keys ['goal', 'state'] (or None), got {options!r}")
         options = dict(options or {})
         unknown = set(options) - {"state", "goal"}
         if unknown:

@@ -26,7 +26,9 @@ class TrailerStabilization(SteeredStabilization):
     @classmethod
     def defaults_for(cls, system: System) -> dict[str, Any]:
         sp = min(cls.start_phi, float(system.params.phi_max))
-        h = [cls.start_heading] * (system.n_trailers + 1)
+        # |theta_i| <= h < jackknife_angle / 2 keeps every default start non-jackknifed, also
+        # for small jackknife angles (the default pi/2 gives h = start_heading)
+        h = [min(cls.start_heading, 0.45 * float(system.params.jackknife_angle))] * (system.n_trailers + 1)
         return {"start_low": [-2.0, -2.0, -sp] + [-v for v in h], "start_high": [2.0, 2.0, sp] + h}
 
     def __init__(self, system: System, config=None, **kwargs: Any) -> None:
@@ -105,8 +107,8 @@ class NTrailerEnv(NonholonomicEnv):
     ## Starting State
 
     x, y uniform in [-2, 2] m, phi uniform in [-min(0.3, phi_max), min(0.3, phi_max)], every
-    heading theta_0..theta_N uniform in [-0.7, 0.7] rad (so no start is jackknifed with the
-    default threshold; draws are repeated while jackknifed). Goal: the origin.
+    heading theta_0..theta_N uniform in [-h, h] rad, h = min(0.7, 0.45 jackknife_angle) (so no
+    default start is jackknifed; draws are repeated while jackknifed). Goal: the origin.
     `reset(options={"state": q0, "goal": qf})` sets either (not jackknifed, |phi| <= phi_max).
 
     ## Episode End

@@ -39,10 +39,29 @@ class PPRReconfiguration(PointStabilization):
     def __init__(self, system: System, config=None, **kwargs: Any) -> None:
         given = set(kwargs)
         if given & {"start_low", "start_high"}:
-            raise ValueError("start_low/start_high are not used by the PPR reconfiguration task: the start is determined by the goal (k(q_0) = k(q_f)); set goal, goal_low/goal_high instead")
+            raise ValueError("start_low/start_high are not allowed (not used) by the PPR reconfiguration task: the start is determined by the goal (k(q_0) = k(q_f)); set goal, goal_low/goal_high instead")
         if "goal" in given and not given & {"goal_low", "goal_high"}:
             kwargs = {**kwargs, "goal_low": None, "goal_high": None}
         super().__init__(system, config, **kwargs)
+        # every start must lie in the arena: it is up to `reach` from its goal
+        lin = ~self.angle_mask
+        goals = [self.goal] if self.goal_low is None else [self.goal_low, self.goal_high]
+        g = max(float(np.max(np.abs(v[lin]))) for v in goals)
+        b = float(np.min(self.state_bound[lin]))
+        if g + self.reach > b:
+            l_max = (b - g) / (2.0 * math.sin(self.gamma_max / 2.0))
+            raise ValueError(
+                f"l={float(system.params.l):g} is too long for the arena: starts lie up to 2 l sin(gamma_max/2) = {self.reach:g} m "
+                f"from goals with |q_1|, |q_2| up to {g:g} m, so l must be <= {l_max:g} with state_bound={b:g} (or enlarge state_bound)"
+            )
+
+    def _check_start_box(self) -> None:
+        """The start box is not used (the start is derived from the goal, checked above)."""
+
+    @property
+    def reach(self) -> float:
+        """The largest |q_0i - q_fi| (i = 1, 2) of a start from its goal: 2 l sin(gamma_max / 2)."""
+        return 2.0 * float(self.system.params.l) * math.sin(self.gamma_max / 2.0)
 
     def _gamma(self, rng: np.random.Generator) -> float:
         g = rng.uniform(self.gamma_min, self.gamma_max)
@@ -56,7 +75,13 @@ class PPRReconfiguration(PointStabilization):
         return self.reconfigured(np.asarray(goal, dtype=float), -self._gamma(rng))
 
     def sample_goal_given_start(self, rng: np.random.Generator, start: np.ndarray) -> np.ndarray:
-        return self.reconfigured(np.asarray(start, dtype=float), self._gamma(rng))
+        goal = self.reconfigured(np.asarray(start, dtype=float), self._gamma(rng))
+        if np.any(self.out_of_bounds(goal)):
+            raise ValueError(
+                f"state={np.asarray(start).tolist()}: the goal derived from it lies outside state_bound={self.state_bound.tolist()}; "
+                f"give a start with |q_1|, |q_2| <= state_bound - {self.reach:g}, or give the goal too"
+            )
+        return goal
 
     def observe(self, q: np.ndarray, goal: np.ndarray) -> np.ndarray:
         obs = super().observe(q, goal)

@@ -61,6 +61,15 @@ def _as_vector(name: str, value: Any, n: int) -> np.ndarray:
     return arr
 
 
+def _check_nonnegative(name: str, value: Any) -> None:
+    try:
+        ok = math.isfinite(float(value)) and float(value) >= 0.0
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+
+
 @dataclass(frozen=True)
 class TaskConfig:
     """Task parameters (all validated by the task against the system's dimension).
@@ -138,13 +147,15 @@ class PointStabilization:
         self.error_weights = _as_vector("error_weights", w, n)
         if np.any(self.error_weights < 0):
             raise ValueError("error_weights must be >= 0")
-        if not (math.isfinite(c.input_weight) and c.input_weight >= 0):
-            raise ValueError(f"input_weight must be a finite number >= 0, got {c.input_weight!r}")
-        if not (math.isfinite(c.out_of_bounds_penalty) and c.out_of_bounds_penalty >= 0):
-            raise ValueError(f"out_of_bounds_penalty must be a finite number >= 0, got {c.out_of_bounds_penalty!r}")
+        _check_nonnegative("input_weight", c.input_weight)
+        _check_nonnegative("out_of_bounds_penalty", c.out_of_bounds_penalty)
         self.pos_tol = float(c.pos_tol)
         self.ang_tol = float(c.ang_tol)
         self._check_goal_in_bounds(self.goal, "goal")
+        if self.goal_low is not None:
+            for v, nm in ((self.goal_low, "goal_low"), (self.goal_high, "goal_high")):
+                self._check_goal_in_bounds(v, nm)
+        self._check_start_box()
 
     @classmethod
     def defaults_for(cls, system: System) -> dict[str, Any]:
@@ -155,6 +166,13 @@ class PointStabilization:
         lin = ~self.angle_mask
         if np.any(np.abs(goal[lin]) >= self.state_bound[lin]):
             raise ValueError(f"{name} must lie inside state_bound={self.state_bound.tolist()}, got {goal.tolist()}")
+
+    def _check_start_box(self) -> None:
+        """Sampled starts must lie in the arena (else an episode would begin out of bounds)."""
+        lin = ~self.angle_mask
+        for v, nm in ((self.start_low, "start_low"), (self.start_high, "start_high")):
+            if np.any(np.abs(v[lin]) > self.state_bound[lin]):
+                raise ValueError(f"{nm} must lie inside state_bound={self.state_bound.tolist()} (|q_i| <= state_bound), got {v.tolist()}")
 
     # ----- distributions --------------------------------------------------------------
     def sample_goal(self, rng: np.random.Generator) -> np.ndarray:
@@ -174,10 +192,12 @@ class PointStabilization:
         n = self.system.n
         q = _as_vector(name, q, n)
         if np.any(self.system.singular(q)):
-            raise ValueError(f"{name}={q.tolist()} is at a singularity of {self.system.name} ({self.system.singular_reason()})")
+            cond = self.system.singular_condition()
+            where = f"{self.system.singular_reason()}: {cond}" if cond else self.system.singular_reason()
+            raise ValueError(f"{name}={q.tolist()} is at a singularity of {self.system.name} ({where}); a state must lie outside that set")
         lin = ~self.angle_mask
         if np.any(np.abs(q[lin]) > self.state_bound[lin]):
-            raise ValueError(f"{name}={q.tolist()} is outside state_bound={self.state_bound.tolist()}")
+            raise ValueError(f"{name}={q.tolist()} is outside state_bound={self.state_bound.tolist()} (|q_i| <= state_bound required)")
         return self.system.wrap(q)
 
     # ----- error, observation, reward ----------------------------------------------------

@@ -104,8 +104,14 @@ class Params:
             closed = (f.metadata["closed"][0] and math.isfinite(low), f.metadata["closed"][1] and math.isfinite(high))
             value = getattr(self, f.name)
             is_seq = isinstance(value, (list, tuple, np.ndarray))
+            # an integer default declares an integer field (a size such as n_bodies)
+            integer = isinstance(f.default, (int, np.integer)) and not isinstance(f.default, bool)
             for i, v in enumerate(value if is_seq else (value,)):
-                check_range(f"{f.name}[{i}]" if is_seq else f.name, v, low, high, closed=closed)
+                name = f"{f.name}[{i}]" if is_seq else f.name
+                if integer and (isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer))):
+                    lb, rb = ("[" if closed[0] else "("), ("]" if closed[1] else ")")
+                    raise ValueError(f"{name} must be an integer in {lb}{low:g}, {high:g}{rb}, got {v!r}")
+                check_range(name, v, low, high, closed=closed)
 
     @classmethod
     def ranges(cls) -> dict[str, tuple[float, float, tuple[bool, bool]]]:
@@ -352,6 +358,10 @@ class System(ABC):
     def singular_reason(self) -> str:
         """The `info` key set when `singular` fires (e.g. "jackknife")."""
         return "singular"
+
+    def singular_condition(self) -> str:
+        """The singular set in words, for error messages (e.g. "|phi| >= pi/2"); "" if none."""
+        return ""
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.params!r})"

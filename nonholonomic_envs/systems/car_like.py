@@ -213,5 +213,8 @@ class CarLike(System):
     def singular_reason(self) -> str:
         return "steering_singularity"
 
+    def singular_condition(self) -> str:
+        return "|phi| >= pi/2 (rear drive)" if self.drive == "rear" else ""
+
     def __repr__(self) -> str:
         return f"CarLike({self.params!r}, drive={self.drive!r})"

@@ -223,5 +223,8 @@ class NTrailer(System):
     def singular_reason(self) -> str:
         return "jackknife"
 
+    def singular_condition(self) -> str:
+        return f"some |wrap(theta_i - theta_(i-1))| >= jackknife_angle={float(self.params.jackknife_angle):g}"
+
     def __repr__(self) -> str:
         return f"NTrailer({self.params!r}, n_trailers={self.n_trailers})"

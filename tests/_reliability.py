@@ -174,29 +174,32 @@ def valid_value(low: float, high: float, closed: tuple[bool, bool], default: Any
     return float(d + 20.0 * (frac - 0.5))
 
 
-def ranged_fields(env_cls: type, variant_kw: dict) -> list[tuple[str, tuple, Any]]:
-    """[(field, (low, high, closed), default)] for the Params fields an env accepts."""
+def ranged_fields(env, variant_kw: dict) -> list[tuple[str, tuple, Any]]:
+    """[(field, (low, high, closed), current value)] for the Params fields an env accepts,
+    read from an env instance (so per-body tuples have the variant's length)."""
+    u = env.unwrapped
     out = []
-    for p in param_classes(env_cls):
-        defaults = p()
-        for name, rng in p.ranges().items():
-            if name in variant_kw:
+    for obj in (u.system, plant_of(u)):
+        p = getattr(obj, "params", None)
+        if p is None:
+            continue
+        for name, rng in type(p).ranges().items():
+            if name in variant_kw or any(name == o[0] for o in out):
                 continue
-            out.append((name, rng, getattr(defaults, name)))
+            out.append((name, rng, getattr(p, name)))
     return out
 
 
-def random_valid_params(env_cls: type, variant_kw: dict, fracs: list[float]) -> dict:
-    """Random values inside every declared range (fracs cycled); sizes (ints) kept small."""
+def random_valid_params(env, variant_kw: dict, fracs: list[float]) -> dict:
+    """Random values inside every declared range (fracs cycled); sizes (ints) are kept as
+    they are (they are covered by the registry variants and change tuple lengths)."""
     kw = {}
-    for i, (name, (low, high, closed), default) in enumerate(ranged_fields(env_cls, variant_kw)):
+    for i, (name, (low, high, closed), default) in enumerate(ranged_fields(env, variant_kw)):
         f = fracs[i % len(fracs)]
         if isinstance(default, bool):
             continue
         if isinstance(default, (int, np.integer)):
-            lo = int(math.ceil(low)) if math.isfinite(low) else int(default) - 2
-            hi = int(math.floor(high)) if math.isfinite(high) else lo + 2
-            kw[name] = int(lo + round(f * (min(hi, lo + 2) - lo)))
+            continue
         elif isinstance(default, tuple):
             kw[name] = tuple(valid_value(low, high, closed, x, f) for x in default)
         else:

@@ -54,13 +54,12 @@ action_factor = st.one_of(
 def _make_with(env_id: str, kw: dict, fracs: list[float], dt_frac: float, umax_scale: float):
     """An env with random valid parameters and options; None if a cross-field condition
     rejects the combination (such a ValueError must name a parameter)."""
-    cls = env_class(env_id)
-    params = random_valid_params(cls, kw, fracs)
     probe = make_raw(env_id, **kw)
+    params = random_valid_params(probe, kw, fracs)
     bound_name = getattr(plant_of(probe), "action_bound_name", "u_max")
     options = {"dt": 0.005 * 10.0 ** (2.0 * dt_frac), bound_name: tuple(float(v) * umax_scale for v in probe.u_max)}
     try:
-        env = make_raw(env_id, **kw, **params, **options)
+        env = make_raw(env_id, **{**kw, **params, **options})
     except ValueError as exc:
         assert any(k in str(exc) for k in params), exc
         return None
@@ -237,7 +236,8 @@ ORDER2_VARIANTS = _variants_with(lambda u: getattr(plant_of(u), "order", 1) == 2
 @settings(max_examples=4, **SETTINGS)
 @given(seed=st.integers(0, 2**31 - 1))
 def test_property_second_order_configuration_rate(variant, seed):
-    """Order-2 plants: the configuration moves with qdot = G(q) v, admissible (A^T qdot = 0)."""
+    """Order-2 plants: the configuration moves with the kinematic model's rate for the
+    velocities v (qdot = G(q) v, (7.43)), so it is admissible (A^T qdot = 0)."""
     env_id, kw = variant
     u = make_raw(env_id, **kw)
     p = plant_of(u)
@@ -247,7 +247,8 @@ def test_property_second_order_configuration_rate(variant, seed):
     a = rng.uniform(-1.0, 1.0, size=(len(q), p.m)) * u.u_max
     xd = p.qdot(p.join(q, v), a)
     qd = xd[..., : u.system.n]
-    np.testing.assert_allclose(qd, np.einsum("...ij,...j->...i", u.system.G(q), v), rtol=1e-10, atol=1e-10)
+    # the kinematic model's own rate (with the steering stop of the steered vehicles)
+    np.testing.assert_allclose(qd, u.system.qdot(q, v), rtol=1e-10, atol=1e-10)
     assert np.all(u.system.constraint_residual(q, qd) <= 1e-10 * (1.0 + np.max(np.abs(qd))))
 
 

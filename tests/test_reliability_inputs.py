@@ -108,10 +108,13 @@ def test_out_of_bound_actions_are_clipped(variant):
 def _bad_vectors(u) -> list:
     n = u.system.n
     lin = np.flatnonzero(~np.asarray(u.system.angle_mask, dtype=bool))
-    far = np.zeros(n)
-    far[lin[0]] = 1.01 * float(np.asarray(u.task.state_bound)[lin[0]])
-    return [np.full(n, np.nan), np.full(n, np.inf), np.r_[np.zeros(n - 1), -np.inf], np.zeros(n + 1), np.zeros((2, n)),
-            np.zeros(0), "abc", {"q": 0}, [None] * n, far, np.full(n, 1e300)]
+    bad = [np.full(n, np.nan), np.full(n, np.inf), np.r_[np.zeros(n - 1), -np.inf], np.zeros(n + 1), np.zeros((2, n)),
+           np.zeros(0), "abc", {"q": 0}, [None] * n, np.full(n, 1e300)]
+    if len(lin):  # just outside the arena
+        far = np.zeros(n)
+        far[lin[0]] = 1.01 * float(np.asarray(u.task.state_bound)[lin[0]])
+        bad.append(far)
+    return bad
 
 
 @pytest.mark.parametrize("variant", VARIANTS, ids=VARIANT_IDS)
@@ -290,7 +293,7 @@ NONSENSE = ["__bogus__", -7, 2.5, float("nan"), None, True, (1,), {}]
 def _structural_kwargs(cls) -> list[str]:
     """Kwargs that are neither Params fields nor the options fuzzed below (drive, inverse, n,
     n_trailers, order, goal_conditioned, reward_type, ...)."""
-    fuzzed = set(CURATED) | set(TaskConfig.field_names())
+    fuzzed = set(CURATED) | set(TaskConfig.field_names()) | set(ACTION_BOUNDS)
     return sorted(set(cls.system_kwargs) | {k for k in ENV_OPTIONS if k not in fuzzed})
 
 
@@ -322,11 +325,11 @@ def _curated(n: int) -> dict[str, list]:
     nan = float("nan")
     return {
         "dt": [0.0, -1.0, nan, float("inf"), "abc", None],
-        "u_max": [0.0, -1.0, nan, 1e40, "abc", (1.0,) * (n + 5)],
+        "u_max": [0.0, -1.0, nan, 1e40, "abc", (1.0,) * (n + 5), None],
         "clock": ["yes", 1, None],
         "clock_frequencies": [(), (-1.0,), (nan,), "abc"],
         "terminate_on_success": ["no", None, 0],
-        "render_extent": [(1.0, 0.0, 0.0, 1.0), (0.0, 1.0), "abc", 5, None, (nan, 1.0, 0.0, 1.0)],
+        "render_extent": [(1.0, 0.0, 0.0, 1.0), (0.0, 1.0), "abc", 5, (nan, 1.0, 0.0, 1.0)],
         "render_size": [(1, 1), "abc", 5, None, (0,)],
         "pos_tol": [0.0, -1.0, nan, "abc"],
         "ang_tol": [0.0, -1.0, nan, "abc"],
@@ -343,6 +346,8 @@ def _curated(n: int) -> dict[str, list]:
 
 
 CURATED = _curated(1)
+#: the action-bound options; an env accepts exactly one of them (`plant.action_bound_name`)
+ACTION_BOUNDS = ("u_max", "a_max", "tau_max")
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -353,6 +358,14 @@ def test_env_options_and_task_fields_validated(env_id):
     n = u.system.n
     allowed = set(env_class(env_id).allowed_kwargs())
     curated = {k: v for k, v in _curated(n).items() if k in allowed}
+    if np.all(u.system.angle_mask):  # a box of angles only: any finite box is a valid one
+        for k in ("start_low", "start_high"):
+            curated[k] = [v for v in curated.get(k, []) if not (isinstance(v, float) and v == 1e9)]
+    bound = getattr(plant_of(u), "action_bound_name", "u_max")
+    bound_values = curated.get("u_max", [])
+    for other in ACTION_BOUNDS:
+        if other in allowed:  # the env's own bound gets the u_max list; the others are refused
+            curated[other] = bound_values if other == bound else [1.0, u.u_max]
     if u.task.goal_low is not None:  # the env's default goal box completes a lone goal_low/high
         curated.pop("goal_low", None)
         curated.pop("goal_high", None)
@@ -365,7 +378,7 @@ def test_env_options_and_task_fields_validated(env_id):
                 continue
             pytest.fail(f"{env_id}: {name}={bad!r} was accepted")
     generic = [-1.0, 0.0, 1e40, -1e40, (), (float("nan"),) * n, object()]
-    for name in [k for k in list(ENV_OPTIONS) + list(TaskConfig.field_names()) if k in allowed]:
+    for name in [k for k in list(ENV_OPTIONS) + list(TaskConfig.field_names()) if k in allowed and k not in ACTION_BOUNDS]:
         for bad in generic:
             try:
                 _works(env_id, {name: bad})

@@ -154,7 +154,7 @@ class NonholonomicEnv(gym.Env):
         if self.order == 1:
             given = sorted(set(task_kw) & set(ORDER2_TASK_FIELDS))
             if given:
-                raise ValueError(f"{given} apply only with order=2 (velocity states); this env has order=1")
+                raise ValueError(f"{given} apply only with order=2 (velocity states); this env has order=1, where they are not allowed")
         plant_names = set(self.plant_cls.Params.field_names()) if self.plant_cls is not None else set()
         plant_kw = {k: v for k, v in sys_kw.items() if k in plant_names}
         sys_kw = {k: v for k, v in sys_kw.items() if k not in plant_names}
@@ -261,7 +261,7 @@ class NonholonomicEnv(gym.Env):
         for other in ("u_max", "a_max", "tau_max"):
             if other != name and other in explicit:
                 meaning = {"u_max": "velocity inputs u (order=1)", "a_max": "accelerations a (order=2)", "tau_max": "forces/torques tau (dynamic envs)"}
-                raise ValueError(f"{other} bounds the {meaning[other]}; this env's actions are bounded by {name} (order={self.order})")
+                raise ValueError(f"{other} bounds the {meaning[other]}; this env's actions are bounded by {name} (order={self.order}), the only action bound allowed here")
         try:
             u_max = np.asarray(opts[name], dtype=float)
         except (TypeError, ValueError) as exc:

@@ -28,6 +28,11 @@ class SpaceRobotReconfiguration(PointStabilization):
     #: the wrap loses precision and the value is almost surely a units mistake).
     angle_limit: float = 1e4
 
+    def __init__(self, system: System, config=None, **kwargs: Any) -> None:
+        super().__init__(system, config, **kwargs)
+        # the fixed goal obeys the same limits as a goal given in reset options
+        self.goal = self.validate_state(self.goal, "goal")
+
     def validate_state(self, q: Any, name: str) -> np.ndarray:
         try:
             raw = np.asarray(q, dtype=float)

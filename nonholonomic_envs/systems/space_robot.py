@@ -69,18 +69,24 @@ DEFAULT_LENGTH = 1.0
 DEFAULT_COM = 0.5
 
 
+#: The allowed values of the per-body fields, for error messages (the ranges are declared
+#: with param() below and checked element by element by Params.validate).
+_ALLOWED = {"m": "> 0", "l": "> 0", "d": ">= 0 (and <= l_i)", "J": "> 0"}
+
+
 def _per_body(name: str, value: Any, n: int) -> tuple[float, ...]:
     """A scalar (same for every body) or a length-n sequence, as a tuple of floats."""
+    what = f"{name} must be a number {_ALLOWED.get(name, '')} or a sequence of n_bodies={n} such numbers (one per body)"
     if isinstance(value, (str, bytes)):
-        raise ValueError(f"{name} must be a number or a sequence of {n} numbers (one per body), got {value!r}")
+        raise ValueError(f"{what}, got {value!r}")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a number or a sequence of {n} numbers (one per body), got {value!r}") from exc
+        raise ValueError(f"{what}, got {value!r}") from exc
     if arr.ndim == 0:
         arr = np.full(n, float(arr))
     if arr.shape != (n,):
-        raise ValueError(f"{name} must be a number or a sequence of n_bodies={n} numbers, got shape {arr.shape}")
+        raise ValueError(f"{what}, got shape {arr.shape}")
     return tuple(float(v) for v in arr)
 
 

@@ -1,0 +1,97 @@
+"""Reliability (issue 10), part 4: the same seed gives bitwise-identical trajectories in two
+fresh processes with different hash seeds (PYTHONHASHSEED), for
+
+* every registered env and documented variant (single env, random actions from a seeded
+  generator);
+* the native vector env of every registry row that declares a `vector_entry_point`;
+* every registered agent (classical, and learned/zoo policies once registered) on every env
+  it applies to;
+
+and a different seed gives a different trajectory (so the hash does see the seed). One probe
+subprocess computes all hashes (tests/_determinism_probe.py); two run concurrently.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from _reliability import VARIANTS, make_raw, variant_id
+from nonholonomic_envs.envs.registry import ENVS
+
+PROBE = Path(__file__).with_name("_determinism_probe.py")
+ROOT = PROBE.parent.parent
+STEPS = 60
+
+
+def _agent_jobs() -> list[dict]:
+    from baselines.agents import agents_for, constants_of
+
+    jobs = []
+    for env_id, kw in VARIANTS:
+        if kw.get("clock"):
+            continue  # the clock features do not change what an agent does
+        for e in agents_for(constants_of(make_raw(env_id, **kw))):
+            if e.kind == "builtin" and (e.name != "random" or env_id != VARIANTS[0][0]):
+                continue  # the built-in agents once (they are env-independent)
+            jobs.append({"key": f"agent:{e.name}@{variant_id((env_id, kw))}", "kind": "agent", "id": env_id, "kwargs": kw,
+                         "agent": e.name, "seed": 5, "steps": STEPS})
+    return jobs
+
+
+def jobs() -> list[dict]:
+    out = [{"key": f"env:{variant_id(v)}:11", "kind": "env", "id": v[0], "kwargs": v[1], "seed": 11, "steps": STEPS} for v in VARIANTS]
+    out += [{"key": f"env:{e.id}:12", "kind": "env", "id": e.id, "kwargs": {}, "seed": 12, "steps": STEPS} for e in ENVS]
+    for e in ENVS:
+        if e.vector_entry_point is None:
+            continue
+        for seed in (11, 12):
+            out.append({"key": f"vec:{e.id}:{seed}", "kind": "vec", "id": e.id, "kwargs": {}, "num_envs": 3, "seed": seed, "steps": STEPS})
+    return out + _agent_jobs()
+
+
+def _spawn(job_file: Path, hashseed: str) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONHASHSEED=hashseed, SDL_VIDEODRIVER="dummy", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    # the code under test (this checkout), not whatever copy is installed
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    return subprocess.Popen([sys.executable, str(PROBE), str(job_file)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env, cwd=str(ROOT))
+
+
+@pytest.fixture(scope="module")
+def hashes(tmp_path_factory):
+    job_list = jobs()
+    job_file = tmp_path_factory.mktemp("determinism") / "jobs.json"
+    job_file.write_text(json.dumps(job_list))
+    procs = [_spawn(job_file, s) for s in ("1", "2")]
+    outs = []
+    for p in procs:
+        stdout, stderr = p.communicate(timeout=900)
+        assert p.returncode == 0, stderr[-4000:]
+        outs.append(json.loads(stdout.strip().splitlines()[-1]))
+    return job_list, outs
+
+
+def test_every_job_hashed(hashes):
+    job_list, (a, b) = hashes
+    keys = {j["key"] for j in job_list}
+    assert set(a) == keys and set(b) == keys
+
+
+def test_same_seed_bitwise_identical_across_processes(hashes):
+    job_list, (a, b) = hashes
+    differ = sorted(k for k in a if a[k] != b[k])
+    assert not differ, f"different trajectories for the same seed in two processes: {differ}"
+
+
+def test_different_seeds_give_different_trajectories(hashes):
+    _, (a, _) = hashes
+    for e in ENVS:
+        assert a[f"env:{e.id}:11"] != a[f"env:{e.id}:12"], e.id
+        if e.vector_entry_point is not None:
+            assert a[f"vec:{e.id}:11"] != a[f"vec:{e.id}:12"], e.id

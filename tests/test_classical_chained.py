@@ -142,3 +142,45 @@ def test_samson_chained_gains_are_hurwitz():
     for n in (3, 4, 5, 6):
         roots = np.roots(np.concatenate([[1.0], hurwitz_gains(n, 2.0)]))
         assert np.all(roots.real < 0)
+
+
+# ----- agents through the registered ChainedForm-v0 --------------------------------------------
+import gymnasium as gym  # noqa: E402
+
+import nonholonomic_envs  # noqa: E402,F401
+from baselines.agents import make_agent  # noqa: E402
+
+# (agent, n) -> (horizon s or None = until the plans end, tolerance), as documented
+CHAINED_TOL = {
+    ("samson", 3): (40.0, 0.15),
+    ("samson", 4): (40.0, 0.4),
+    ("exponential", 3): (20.0, 1e-4),
+    ("exponential", 4): (20.0, 1e-3),
+    ("sinusoidal", 3): (None, 1e-2),
+    ("sinusoidal", 5): (None, 1e-2),
+    ("piecewise", 4): (None, 1e-2),
+    ("polynomial", 4): (None, 1e-2),
+    ("polynomial", 5): (None, 1e-2),
+}
+
+
+SLOW_CHAINED = {("sinusoidal", 5), ("polynomial", 5), ("samson", 4)}
+
+
+@pytest.mark.parametrize("name,n", [pytest.param(*k, marks=pytest.mark.slow) if k in SLOW_CHAINED else k for k in CHAINED_TOL])
+def test_chained_agents_in_the_env(name, n):
+    horizon, tol = CHAINED_TOL[(name, n)]
+    N = 3
+    envs = [gym.make("ChainedForm-v0", n=n, terminate_on_success=False, max_episode_steps=10**6) for _ in range(N)]
+    agent = make_agent(name, envs[0])
+    obs = np.stack([e.reset(seed=200 + i)[0] for i, e in enumerate(envs)])
+    a, _ = agent.predict(obs, episode_start=np.ones(N, dtype=bool))
+    steps = int(round(horizon / 0.05)) if horizon else max(p.shape[0] for p in agent.plans) + 5
+    for k in range(steps):
+        if k:
+            a, _ = agent.predict(obs)
+        for i, e in enumerate(envs):
+            obs[i], _, term, _, info = e.step(a[i])
+            assert not term, (name, n, i, info)
+    err = [np.linalg.norm(envs[i].unwrapped.system.relative(envs[i].unwrapped.state, envs[i].unwrapped.goal)) for i in range(N)]
+    assert max(err) < tol, (name, n, err)

@@ -11,6 +11,9 @@ factory) pairs and the registered factory picks the first that applies.
 Unicycle (any goal, through the goal-frame error of the observation):
   samson, hybrid, rtr, polar, canudas (feedback); sinusoidal, piecewise, polynomial
   (open-loop steering in chained form, planned from the first observation).
+Chained form of any n (ChainedForm-v0, whose observation is the chained error in the goal's
+frame, itself a chained-form state): samson (time-varying), exponential (sigma-process),
+sinusoidal, piecewise, polynomial.
 """
 
 from __future__ import annotations
@@ -19,10 +22,12 @@ from typing import Any, Callable
 
 from baselines.agents import Agent, EnvConstants, register_agent
 from baselines.classical.base import ClassicalAgent, decode_error, scale_to_bounds
+from baselines.classical.chained import IdentityChart
+from baselines.classical.chained_feedback import ChainedSamsonAgent, SigmaExponentialAgent
 from baselines.classical.openloop import OpenLoopAgent, UnicycleChart
 from baselines.classical.unicycle import CanudasAgent, HybridAgent, PolarAgent, RTRAgent, SamsonAgent
 
-__all__ = ["ClassicalAgent", "decode_error", "scale_to_bounds", "add_variant", "is_kinematic_unicycle"]
+__all__ = ["ClassicalAgent", "decode_error", "scale_to_bounds", "add_variant", "is_kinematic_unicycle", "is_kinematic_chained"]
 
 Applies = Callable[[EnvConstants], bool]
 Factory = Callable[..., Agent]
@@ -52,6 +57,11 @@ def is_kinematic_unicycle(c: EnvConstants) -> bool:
     return c.system == "unicycle" and c.order == 1 and c.n == 3 and c.m == 2
 
 
+def is_kinematic_chained(c: EnvConstants) -> bool:
+    """First-order chained-form envs (ChainedForm-v0, any n)."""
+    return c.system == "chained_form" and c.order == 1 and c.m == 2
+
+
 def _open_loop(method: str, chart_factory: Callable[[EnvConstants], Any]) -> Factory:
     def factory(c: EnvConstants, **timing: Any) -> OpenLoopAgent:
         return OpenLoopAgent(c, chart_factory(c), method, **timing)
@@ -67,3 +77,9 @@ add_variant("canudas", is_kinematic_unicycle, CanudasAgent, "exponential discont
 add_variant("sinusoidal", is_kinematic_unicycle, _open_loop("sinusoidal", lambda c: UnicycleChart()), "open-loop sinusoidal steering in chained form (s. 7.8.1, after ref. [54])")
 add_variant("piecewise", is_kinematic_unicycle, _open_loop("piecewise", lambda c: UnicycleChart()), "open-loop piecewise-constant steering in chained form (s. 7.8.1, after ref. [61])")
 add_variant("polynomial", is_kinematic_unicycle, _open_loop("polynomial", lambda c: UnicycleChart()), "open-loop polynomial steering in chained form (s. 7.8.1, after ref. [56])")
+
+_chained = lambda c: IdentityChart(c.n)  # noqa: E731
+add_variant("samson", is_kinematic_chained, lambda c, **kw: ChainedSamsonAgent(c, _chained(c), **kw), "")
+add_variant("exponential", lambda c: is_kinematic_chained(c) and c.n <= 4, lambda c, **kw: SigmaExponentialAgent(c, _chained(c), **kw), "exponential nonsmooth feedback of the chained form, sigma-process (Astolfi 1996; cf. ref. [74])")
+for _m in ("sinusoidal", "piecewise", "polynomial"):
+    add_variant(_m, is_kinematic_chained, _open_loop(_m, _chained), "")

@@ -90,12 +90,27 @@ class ChainedChart:
     def goal_z(self) -> np.ndarray:
         return self.to_z(np.zeros((1, self.n)))[0]
 
+    def default_timing(self, method: str) -> dict:
+        """Planner keyword defaults suited to this chart (overridable by the agent's kwargs)."""
+        return {}
+
 
 class IdentityChart(ChainedChart):
-    """The system already is the chained form (7.45): u = v."""
+    """The system already is the chained form (7.45): u = v.
+
+    For n >= 4 the linear planners' excursions scale like |dz_n| / |dz1|^(n-2), so the
+    intermediate point is used unless |z1f - z10| >= n - 2, with z1 displaced by n - 1.5:
+    from starts in [-1, 1]^n the planned paths then stay within |z| < 10 for piecewise
+    (n <= 5) and polynomial (n <= 6) inputs (larger n leave the default arena).
+    """
 
     def __init__(self, n: int) -> None:
         self.n = int(n)
+
+    def default_timing(self, method: str) -> dict:
+        if method in ("piecewise", "polynomial") and self.n >= 4:
+            return {"min_dz1": self.n - 2.0, "z1_detour": self.n - 1.5}
+        return {}
 
     def to_z(self, e):
         return np.asarray(e, dtype=float)

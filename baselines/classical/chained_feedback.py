@@ -107,13 +107,14 @@ class SigmaExponentialAgent(ClassicalAgent):
     xi-chain at -2, -2.5, -3, ... (n = 3: v2 = -(5.5 z2 - 10.5 z3/z1)); a stand-in for the
     exponential law of chapter ref. [74], not its exact form. Discontinuous at z1 = 0.
     The open-loop xi-chain has the unstable modes 0, k, ..., (n-2) k, so a large initial
-    xi makes huge transients; hence each episode first drives |z1| (v2 = 0) to
-    max(z1_min, max_i (|z_i| / xi_max)^(1/(i-2))), so that every xi_i starts below xi_max
-    (1 for n <= 4, 0.25 for n >= 5), then applies the law for good. Exponential, with
+    xi makes huge transients; hence each episode first moves z1 (v2 = 0, an exactly
+    predictable free motion) to the nearest |z1*| >= z1_min = 0.3 from which every xi_i
+    starts below xi_max (1 for n <= 4, 0.25 for n >= 5), then applies the law for good. Exponential, with
     large inputs; saturation scales the inputs down together, i.e. slows the motion along
-    the same path. Measured with u_max = (4, 4), dt = 0.05 from 32 starts in [-1, 1]^n:
-    |z| < 1e-7 after 20 s for n = 3, 4, after 40 s for n = 5; for n >= 6 the saturated
-    transients did not settle within 60 s (not recommended there).
+    the same path. Registered for ChainedForm-v0 with n <= 4: there (u_max = (2, 2),
+    dt = 0.05, starts in [-1, 1]^n) |e| < 1e-3 after 20 s. For n = 5 the xi-transients
+    (z2 up to ~10) leave the default arena from 5 of 16 seeded starts, for n >= 6 they do
+    not settle within 60 s: the law is not registered there.
     """
 
     name = "exponential"
@@ -146,20 +147,43 @@ class SigmaExponentialAgent(ClassicalAgent):
         z1 = z[:, 0]
         new = self.mode == 0
         if new.any():
-            # |z1| large enough that every xi_i = z_i / z1^(i-2) starts below xi_max
-            r = np.full(int(new.sum()), self.z1_min)
-            for i in range(3, z.shape[1] + 1):
-                r = np.maximum(r, (np.abs(z[new, i - 1]) / self.xi_max) ** (1.0 / (i - 2)))
-            self.target[new] = np.where(z1[new] >= 0, r, -r)
-            self.mode[new] = np.where(np.abs(z1[new]) >= r, 2, 1)
-        self.mode = np.where((self.mode == 1) & (np.abs(z1) >= np.abs(self.target)), 2, self.mode)
+            self.target[new] = self._pre_target(z[new])
+            self.mode[new] = np.where(np.abs(z1[new] - self.target[new]) < 1e-12, 2, 1)
+        self.mode = np.where((self.mode == 1) & (np.sign(self.target) * (z1 - self.target) >= 0), 2, self.mode)
+
+    def _pre_target(self, z: np.ndarray) -> np.ndarray:
+        """Where to move z1 (with v2 = 0) before the law starts, per row of z (B, n).
+
+        Moving z1 by d with v2 = 0 is exact: z_i -> sum_{j=2..i} z_j d^(i-j)/(i-j)! (the free
+        orbit of (7.45)). Among candidate targets |z1*| in [z1_min, 6] the first one (closest
+        to z1) with every xi_i = z_i(d)/z1*^(i-2) below xi_max is taken, else the smallest
+        max |xi|. Staying put is allowed if |z1| >= z1_min and xi is already small.
+        """
+        n = z.shape[1]
+        grid = np.concatenate([np.linspace(self.z1_min, 6.0, 120), -np.linspace(self.z1_min, 6.0, 120)])
+        out = np.empty(z.shape[0])
+        for r, row in enumerate(z):
+            cands = np.concatenate([[row[0]] if abs(row[0]) >= self.z1_min else [], grid])
+            d = cands - row[0]
+            worst = np.zeros_like(cands)
+            for i in range(3, n + 1):
+                zi = sum(row[j - 1] * d ** (i - j) / math.factorial(i - j) for j in range(2, i + 1))
+                worst = np.maximum(worst, np.abs(zi) / np.abs(cands) ** (i - 2))
+            ok = worst < self.xi_max
+            if ok.any():
+                idx = np.flatnonzero(ok)
+                out[r] = cands[idx[np.argmin(np.abs(d[idx]))]]
+            else:
+                out[r] = cands[np.argmin(worst)]
+        return out
 
     def control(self, e, t):
         z = self.chart.to_z(e)
         v = sigma_exponential_law(z, self.k, self.K)
         pre = self.mode == 1
         if pre.any():
-            # move z1 out to the target at the constant rate 2 k |target| (within 0.5 / k s)
-            v[pre, 0] = 2.0 * self.k * self.target[pre]
+            # move z1 to the target at the rate 2 k (|target| + 1), without overshoot
+            rate = 2.0 * self.k * (np.abs(self.target[pre]) + 1.0)
+            v[pre, 0] = np.clip((self.target[pre] - z[pre, 0]) / self.dt, -rate, rate)
             v[pre, 1] = 0.0
         return self.chart.inputs(z, v)

@@ -54,7 +54,8 @@ class OpenLoopAgent(ClassicalAgent):
 
     def __init__(self, constants: EnvConstants, chart: ChainedChart, method: str, **timing) -> None:
         super().__init__(constants)
-        self.chart, self.method, self.timing = chart, method, timing
+        self.chart, self.method = chart, method
+        self.timing = {**chart.default_timing(method), **timing}
         self.name = method
         self.plans: list[np.ndarray | None] = []
         self.scales: list[float] = []

@@ -127,7 +127,7 @@ def test_agents_cli_table_and_json(capsys):
 
 
 def test_reproduce_fast(tmp_path):
-    assert main(["reproduce", "--out", str(tmp_path), "--fast", "--only", "unicycle"]) == 0
+    assert main(["reproduce", "--out", str(tmp_path), "--fast", "--only", "unicycle", "ppr"]) == 0
     data = json.loads((tmp_path / "reproduce.json").read_text())
     uni = data["unicycle"]
     for case in ("I", "II"):
@@ -137,5 +137,8 @@ def test_reproduce_fast(tmp_path):
         for method in ("samson", "hybrid"):
             assert np.isfinite(uni[case][method]["final_error"])
         assert uni[case]["hybrid"]["final_error"] < 0.05
-    for f in uni["figures"]:
+    ppr = data["ppr"]
+    assert abs(ppr["delta"] - 1.5776) < 1e-3 and abs(ppr["gamma_at_delta_deg"] - 60.0) < 1e-3
+    assert abs(ppr["gamma_at_delta_deg_solve_ivp"] - ppr["gamma_at_delta_deg"]) < 1e-3 and ppr["final_error"] < 1e-5
+    for f in uni["figures"] + ppr["figures"]:
         assert (tmp_path / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -14,6 +14,7 @@ Unicycle (any goal, through the goal-frame error of the observation):
 Chained form of any n (ChainedForm-v0, whose observation is the chained error in the goal's
 frame, itself a chained-form state): samson (time-varying), exponential (sigma-process),
 sinusoidal, piecewise, polynomial.
+PPR robot under the weighted pseudoinverse (PPR-v0): holonomy (square cycle of section 7.8.2).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from baselines.agents import Agent, EnvConstants, register_agent
 from baselines.classical.base import ClassicalAgent, decode_error, scale_to_bounds
 from baselines.classical.chained import IdentityChart
 from baselines.classical.chained_feedback import ChainedSamsonAgent, SigmaExponentialAgent
+from baselines.classical.holonomy import HolonomyPPRAgent
 from baselines.classical.openloop import OpenLoopAgent, UnicycleChart
 from baselines.classical.unicycle import CanudasAgent, HybridAgent, PolarAgent, RTRAgent, SamsonAgent
 
@@ -83,3 +85,11 @@ add_variant("samson", is_kinematic_chained, lambda c, **kw: ChainedSamsonAgent(c
 add_variant("exponential", lambda c: is_kinematic_chained(c) and c.n <= 4, lambda c, **kw: SigmaExponentialAgent(c, _chained(c), **kw), "exponential nonsmooth feedback of the chained form, sigma-process (Astolfi 1996; cf. ref. [74])")
 for _m in ("sinusoidal", "piecewise", "polynomial"):
     add_variant(_m, is_kinematic_chained, _open_loop(_m, _chained), "")
+
+
+def is_ppr_pseudoinverse(c: EnvConstants) -> bool:
+    """PPR-v0 with the weighted pseudoinverse (7.37) (the holonomic inverse (7.38) cannot reconfigure)."""
+    return c.system == "ppr" and c.order == 1 and c.extra.get("inverse", "pseudoinverse") == "pseudoinverse"
+
+
+add_variant("holonomy", is_ppr_pseudoinverse, HolonomyPPRAgent, "holonomy-angle method: square cycle with the side from the holonomy equation (s. 7.8.2 / 7.8.4)")

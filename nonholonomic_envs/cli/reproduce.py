@@ -9,6 +9,10 @@ figures and DIR/reproduce.json. Sections:
   `polynomial` steering and the `samson` (time-varying) and `hybrid` feedback. JSON keys
   unicycle.<case>.<method>.{final_error, path_length, duration, peak_u, success}.
   path_length is the exact arc length of the zero-order-hold flow, sum |v_k| dt.
+* ppr (section 7.8.2, Fig. 7.12): q0 = (1, 1, pi/3) to qf = (2, 1, 2 pi/3) with the
+  `holonomy` agent (square cycle, T = 4 s). JSON ppr.{delta, gamma_at_delta_deg (measured in
+  the env over the cycle), gamma_at_delta_deg_solve_ivp (the same square integrated
+  independently from (7.37)), final_error}.
 
 Sections whose env is not registered in this installation are listed under "skipped".
 --fast uses dt = 0.05 and a 20 s feedback horizon (for the test suite); the default run
@@ -170,8 +174,93 @@ def reproduce_unicycle(out: Path, fast: bool) -> dict[str, Any]:
     return res
 
 
+# ----- PPR --------------------------------------------------------------------------------------
+PPR_Q0 = (1.0, 1.0, math.pi / 3)
+PPR_QF = (2.0, 1.0, 2 * math.pi / 3)
+
+
+def _ppr_ivp_square(q0, delta: float, T: float = 4.0, l: float = 1.0, w: float = 1.0) -> np.ndarray:
+    """Independent check: integrate (7.37) itself (joint space) along the chapter's square."""
+    from scipy.integrate import solve_ivp
+
+    k2 = (l / w) ** 2
+
+    def G(q):
+        s3, c3 = math.sin(q[2]), math.cos(q[2])
+        return np.array([[1 + k2 * c3 * c3, k2 * s3 * c3], [k2 * s3 * c3, 1 + k2 * s3 * s3], [-(l / w ** 2) * s3, (l / w ** 2) * c3]]) / (1 + k2)
+
+    q = np.asarray(q0, dtype=float)
+    v = 4 * delta / T
+    for u in ([v, 0.0], [0.0, v], [-v, 0.0], [0.0, -v]):
+        q = solve_ivp(lambda t, x, u=np.array(u): G(x) @ u, (0, T / 4), q, method="DOP853", rtol=1e-12, atol=1e-13).y[:, -1]
+    return q
+
+
+def reproduce_ppr(out: Path, fast: bool) -> dict[str, Any]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from baselines.classical.holonomy import ppr_alpha, ppr_holonomy
+
+    tr = rollout("PPR-v0", "holonomy", PPR_Q0, 120, {}, goal=PPR_QF)
+    agent = tr["agent"]
+    delta, ccw = agent.sides[0]
+    k0 = int(agent.plan_start[0])
+    k1 = k0 + agent.plans[0].shape[0]
+    q = tr["q"]
+    gamma = float(q[k1, 2] - q[k0, 2])
+    ivp = _ppr_ivp_square(q[k0], delta)
+    res = {
+        "q0": list(PPR_Q0), "qf": list(PPR_QF), "T": 4.0, "dt": tr["dt"],
+        "delta": float(delta), "counter_clockwise": bool(ccw),
+        "gamma_at_delta_deg": math.degrees(gamma),
+        "gamma_at_delta_deg_solve_ivp": math.degrees(ivp[2] - q[k0, 2]),
+        "final_error": float(tr["error"][-1]), "success": tr["success"],
+        "probe_and_approach_steps": k0,
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    l = 1.0
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10.5, 4.4))
+    ee = np.stack([q[:, 0] + l * np.cos(q[:, 2]), q[:, 1] + l * np.sin(q[:, 2])], axis=-1)
+    ax1.plot(ee[:, 0], ee[:, 1], "-", color="tab:orange", lw=1.8, label="end effector")
+    for i in np.linspace(k0, k1, 9).astype(int):
+        ax1.plot([q[i, 0], ee[i, 0]], [q[i, 1], ee[i, 1]], "-", color="tab:blue", alpha=0.6, lw=2)
+        ax1.plot(q[i, 0], q[i, 1], "s", color="tab:blue", ms=5, alpha=0.6)
+    ax1.plot(q[:, 0], q[:, 1], ":", color="tab:blue", lw=1, label="(q1, q2)")
+    ax1.set_aspect("equal", adjustable="datalim"); ax1.grid(alpha=0.3); ax1.legend(fontsize=8)
+    ax1.set_xlabel("x [m]"); ax1.set_ylabel("y [m]")
+    ax1.set_title(f"Cartesian motion: square of side {delta:.4f} m", fontsize=9)
+    t = tr["t"]
+    for j, name in enumerate(("q1 [m]", "q2 [m]", "q3 [rad]")):
+        ax2.plot(t, q[:, j], label=name)
+    ax2.axvspan(t[k0], t[k1], color="0.9", label="square cycle")
+    ax2.set_xlabel("t [s]"); ax2.grid(alpha=0.3); ax2.legend(fontsize=8)
+    ax2.set_title(f"joint motion: q3 {math.degrees(q[0, 2]):.1f} -> {math.degrees(q[-1, 2]):.4f} deg", fontsize=9)
+    fig.suptitle("PPR robot, holonomy-angle reconfiguration (cf. chapter Fig. 7.12), agent `holonomy`")
+    fig.tight_layout()
+    fig.savefig(out / "ppr_reconfiguration.png", dpi=100)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ds = np.linspace(-3.0, 3.0, 301)
+    a = ppr_alpha(1.0, 1.0)
+    ax.plot(ds, [math.degrees(ppr_holonomy(q[k0, 2], d, a)) for d in ds], color="tab:purple", label="closed form (corrected (7.50))")
+    ax.plot([delta], [res["gamma_at_delta_deg"]], "o", color="tab:red", label=f"simulated: Delta = {delta:.4f}")
+    ax.axhline(60.0, color="0.5", ls="--", lw=1)
+    ax.set_xlabel("Delta [m]"); ax.set_ylabel("holonomy angle gamma [deg]"); ax.grid(alpha=0.3); ax.legend(fontsize=8)
+    ax.set_title(f"PPR: holonomy of the counter-clockwise square from q3 = {math.degrees(q[k0, 2]):.3f} deg", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out / "ppr_holonomy.png", dpi=100)
+    plt.close(fig)
+    res["figures"] = ["ppr_reconfiguration.png", "ppr_holonomy.png"]
+    return res
+
+
 SECTIONS: dict[str, tuple[str, Callable[[Path, bool], dict]]] = {
     "unicycle": ("Unicycle-v0", reproduce_unicycle),
+    "ppr": ("PPR-v0", reproduce_ppr),
 }
 
 
@@ -202,6 +291,9 @@ def _summary(data: dict) -> list[str]:
         for case in UNICYCLE_CASES:
             for method, r in uni[case].items():
                 lines.append(f"unicycle case {case:<2} {method:<11} final error {r['final_error']:.3g}  path length {r['path_length']:.3f} m")
+    ppr = data.get("ppr")
+    if ppr:
+        lines.append(f"ppr delta {ppr['delta']:.5f}  gamma at delta {ppr['gamma_at_delta_deg']:.5f} deg  final error {ppr['final_error']:.3g}")
     for k, v in data.get("skipped", {}).items():
         lines.append(f"skipped {k}: {v}")
     return lines

@@ -1,0 +1,201 @@
+"""The holonomy-angle method (chapter sections 7.8.2 and 7.8.4): reconfigure by a cyclic motion.
+
+PPR robot under the weighted pseudoinverse (7.37). In task coordinates (p_x, p_y, q3):
+
+    p_x dot = u1,  p_y dot = u2,  q3 dot = alpha (-s3 u1 + c3 u2),  alpha = l / (w^2 + l^2).
+
+Along a side of a square in the end-effector plane only one of u1, u2 acts, so each side is
+integrable in closed form (section 7.8.2): moving p_x by d multiplies tan(q3/2) by
+exp(-alpha d); moving p_y by d multiplies tan(q3/2 + pi/4) by exp(alpha d). Composing the four
+sides gives the holonomy angle (7.49) of the square of side Delta; for l = w = 1 this is
+eq. (7.50) with the coefficient (1 + 2 e^{-Delta/2} - e^{-Delta}) (the chapter prints e^{Delta};
+see docs/errata.md). `ppr_side` solves the holonomy equation gamma(Delta) = q3f - q30 by
+bracketing and Brent's method on this exact map and returns the root of smallest |Delta|
+over counter-clockwise and clockwise squares (the chapter uses the counter-clockwise one).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import brentq
+
+from baselines.agents import EnvConstants
+from baselines.classical.base import ClassicalAgent, wrap
+
+__all__ = ["ppr_alpha", "ppr_square_q3", "ppr_holonomy", "ppr_side", "HolonomyPPRAgent"]
+
+
+def ppr_alpha(l: float, w: float) -> float:
+    return l / (w * w + l * l)
+
+
+def _scale_tan(q: float, factor: float, shift: float) -> float:
+    """q -> the angle q' with tan((q' + shift)/2) = factor * tan((q + shift)/2), on q's branch.
+
+    Along a side (q + shift)/2 never crosses an odd multiple of pi/2 (the side's ODE has its
+    equilibria there), so the branch of the half angle is kept.
+    """
+    a = 0.5 * (q + shift)
+    k = round(a / math.pi)
+    a0 = a - k * math.pi
+    return 2.0 * (math.atan(factor * math.tan(a0)) + k * math.pi) - shift
+
+
+def ppr_square_q3(q3: float, delta: float, alpha: float, heading: float = 0.0, ccw: bool = True) -> float:
+    """q3 after one square cycle of side delta of the end effector (section 7.8.2).
+
+    The square starts at the current end-effector position; its first side points along
+    `heading` (ccw: first along heading, then heading + 90 deg, back, down; cw: the other
+    way round). delta > 0: the square lies on the left of the first side, right-above the
+    start for heading = 0 (the chapter's convention); delta < 0: mirrored.
+    """
+    q = q3 - heading  # in the square's frame the model is the same (rotation invariance)
+    ex, ey = math.exp(-alpha * delta), math.exp(alpha * delta)
+    x_side = lambda q, f: _scale_tan(q, f, 0.0)  # noqa: E731
+    y_side = lambda q, f: _scale_tan(q, f, math.pi / 2)  # noqa: E731
+    if ccw:
+        q = y_side(x_side(q, ex), ey)
+        q = y_side(x_side(q, 1.0 / ex), 1.0 / ey)
+    else:
+        q = x_side(y_side(q, ey), ex)
+        q = x_side(y_side(q, 1.0 / ey), 1.0 / ex)
+    return q + heading
+
+
+def ppr_holonomy(q3: float, delta: float, alpha: float, heading: float = 0.0, ccw: bool = True) -> float:
+    """The holonomy angle (7.49) of the square: q3 after the cycle minus q3 before."""
+    return ppr_square_q3(q3, delta, alpha, heading, ccw) - q3
+
+
+def ppr_side(q3: float, gamma: float, alpha: float, heading: float = 0.0, delta_max: float = 4.0, ccw: bool | None = None) -> tuple[float, bool]:
+    """Side delta (and orientation) of the square with holonomy gamma from q3; smallest |delta|.
+
+    ccw=None tries both orientations. Raises ValueError if no |delta| <= delta_max works.
+    """
+    best: tuple[float, bool] | None = None
+    grid = np.linspace(-delta_max, delta_max, 801)
+    for orient in ((True, False) if ccw is None else (ccw,)):
+        f = np.array([ppr_holonomy(q3, d, alpha, heading, orient) - gamma for d in grid])
+        for i in np.flatnonzero(np.sign(f[:-1]) * np.sign(f[1:]) <= 0):
+            if f[i] == 0.0 and f[i + 1] == 0.0:
+                continue
+            d = brentq(lambda x: ppr_holonomy(q3, x, alpha, heading, orient) - gamma, grid[i], grid[i + 1], xtol=1e-14)
+            if best is None or abs(d) < abs(best[0]):
+                best = (float(d), orient)
+    if best is None:
+        raise ValueError(f"no square of side |delta| <= {delta_max} gives the holonomy {gamma:.4g} rad from q3 = {q3:.4g}")
+    return best
+
+
+class HolonomyPPRAgent(ClassicalAgent):
+    """Holonomy-angle reconfiguration of the PPR robot (section 7.8.2), for PPR-v0 (7.37).
+
+    Works in the goal frame of the observation (e = the configuration relative to q_f, itself
+    a PPR configuration; goal e = 0, end effector at (l, 0)). The action, however, is the
+    end-effector velocity in the world frame, and the observation does not carry the goal's
+    orientation q_f3; so the agent first identifies it: the goal-frame end-effector position
+    p_e = (e1 + l cos e3, e2 + l sin e3) moves by exactly R(q_f3)^T u dt under any input u, so
+    one probe step u = (probe_speed, 0) gives q_f3 = -atan2(dp_e). Stages per env:
+      0. the probe step;
+      1. if the end effector is not at the goal's position, move it there in a straight line
+         (speed `approach_speed`, exact arrival; q3 drifts meanwhile);
+      2. from the q3 measured then, solve the holonomy equation for the square side Delta
+         (`ppr_side`, exact closed form) and replay the chapter's piecewise-constant cycle
+         u = +-4 Delta / T along one axis at a time, T = `period` (4 s as in the chapter),
+         stretched if 4 |Delta| / T would exceed u_max (each side's duration is rounded up
+         to whole control periods, so the corners are exact);
+      3. u = 0.
+    Open loop within the cycle (like the chapter): the final error is the integration error
+    of the env (RK4) plus nothing else; measured < 1e-5 rad on the chapter's example.
+    `heading`: direction of the square's first side in the world frame (0, the default: the
+    chapter's square along +x then +y).
+    Saturation: the approach speed and the cycle are chosen within u_max, no clipping occurs.
+    """
+
+    name = "holonomy"
+
+    def __init__(self, constants: EnvConstants, period: float = 4.0, approach_speed: float = 0.5, heading: float = 0.0, delta_max: float = 4.0, probe_speed: float = 0.5) -> None:
+        super().__init__(constants)
+        p = constants.params
+        self.l, self.alpha = float(p.l), ppr_alpha(float(p.l), float(p.w))
+        self.period, self.speed, self.heading, self.delta_max = float(period), float(approach_speed), float(heading), float(delta_max)
+        self.probe = float(probe_speed)
+        self.stage = np.zeros(0, dtype=np.int64)
+        self.plans: list[np.ndarray | None] = []
+        self.plan_start = np.zeros(0, dtype=np.int64)
+        self.sides: list[tuple[float, bool] | None] = []
+        self.goal_heading = np.zeros(0)
+        self.p_probe = np.zeros((0, 2))
+
+    def allocate(self, n_envs: int) -> None:
+        super().allocate(n_envs)
+        self.stage = np.zeros(n_envs, dtype=np.int64)
+        self.goal_heading = np.zeros(n_envs)
+        self.p_probe = np.zeros((n_envs, 2))
+        self.plans = [None] * n_envs
+        self.plan_start = np.zeros(n_envs, dtype=np.int64)
+        self.sides = [None] * n_envs
+
+    def reset_envs(self, mask):
+        super().reset_envs(mask)
+        self.stage[mask] = 0
+        for i in np.flatnonzero(mask):
+            self.plans[i] = None
+            self.sides[i] = None
+
+    def end_effector(self, e: np.ndarray) -> np.ndarray:
+        return np.stack([e[:, 0] + self.l * np.cos(e[:, 2]), e[:, 1] + self.l * np.sin(e[:, 2])], axis=-1)
+
+    def square_plan(self, q3: float, goal_heading: float) -> tuple[np.ndarray, float, bool]:
+        """Per-step world-frame inputs of the square cycle from goal-frame joint angle q3."""
+        gamma = float(wrap(-q3))
+        # the holonomy depends on q3 relative to the square's sides: use world angles
+        delta, ccw = ppr_side(q3 + goal_heading, gamma, self.alpha, self.heading, self.delta_max)
+        vmax = 0.95 * float(np.min(self.constants.u_max))
+        side_t = max(self.period / 4.0, abs(delta) / vmax)
+        k_side = int(math.ceil(side_t / self.dt - 1e-9))
+        speed = delta / (k_side * self.dt)
+        c, s = math.cos(self.heading), math.sin(self.heading)
+        ex, ey = np.array([c, s]), np.array([-s, c])
+        dirs = [ex, ey, -ex, -ey] if ccw else [ey, ex, -ey, -ex]
+        plan = np.concatenate([np.tile(speed * d, (k_side, 1)) for d in dirs])
+        return plan, delta, ccw
+
+    def update(self, e, t):
+        p = self.end_effector(e)
+        probed = self.stage == -1
+        if probed.any():
+            dp = p[probed] - self.p_probe[probed]
+            self.goal_heading[probed] = -np.arctan2(dp[:, 1], dp[:, 0])
+            self.stage[probed] = 1
+        new = self.stage == 0
+        self.p_probe[new] = p[new]
+        self.stage[new] = -1  # the probe input is applied in this step
+        d = np.array([self.l, 0.0]) - p
+        dist = np.linalg.norm(d, axis=-1)
+        arrive = (self.stage == 1) & (dist < 1e-5)  # float32 observations
+        for i in np.flatnonzero(arrive):
+            self.plans[i], delta, ccw = self.square_plan(float(e[i, 2]), float(self.goal_heading[i]))
+            self.sides[i] = (delta, ccw)
+            self.plan_start[i] = self.steps[i]
+            self.stage[i] = 2
+
+    def control(self, e, t):
+        u = np.zeros((e.shape[0], 2))
+        p = self.end_effector(e)
+        d = np.array([self.l, 0.0]) - p
+        dist = np.linalg.norm(d, axis=-1)
+        u[self.stage == -1] = [self.probe, 0.0]
+        s1 = self.stage == 1
+        if s1.any():
+            v = np.minimum(self.speed, dist[s1] / self.dt)
+            ug = d[s1] / np.maximum(dist[s1], 1e-300)[:, None] * v[:, None]  # goal frame
+            c, s = np.cos(self.goal_heading[s1]), np.sin(self.goal_heading[s1])
+            u[s1] = np.stack([c * ug[:, 0] - s * ug[:, 1], s * ug[:, 0] + c * ug[:, 1]], axis=-1)
+        k = np.rint(np.asarray(t) / self.dt).astype(np.int64) - self.plan_start
+        for i in np.flatnonzero(self.stage == 2):
+            if 0 <= k[i] < self.plans[i].shape[0]:
+                u[i] = self.plans[i][k[i]]
+        return u

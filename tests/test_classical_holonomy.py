@@ -1,0 +1,101 @@
+"""The holonomy-angle method for the PPR robot (section 7.8.2): closed form, side, agent.
+
+The closed-form holonomy of the square is checked against solve_ivp of (7.37) in joint space;
+the agent is run through the registered PPR-v0 from the chapter's example and seeded starts.
+"""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import nonholonomic_envs  # noqa: F401
+from baselines.agents import make_agent
+from baselines.classical.holonomy import ppr_alpha, ppr_holonomy, ppr_side
+
+
+def square_ivp(q3, delta, l, w, heading, ccw):
+    """(7.37) integrated in joint space along the square (first side along `heading`)."""
+    k2 = (l / w) ** 2
+
+    def rhs(t, q, u):
+        s3, c3 = math.sin(q[2]), math.cos(q[2])
+        G = np.array([[1 + k2 * c3 * c3, k2 * s3 * c3], [k2 * s3 * c3, 1 + k2 * s3 * s3], [-(l / w ** 2) * s3, (l / w ** 2) * c3]]) / (1 + k2)
+        return G @ u
+
+    ex = np.array([math.cos(heading), math.sin(heading)])
+    ey = np.array([-ex[1], ex[0]])
+    sides = [ex, ey, -ex, -ey] if ccw else [ey, ex, -ey, -ex]
+    q = np.array([0.3, -0.2, q3])
+    for d in sides:
+        q = solve_ivp(rhs, (0, 1.0), q, args=(delta * d,), method="DOP853", rtol=1e-12, atol=1e-13).y[:, -1]
+    return q[2] - q3
+
+
+def test_closed_form_holonomy_matches_solve_ivp():
+    rng = np.random.default_rng(0)
+    for _ in range(12):
+        l, w = rng.uniform(0.5, 1.5, 2)
+        q3, heading = rng.uniform(-math.pi, math.pi, 2)
+        delta = rng.uniform(-2.5, 2.5)
+        ccw = bool(rng.integers(2))
+        assert ppr_holonomy(q3, delta, ppr_alpha(l, w), heading, ccw) == pytest.approx(square_ivp(q3, delta, l, w, heading, ccw), abs=1e-9)
+
+
+def test_side_of_the_chapter_example():
+    """q03 = pi/3, gamma = pi/3, l = w = 1: the smallest root is Delta = 1.5776 (chapter: 1.578)."""
+    delta, ccw = ppr_side(math.pi / 3, math.pi / 3, ppr_alpha(1.0, 1.0), ccw=True)
+    assert delta == pytest.approx(1.5776, abs=1e-4) and ccw
+    assert square_ivp(math.pi / 3, delta, 1.0, 1.0, 0.0, True) == pytest.approx(math.pi / 3, abs=1e-9)
+
+
+def _run(env, agent, options, steps):
+    obs, _ = env.reset(**options)
+    for k in range(steps):
+        a, _ = agent.predict(obs, episode_start=np.array([k == 0]))
+        obs, _, term, _, info = env.step(a)
+        assert not term or info["is_success"]
+    return info
+
+
+def test_holonomy_agent_reconfigures_the_chapter_example_and_random_tasks():
+    env = gym.make("PPR-v0", terminate_on_success=False, max_episode_steps=10**6)
+    agent = make_agent("holonomy", env)
+    info = _run(env, agent, {"options": {"state": [1, 1, math.pi / 3], "goal": [2, 1, 2 * math.pi / 3]}}, 120)
+    assert info["error"] < 1e-5
+    assert abs(agent.sides[0][0] - 1.5776) < 1e-3
+    for seed in range(6):  # random goal, start with k(q0) = k(qf), |gamma| in [pi/6, pi/2]
+        info = _run(env, agent, {"seed": seed}, 200)
+        assert info["error"] < 1e-5, (seed, info)
+
+
+def test_holonomy_agent_batched_equals_single_and_refuses_the_holonomic_inverse():
+    envs = [gym.make("PPR-v0", terminate_on_success=False, max_episode_steps=10**6) for _ in range(3)]
+    batched = make_agent("holonomy", envs[0])
+    obs = np.stack([e.reset(seed=40 + i)[0] for i, e in enumerate(envs)])
+    log = []
+    for k in range(60):
+        a, _ = batched.predict(obs, episode_start=np.full(3, k == 0))
+        log.append((obs.copy(), a.copy()))
+        obs = np.stack([e.step(a[i])[0] for i, e in enumerate(envs)])
+    for i in range(3):
+        single = make_agent("holonomy", envs[0])
+        for k, (o, a) in enumerate(log):
+            b, _ = single.predict(o[i], episode_start=np.array([k == 0]))
+            assert np.allclose(b, a[i], atol=1e-6)
+    with pytest.raises(ValueError, match="does not apply"):
+        make_agent("holonomy", gym.make("PPR-v0", inverse="holonomic"))
+
+
+def test_holonomy_agent_with_evaluate_policy():
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    venv = DummyVecEnv([lambda: Monitor(gym.make("PPR-v0")) for _ in range(2)])
+    venv.seed(3)
+    agent = make_agent("holonomy", venv.envs[0])
+    rewards, lengths = evaluate_policy(agent, venv, n_eval_episodes=4, return_episode_rewards=True)
+    assert len(lengths) == 4 and max(lengths) < 200 and np.all(np.isfinite(rewards))  # all succeeded

@@ -99,3 +99,63 @@ def test_holonomy_agent_with_evaluate_policy():
     agent = make_agent("holonomy", venv.envs[0])
     rewards, lengths = evaluate_policy(agent, venv, n_eval_episodes=4, return_episode_rewards=True)
     assert len(lengths) == 4 and max(lengths) < 200 and np.all(np.isfinite(rewards))  # all succeeded
+
+
+# ----- three-body space robot (section 7.8.4) ---------------------------------------------------
+def _first_principles_theta1dot(q, u, m=10.0, l=1.0, d=0.5):
+    """theta_1dot from zero angular momentum, computed from the rods' positions (not (7.33))."""
+    J = m * l * l / 12
+    th = np.cumsum(q)
+    e = lambda a: np.array([math.cos(a), math.sin(a)])  # noqa: E731
+    de = lambda a: np.array([-math.sin(a), math.cos(a)])  # noqa: E731
+    R, D = np.zeros((3, 2)), np.zeros((3, 3, 2))
+    for i in range(3):
+        for j in range(i):
+            R[i] += l * e(th[j]); D[i, j] += l * de(th[j])
+        R[i] += d * e(th[i]); D[i, i] += d * de(th[i])
+    R -= R.mean(0); D -= D.mean(0)  # equal masses: the centre of mass is the mean
+    a = np.full(3, J)
+    for i in range(3):
+        for j in range(3):
+            a[j] += m * (R[i, 0] * D[i, j, 1] - R[i, 1] * D[i, j, 0])
+    S = np.array([[0, 0], [1, 0], [1, 1.0]])
+    return -(a @ S @ u) / a.sum()
+
+
+def test_space_square_holonomy_matches_solve_ivp_from_first_principles():
+    from nonholonomic_envs.systems.space_robot import SpaceRobot
+    from baselines.classical.holonomy import space_square_holonomy
+
+    sysm = SpaceRobot()
+    phi0 = np.radians([30.0, -30.0])
+    for delta in np.radians([-146.14, -60.0, 45.0]):
+        q = np.array([0.0, *phi0])
+        for j, sgn in ((0, 1), (1, 1), (0, -1), (1, -1)):
+            u = np.zeros(2); u[j] = sgn * np.sign(delta)
+            q = solve_ivp(lambda t, x: [_first_principles_theta1dot(x, u), *u], (0, abs(delta)), q, rtol=1e-11, atol=1e-12).y[:, -1]
+        assert space_square_holonomy(sysm, phi0, delta) == pytest.approx(q[0], abs=1e-8)
+
+
+def test_space_robot_case_study():
+    """Phase 1 ends with theta_1(t1) = 1.134 deg (not the chapter's 58.5 deg); the goal is reached."""
+    d = math.pi / 180
+    q0, qf = np.array([30, -30, 30]) * d, np.array([90, 30, -30]) * d
+    ref = solve_ivp(lambda t, x: [_first_principles_theta1dot(x, np.array([1.0, -1.0])), 1.0, -1.0], (0, math.pi / 3), q0, rtol=1e-12, atol=1e-13).y[0, -1]
+    env = gym.make("SpaceRobot-v0", terminate_on_success=False, max_episode_steps=10**6)
+    agent = make_agent("holonomy", env, goal=qf)
+    obs, _ = env.reset(options={"state": q0, "goal": qf})
+    for k in range(500):
+        a, _ = agent.predict(obs, episode_start=np.array([k == 0]))
+        obs, _, _, _, info = env.step(a)
+    assert agent.theta1_t1[0] == pytest.approx(ref, abs=1e-6) and abs(math.degrees(ref) - 1.134) < 1e-3
+    assert agent.t1[0] == pytest.approx(1.05)  # pi/3 s, on the dt = 0.05 grid
+    assert info["error"] < 1e-5 and agent.stage[0] == 3
+
+
+@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
+def test_space_robot_random_starts_to_the_default_goal(seed):
+    env = gym.make("SpaceRobot-v0", terminate_on_success=False, max_episode_steps=10**6)
+    agent = make_agent("holonomy", env)
+    if True:
+        info = _run(env, agent, {"seed": seed}, 900)
+        assert info["error"] < 1e-4 and agent.stage[0] == 3, (seed, info)

@@ -15,6 +15,7 @@ Chained form of any n (ChainedForm-v0, whose observation is the chained error in
 frame, itself a chained-form state): samson (time-varying), exponential (sigma-process),
 sinusoidal, piecewise, polynomial.
 PPR robot under the weighted pseudoinverse (PPR-v0): holonomy (square cycle of section 7.8.2).
+Three-body space robot (SpaceRobot-v0, n_bodies = 3): holonomy (two-phase feedback of 7.8.4).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from baselines.agents import Agent, EnvConstants, register_agent
 from baselines.classical.base import ClassicalAgent, decode_error, scale_to_bounds
 from baselines.classical.chained import IdentityChart
 from baselines.classical.chained_feedback import ChainedSamsonAgent, SigmaExponentialAgent
-from baselines.classical.holonomy import HolonomyPPRAgent
+from baselines.classical.holonomy import HolonomyPPRAgent, HolonomySpaceRobotAgent
 from baselines.classical.openloop import OpenLoopAgent, UnicycleChart
 from baselines.classical.unicycle import CanudasAgent, HybridAgent, PolarAgent, RTRAgent, SamsonAgent
 
@@ -93,3 +94,11 @@ def is_ppr_pseudoinverse(c: EnvConstants) -> bool:
 
 
 add_variant("holonomy", is_ppr_pseudoinverse, HolonomyPPRAgent, "holonomy-angle method: square cycle with the side from the holonomy equation (s. 7.8.2 / 7.8.4)")
+
+
+def is_three_body_space_robot(c: EnvConstants) -> bool:
+    """SpaceRobot-v0 with n_bodies = 3, kinematic (the square cycle of section 7.8.4)."""
+    return c.system == "space_robot" and c.order == 1 and c.n == 3
+
+
+add_variant("holonomy", is_three_body_space_robot, HolonomySpaceRobotAgent, "")

@@ -199,3 +199,136 @@ class HolonomyPPRAgent(ClassicalAgent):
             if 0 <= k[i] < self.plans[i].shape[0]:
                 u[i] = self.plans[i][k[i]]
         return u
+
+
+# ----- three-body (n-body) space robot, section 7.8.4 --------------------------------------------
+def space_square_holonomy(system, phi: np.ndarray, delta: float, nodes: int = 24) -> float:
+    """Change of theta_1 over the square cycle of side delta on (phi_1, phi_2) from phi.
+
+    theta_1dot = s(phi) . phidot (7.52) with s independent of theta_1, so the change is the
+    line integral of s along the closed path, whatever the speed: integrated per side by
+    Gauss-Legendre quadrature of the model's s (the `forward integration of (7.52)` of
+    section 7.8.4). Sides: phi_1 += delta, phi_2 += delta, phi_1 -= delta, phi_2 -= delta.
+    """
+    x, wq = np.polynomial.legendre.leggauss(nodes)
+    x, wq = 0.5 * (x + 1.0), 0.5 * wq
+    phi = np.asarray(phi, dtype=float)
+    total, p = 0.0, phi.copy()
+    for j, sign in ((0, 1.0), (1, 1.0), (0, -1.0), (1, -1.0)):
+        step = sign * delta
+        pts = np.repeat(p[None], nodes, axis=0)
+        pts[:, j] += x * step
+        q = np.concatenate([np.zeros((nodes, 1)), pts], axis=-1)
+        total += float(np.sum(wq * system.s(q)[:, j]) * step)
+        p[j] += step
+    return total
+
+
+def space_side(system, phi: np.ndarray, gamma: float, delta_max: float = math.pi, max_cycles: int = 8) -> tuple[float, int]:
+    """Smallest number of cycles N and side delta (smallest |delta|) with N h(delta) = gamma."""
+    grid = np.linspace(-delta_max, delta_max, 721)
+    h = np.array([space_square_holonomy(system, phi, d) for d in grid])
+    for N in range(1, max_cycles + 1):
+        f = N * h - gamma
+        best = None
+        for i in np.flatnonzero(np.sign(f[:-1]) * np.sign(f[1:]) <= 0):
+            if f[i] == 0.0 and f[i + 1] == 0.0:
+                continue
+            d = brentq(lambda x: N * space_square_holonomy(system, phi, x) - gamma, grid[i], grid[i + 1], xtol=1e-13)
+            if best is None or abs(d) < abs(best):
+                best = float(d)
+        if best is not None:
+            return best, N
+    raise ValueError(f"no square cycle (|delta| <= {delta_max}, <= {max_cycles} cycles) gives the holonomy {gamma:.4g} rad")
+
+
+class HolonomySpaceRobotAgent(ClassicalAgent):
+    """Two-phase nonsmooth feedback of section 7.8.4 (holonomy-angle method), SpaceRobot-v0 (n = 3).
+
+    1. Shape first: u_i = k_phi sign(phi_fi - phi_i), in discrete time with a dead-beat last
+       step (u_i = clip((phi_fi - phi_i)/dt, -k_phi, k_phi)), so the shape is reached exactly
+       at t1 and theta_1(t1) is measured from the observation;
+    2. the square side Delta for the holonomy gamma = theta_1f - theta_1(t1) is computed by
+       forward integration of (7.52) along the square (`space_side`, the agent's own model
+       built from the env's documented parameters), and the corners
+       (phi_f1 + Delta, phi_f2), (phi_f1 + Delta, phi_f2 + Delta), (phi_f1, phi_f2 + Delta),
+       phi_f are reached in turn with u = k_theta sign(corner - phi), one joint at a time. If
+       one square with |Delta| <= delta_max (default pi) cannot give gamma, the same square
+       is cycled N times (the holonomy of a cycle does not depend on theta_1).
+    The observation holds only q - q_f, while s(phi) depends on the absolute shape, so the
+    agent must be told the goal (`goal`, default the env's default goal q_f = 0). Gains
+    k_phi = k_theta = 1 = u_max (the chapter's); inputs never exceed u_max.
+    """
+
+    name = "holonomy"
+
+    def __init__(self, constants: EnvConstants, goal=None, k_phi: float | None = None, k_theta: float | None = None, delta_max: float = math.pi) -> None:
+        super().__init__(constants)
+        from nonholonomic_envs.systems.space_robot import SpaceRobot
+
+        if constants.n != 3:
+            raise ValueError(f"the square cycle of section 7.8.4 is for the three-body robot (n = 3), got n = {constants.n}")
+        self.model = SpaceRobot(constants.params)
+        self.goal = np.zeros(3) if goal is None else np.asarray(goal, dtype=float)
+        um = float(np.min(constants.u_max))
+        self.k_phi = um if k_phi is None else float(k_phi)
+        self.k_theta = um if k_theta is None else float(k_theta)
+        self.delta_max = float(delta_max)
+        self.stage = np.zeros(0, dtype=np.int64)
+        self.corner = np.zeros(0, dtype=np.int64)
+        self.delta = np.zeros(0)
+        self.cycles = np.zeros(0, dtype=np.int64)
+        self.t1 = np.zeros(0)
+        self.theta1_t1 = np.zeros(0)
+
+    def allocate(self, n_envs: int) -> None:
+        super().allocate(n_envs)
+        self.stage = np.ones(n_envs, dtype=np.int64)
+        self.corner = np.zeros(n_envs, dtype=np.int64)
+        self.delta = np.zeros(n_envs)
+        self.cycles = np.zeros(n_envs, dtype=np.int64)
+        self.t1 = np.full(n_envs, np.nan)
+        self.theta1_t1 = np.full(n_envs, np.nan)
+
+    def reset_envs(self, mask):
+        super().reset_envs(mask)
+        self.stage[mask] = 1
+        self.corner[mask] = 0
+        self.t1[mask] = np.nan
+
+    def _corners(self, i: int) -> list[np.ndarray]:
+        f, d = self.goal[1:], self.delta[i]
+        return [f + [d, 0.0], f + [d, d], f + [0.0, d], f.copy()] * int(self.cycles[i])
+
+    def update(self, e, t):
+        tol = 1e-6
+        for i in range(e.shape[0]):
+            if self.stage[i] == 1 and np.all(np.abs(e[i, 1:]) < tol):
+                self.t1[i] = t[i]
+                theta1 = float(e[i, 0] + self.goal[0])
+                self.theta1_t1[i] = theta1
+                gamma = float(wrap(-e[i, 0]))
+                if abs(gamma) < tol:
+                    self.stage[i] = 3
+                    continue
+                self.delta[i], self.cycles[i] = space_side(self.model, self.goal[1:], gamma, self.delta_max)
+                self.stage[i], self.corner[i] = 2, 0
+            if self.stage[i] == 2:
+                corners = self._corners(i)
+                phi = e[i, 1:] + self.goal[1:]
+                while self.corner[i] < len(corners) and np.all(np.abs(corners[self.corner[i]] - phi) < tol):
+                    self.corner[i] += 1
+                if self.corner[i] >= len(corners):
+                    self.stage[i] = 3
+
+    def control(self, e, t):
+        u = np.zeros((e.shape[0], 2))
+        for i in range(e.shape[0]):
+            if self.stage[i] == 1:
+                u[i] = np.clip(-e[i, 1:] / self.dt, -self.k_phi, self.k_phi)
+            elif self.stage[i] == 2:
+                target = self._corners(i)[self.corner[i]]
+                err = target - (e[i, 1:] + self.goal[1:])
+                j = int(np.argmax(np.abs(err)))  # one joint at a time (a side of the square)
+                u[i, j] = np.clip(err[j] / self.dt, -self.k_theta, self.k_theta)
+        return u

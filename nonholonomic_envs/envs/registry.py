@@ -76,6 +76,20 @@ ENVS: list[EnvEntry] = [
         description="free-floating planar n-body space robot (7.33), reconfiguration",
         variants=({}, {"n_bodies": 2}, {"n_bodies": 4}, {"clock": True}),
     ),
+    EnvEntry(
+        id="SpaceRobotDynamic-v0",
+        entry_point="nonholonomic_envs.envs.space_robot_dynamic:SpaceRobotDynamicEnv",
+        max_episode_steps=600,
+        description="n-body space robot at the torque level (7.7), reduced state (theta_1, phi, v); reconfiguration at rest",
+        variants=({}, {"n_bodies": 2}),
+    ),
+    EnvEntry(
+        id="SpaceRobotPhysics-v0",
+        entry_point="nonholonomic_envs.envs.space_robot_dynamic:SpaceRobotPhysicsEnv",
+        max_episode_steps=600,
+        description="SpaceRobotDynamic-v0 simulated by pymunk rigid bodies (same spaces)",
+        variants=({},),
+    ),
 ]
 
 

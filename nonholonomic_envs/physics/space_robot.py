@@ -47,8 +47,9 @@ import numpy as np
 import pymunk
 
 from nonholonomic_envs.systems.space_robot import SpaceRobot
+from nonholonomic_envs.systems.space_robot_dynamics import SpaceRobotDynamic
 
-__all__ = ["PymunkSpaceRobot", "DEFAULT_SUBSTEP", "DEFAULT_ITERATIONS"]
+__all__ = ["PymunkSpaceRobot", "SpaceRobotPhysics", "DEFAULT_SUBSTEP", "DEFAULT_ITERATIONS"]
 
 DEFAULT_SUBSTEP = 1e-3
 DEFAULT_ITERATIONS = 50
@@ -206,3 +207,55 @@ class PymunkSpaceRobot:
         if k < 1 or abs(k * self.substep - duration) > 1e-9 * max(1.0, duration):
             raise ValueError(f"duration {duration!r} must be a positive multiple of the substep {self.substep!r}")
         return k
+
+
+class SpaceRobotPhysics(SpaceRobotDynamic):
+    """The dynamic space robot whose `step` is simulated by pymunk (the physics twin).
+
+    Same state x = (theta_1, phi, v), inputs tau, names, parameters and (for analysis)
+    the same nominal model `qdot`/`flow` as `SpaceRobotDynamic`; only `step` differs: it
+    advances a `PymunkSpaceRobot` by dt with the joint torques held (substeps of
+    `substep` seconds, default 1e-3 s, i.e. 50 per control period of 0.05 s).
+
+    The pymunk space persists between calls: when `step(x, tau, dt)` is called with the
+    state it returned last, the simulation simply continues (keeping pymunk's own
+    velocity staggering); any other x (a reset, or a batch row that changed) re-creates the
+    chain at x with zero linear and angular momentum. Batched x (..., 2n-1) are simulated
+    row by row, one space per row.
+    """
+
+    name = "space_robot_physics"
+
+    def __init__(self, params=None, *, substep: float = DEFAULT_SUBSTEP, iterations: int = DEFAULT_ITERATIONS, **kwargs) -> None:
+        super().__init__(params, **kwargs)
+        if not (np.isfinite(substep) and substep > 0):
+            raise ValueError(f"substep must be a finite number > 0, got {substep!r}")
+        self.substep = float(substep)
+        self.iterations = int(iterations)
+        self._sims: dict[int, tuple[PymunkSpaceRobot, np.ndarray]] = {}
+
+    def _sim_for(self, row: int, x: np.ndarray) -> PymunkSpaceRobot:
+        entry = self._sims.get(row)
+        if entry is not None and np.array_equal(entry[1], x):
+            return entry[0]
+        nb = self.n_bodies
+        sim = PymunkSpaceRobot(self.chain, x[:nb], x[nb:], substep=self.substep, iterations=self.iterations)
+        self._sims[row] = (sim, x.copy())
+        return sim
+
+    def step(self, x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        u = np.asarray(u, dtype=float)
+        batch = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
+        xb = np.broadcast_to(x, batch + x.shape[-1:]).reshape(-1, x.shape[-1])
+        ub = np.broadcast_to(u, batch + u.shape[-1:]).reshape(-1, u.shape[-1])
+        out = np.empty_like(xb)
+        for r in range(xb.shape[0]):
+            sim = self._sim_for(r, xb[r])
+            sim.step_torque(ub[r], dt)
+            out[r] = self.wrap(sim.x())
+            if not np.all(np.isfinite(out[r])):
+                self._sims.pop(r, None)
+                continue
+            self._sims[r] = (sim, out[r].copy())
+        return out.reshape(batch + x.shape[-1:])

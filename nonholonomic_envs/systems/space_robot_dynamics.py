@@ -43,9 +43,10 @@ import numpy as np
 import sympy as sp
 
 from nonholonomic_envs.integrators import rk4_step
+from nonholonomic_envs.systems.base import SymbolicModel, System
 from nonholonomic_envs.systems.space_robot import SpaceRobot, SpaceRobotParams, _exact
 
-__all__ = ["SpaceRobotDynamics", "SymbolicDynamics"]
+__all__ = ["SpaceRobotDynamics", "SpaceRobotDynamic", "SymbolicDynamics"]
 
 
 @dataclass(frozen=True)
@@ -227,3 +228,139 @@ class SpaceRobotDynamics:
 
         return rhs
 
+
+
+class SpaceRobotDynamic(System):
+    """The reduced dynamic model of section 7.7 as a `System` (control-affine, with drift).
+
+    State x = (theta_1, phi_1..phi_{n-1}, v_1..v_{n-1}) (dimension 2n - 1, v = phidot),
+    input tau (n - 1 joint torques [N m]):
+
+        xdot = f(x) + g(x) tau,   f = [G_q(q) v; -M^{-1} m(phi, v)],   g = [0; M^{-1}],
+
+    so the generic env integrates it like any kinematic model with drift (7.24) (RK4 with
+    substeps). The symbolic model (`_build_symbolic`) is the chapter-form reduction of
+    `SpaceRobotDynamics.symbolic` (sympy, from the geometric chain); the fast kernels are
+    `SpaceRobotDynamics.xdot`. `chain` is the kinematic `SpaceRobot` (geometry, drawer).
+    A(x) = [a(q); 0] carries the zero angular momentum constraint a(q)^T qdot = 0 of (7.30)
+    on the configuration part (A^T f = A^T g = 0: it holds by construction).
+    """
+
+    name = "space_robot_dynamic"
+    Params = SpaceRobotParams
+    substeps = 5
+
+    def __init__(self, params: SpaceRobotParams | None = None, **kwargs: Any) -> None:
+        super().__init__(params, **kwargs)
+        self.dynamics = SpaceRobotDynamics(chain=SpaceRobot(self.params))
+        self.chain = self.dynamics.chain
+        self.n_bodies = self.chain.n_bodies
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return self.chain.state_names + tuple(f"v{i}" for i in range(1, self.n_bodies))
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return tuple(f"tau{i}" for i in range(1, self.n_bodies))
+
+    @property
+    def angle_mask(self) -> tuple[bool, ...]:
+        return (True,) * self.n_bodies + (False,) * (self.n_bodies - 1)
+
+    @property
+    def has_drift(self) -> bool:
+        return True
+
+    def _build_symbolic(self) -> SymbolicModel:
+        # Building the reduction takes seconds; equal parameters give the same model.
+        key = self.params
+        if key not in _SYMBOLIC_CACHE:
+            _SYMBOLIC_CACHE[key] = self._reduce_symbolic()
+        return _SYMBOLIC_CACHE[key]
+
+    def _reduce_symbolic(self) -> SymbolicModel:
+        sym = self.dynamics.symbolic
+        Gq = self.chain.symbolic().G
+        # one LU factorization of M for both the drift -M^{-1} m and the input matrix M^{-1}
+        sol = sym.M.LUsolve(sp.Matrix.hstack(-sym.m_vec, sp.eye(self.n_bodies - 1)))
+        f = sp.Matrix.vstack(Gq * sp.Matrix(sym.v), sol[:, 0])
+        g = sp.Matrix.vstack(sp.zeros(self.n_bodies, self.n_bodies - 1), sol[:, 1:])
+        # Pfaffian matrix on x: the zero angular momentum a(q)^T qdot = 0 (7.30) on the
+        # configuration part (both f and the torque directions g satisfy it).
+        A = sp.Matrix.vstack(self.chain.symbolic().A, sp.zeros(self.n_bodies - 1, 1))
+        return SymbolicModel(q=tuple(sym.q) + tuple(sym.v), G=g, A=A, f=f)
+
+    # The reference kernels are lambdified with common-subexpression elimination: the
+    # reduced model's entries share M(phi) and m(phi, v), and compiling them one by one (the
+    # base class default) takes minutes for n = 3.
+    @cached_property
+    def _ref_G(self):
+        return _cached_lambdify(self.params, "G", lambda: self.symbolic())
+
+    @cached_property
+    def _ref_f(self):
+        return _cached_lambdify(self.params, "f", lambda: self.symbolic())
+
+    # fast kernels ----------------------------------------------------------------------
+    def configuration(self, x: np.ndarray) -> np.ndarray:
+        return self.dynamics.configuration(x)
+
+    def velocity(self, x: np.ndarray) -> np.ndarray:
+        return self.dynamics.velocity(x)
+
+    def join(self, q: np.ndarray, v: np.ndarray | None = None) -> np.ndarray:
+        return self.dynamics.join(q, v)
+
+    def qdot(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return self.dynamics.xdot(x, u)
+
+    def f(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        return self.dynamics.xdot(x, np.zeros(x.shape[:-1] + (self.n_bodies - 1,)))
+
+    def G(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        nb = self.n_bodies
+        out = np.zeros(x.shape[:-1] + (self.n, nb - 1))
+        out[..., nb:, :] = np.linalg.inv(self.dynamics.M(self.configuration(x)))
+        return out
+
+    def A(self, x: np.ndarray) -> np.ndarray:
+        """[a(q); 0], (..., 2n-1, 1): a(q)^T qdot = 0 is the zero angular momentum (7.30)."""
+        x = np.asarray(x, dtype=float)
+        a = self.chain.A(self.configuration(x))
+        return np.concatenate([a, np.zeros(x.shape[:-1] + (self.n_bodies - 1, 1))], axis=-2)
+
+    def kinetic_energy(self, x: np.ndarray) -> np.ndarray:
+        return self.dynamics.kinetic_energy(x)
+
+
+def _cse_lambdify(expr: sp.Matrix, q: tuple[sp.Symbol, ...]) -> Callable[[np.ndarray], np.ndarray]:
+    """Batched (..., n) -> (..., rows, cols) evaluation of a sympy matrix, one cse'd function."""
+    rows, cols = expr.shape
+    flat = [expr[i, j] for i in range(rows) for j in range(cols)]
+    fn = sp.lambdify(list(q), flat, modules="numpy", cse=True)
+
+    def evaluate(qv: np.ndarray) -> np.ndarray:
+        qv = np.asarray(qv, dtype=float)
+        batch = qv.shape[:-1]
+        vals = fn(*(qv[..., k] for k in range(qv.shape[-1])))
+        out = np.empty(batch + (rows * cols,))
+        for k, v in enumerate(vals):
+            out[..., k] = np.broadcast_to(v, batch)
+        return out.reshape(batch + (rows, cols))
+
+    return evaluate
+
+
+_SYMBOLIC_CACHE: dict = {}
+_LAMBDIFY_CACHE: dict = {}
+
+
+def _cached_lambdify(params: SpaceRobotParams, which: str, symbolic: Callable[[], SymbolicModel]):
+    key = (params, which)
+    if key not in _LAMBDIFY_CACHE:
+        sym = symbolic()
+        _LAMBDIFY_CACHE[key] = _cse_lambdify(getattr(sym, which), sym.q)
+    return _LAMBDIFY_CACHE[key]

@@ -226,8 +226,10 @@ def test_env_rollout_matches_solve_ivp(env_id):
     d = u.state - plant.wrap(x)
     d[: u.system.n][np.asarray(u.system.angle_mask)] = (d[: u.system.n][np.asarray(u.system.angle_mask)] + np.pi) % (2 * np.pi) - np.pi
     # RK4, 4 substeps per period: measured 2.7e-9 .. 1.1e-8 after 20 periods (RollingDisk-v0
-    # the largest); each single period is checked at 1e-8 in test_plant_integration_matches_solve_ivp
-    assert np.max(np.abs(d)) < 5e-8
+    # the largest); each single period is checked at 1e-8 in test_plant_integration_matches_solve_ivp.
+    # A plant simulated independently of its symbolic model (the pymunk twin
+    # SpaceRobotPhysics-v0) documents its own agreement as `model_tolerance`.
+    assert np.max(np.abs(d)) < getattr(plant, "model_tolerance", 5e-8)
     env.close()
 
 

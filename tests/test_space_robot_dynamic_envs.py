@@ -30,7 +30,7 @@ def _run(env_id: str, x0: np.ndarray, taus: np.ndarray):
         obs, r, term, trunc, info = env.step(tau.astype(np.float32))
         assert not term, info
         states.append(env.unwrapped.state.copy())
-        sims = getattr(env.unwrapped.system, "_sims", None)
+        sims = getattr(env.unwrapped.plant, "_sims", None)
         if sims:
             momenta.append(sims[0][0].angular_momentum())
     env.close()
@@ -59,7 +59,7 @@ def test_dynamic_env_matches_solve_ivp_over_5_s():
     env = gym.make("SpaceRobotDynamic-v0")
     x0 = np.array([0.1, 0.4, -0.3, 0.0, 0.0])
     env.reset(options={"state": x0})
-    sysm = env.unwrapped.system
+    sysm = env.unwrapped.plant
     taus = torque_sequence(3, 100, seed=9)
     x = x0.copy()
     for tau in taus:
@@ -74,15 +74,15 @@ def test_physics_env_momentum_stays_zero_and_com_fixed():
     sim_L = []
     for tau in torque_sequence(3, 100, seed=4):
         env.step(tau.astype(np.float32))
-        sim = env.unwrapped.system._sims[0][0]
+        sim = env.unwrapped.plant._sims[0][0]
         sim_L.append(sim.angular_momentum())
     assert np.max(np.abs(sim_L)) < ENV_MOMENTUM_TOL
     assert np.allclose(sim.linear_momentum(), 0.0, atol=1e-10)
     # reset re-creates the chain at rest at the new start
     env.reset(seed=5)
     env.step(np.zeros(2, dtype=np.float32))
-    assert abs(env.unwrapped.system._sims[0][0].angular_momentum()) < 1e-12
-    assert env.unwrapped.system._sims[0][0].kinetic_energy() < 1e-20
+    assert abs(env.unwrapped.plant._sims[0][0].angular_momentum()) < 1e-12
+    assert env.unwrapped.plant._sims[0][0].kinetic_energy() < 1e-20
 
 
 def test_same_spaces_and_an_agent_runs_unchanged_on_both():
@@ -110,10 +110,21 @@ def test_same_spaces_and_an_agent_runs_unchanged_on_both():
 def test_tau_max_argument_and_order_constant():
     env = gym.make("SpaceRobotDynamic-v0", tau_max=(1.0, 3.0), n_bodies=3)
     assert np.allclose(env.action_space.high, [1.0, 3.0]) and env.unwrapped.order == 2
+    assert env.unwrapped.plant.action_bound_name == "tau_max" and env.unwrapped.system.n == 3
     with pytest.raises(ValueError, match="tau_max"):
         gym.make("SpaceRobotDynamic-v0", tau_max=-1.0)
-    with pytest.raises(ValueError, match="not both"):
-        gym.make("SpaceRobotDynamic-v0", tau_max=1.0, u_max=1.0)
+    for other in ("u_max", "a_max"):
+        with pytest.raises(ValueError, match=other):
+            gym.make("SpaceRobotDynamic-v0", **{other: 1.0})
+    with pytest.raises(ValueError, match="order"):
+        gym.make("SpaceRobotPhysics-v0", order=1)
+    for bad in ({"substep": 0.0}, {"substep": 0.05}, {"iterations": 0}, {"iterations": 2.5}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            gym.make("SpaceRobotPhysics-v0", **bad)
+    fine = gym.make("SpaceRobotPhysics-v0", substep=0.003)  # 0.05 s = 17 equal pymunk steps
+    fine.reset(seed=0)
+    fine.step(np.ones(2, dtype=np.float32))
+    assert fine.unwrapped.plant._sims[0][0].substep == pytest.approx(0.05 / 17)
     with pytest.raises(ValueError, match="n_bodies"):
         gym.make("SpaceRobotPhysics-v0", n_bodies=1)
     with pytest.raises(ValueError, match=r"d\[1\]"):

@@ -41,15 +41,17 @@ docs/space_robot_validation.md), substep h = 1e-3 s, 5 s of simulated time:
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 import pymunk
 
+from nonholonomic_envs.systems.base import Params, param
 from nonholonomic_envs.systems.space_robot import SpaceRobot
 from nonholonomic_envs.systems.space_robot_dynamics import SpaceRobotDynamic
 
-__all__ = ["PymunkSpaceRobot", "SpaceRobotPhysics", "DEFAULT_SUBSTEP", "DEFAULT_ITERATIONS"]
+__all__ = ["PymunkSpaceRobot", "SpaceRobotPhysics", "SpaceRobotPhysicsParams", "DEFAULT_SUBSTEP", "DEFAULT_ITERATIONS"]
 
 DEFAULT_SUBSTEP = 1e-3
 DEFAULT_ITERATIONS = 50
@@ -209,53 +211,86 @@ class PymunkSpaceRobot:
         return k
 
 
+@dataclass(frozen=True)
+class SpaceRobotPhysicsParams(Params):
+    """Simulation parameters of the pymunk twin (the bodies are the kinematic SpaceRobotParams).
+
+    substep: largest pymunk time step [s]; a control period dt is split into
+    ceil(dt / substep) equal steps (default 1e-3 s: 50 steps per period of 0.05 s).
+    iterations: pymunk solver iterations per step (integer >= 1, default 50).
+    """
+
+    substep: float = param(DEFAULT_SUBSTEP, 0.0, 0.01, closed=(False, True), doc="largest pymunk step [s]")
+    iterations: int = param(DEFAULT_ITERATIONS, 1, 1000, doc="solver iterations per step (integer)")
+
+    def validate(self) -> None:
+        super().validate()
+        if isinstance(self.iterations, bool) or not float(self.iterations).is_integer():
+            raise ValueError(f"iterations must be an integer in [1, 1000], got {self.iterations!r}")
+
+
 class SpaceRobotPhysics(SpaceRobotDynamic):
     """The dynamic space robot whose `step` is simulated by pymunk (the physics twin).
 
-    Same state x = (theta_1, phi, v), inputs tau, names, parameters and (for analysis)
-    the same nominal model `qdot`/`flow` as `SpaceRobotDynamic`; only `step` differs: it
-    advances a `PymunkSpaceRobot` by dt with the joint torques held (substeps of
-    `substep` seconds, default 1e-3 s, i.e. 50 per control period of 0.05 s).
+    Same state x = (theta_1, phi, v), torque inputs, names and (for analysis and the generic
+    kernel tests) the same nominal model `qdot`/`flow`/symbolic model as
+    `SpaceRobotDynamic`; only `step` differs: it advances a `PymunkSpaceRobot` by dt with
+    the joint torques held, in ceil(dt / substep) equal pymunk steps.
 
     The pymunk space persists between calls: when `step(x, tau, dt)` is called with the
-    state it returned last, the simulation simply continues (keeping pymunk's own
-    velocity staggering); any other x (a reset, or a batch row that changed) re-creates the
-    chain at x with zero linear and angular momentum. Batched x (..., 2n-1) are simulated
-    row by row, one space per row.
+    state it returned last, the simulation simply continues (keeping pymunk's own velocity
+    staggering); any other x (a reset, or a batch row that changed) re-creates the chain at
+    x with zero linear and angular momentum. Batched x (..., 2n-1) are simulated row by row,
+    one space per row.
     """
 
-    name = "space_robot_physics"
+    Params = SpaceRobotPhysicsParams
+    #: Documented agreement of `step` with the nominal model over 5 s (100 periods) of
+    #: simulated time, on every state coordinate [rad, rad/s]: pymunk is not the model, it
+    #: approximates the same physics (measured <= 4.2e-4 rad, docs/space_robot_validation.md).
+    model_tolerance: float = 1e-3
 
-    def __init__(self, params=None, *, substep: float = DEFAULT_SUBSTEP, iterations: int = DEFAULT_ITERATIONS, **kwargs) -> None:
-        super().__init__(params, **kwargs)
-        if not (np.isfinite(substep) and substep > 0):
-            raise ValueError(f"substep must be a finite number > 0, got {substep!r}")
-        self.substep = float(substep)
-        self.iterations = int(iterations)
+    def __init__(self, params: SpaceRobotPhysicsParams | None = None, *, system: SpaceRobot | None = None, **kwargs) -> None:
+        if params is None:
+            unknown = set(kwargs) - set(SpaceRobotPhysicsParams.field_names())
+            if unknown:
+                raise ValueError(f"unknown parameter(s) {sorted(unknown)} for SpaceRobotPhysics; allowed: {list(SpaceRobotPhysicsParams.field_names())}")
+            params = SpaceRobotPhysicsParams(**kwargs)
+        elif kwargs:
+            raise ValueError("pass either a SpaceRobotPhysicsParams or keyword parameters, not both")
+        super().__init__(system=system)
+        self.name = "space_robot_physics"
+        self.physics_params = params
+        self.substep = float(params.substep)
+        self.iterations = int(params.iterations)
         self._sims: dict[int, tuple[PymunkSpaceRobot, np.ndarray]] = {}
 
-    def _sim_for(self, row: int, x: np.ndarray) -> PymunkSpaceRobot:
+    def _sim_for(self, row: int, x: np.ndarray, h: float) -> PymunkSpaceRobot:
         entry = self._sims.get(row)
         if entry is not None and np.array_equal(entry[1], x):
-            return entry[0]
+            sim = entry[0]
+            sim.substep = h
+            return sim
         nb = self.n_bodies
-        sim = PymunkSpaceRobot(self.chain, x[:nb], x[nb:], substep=self.substep, iterations=self.iterations)
+        sim = PymunkSpaceRobot(self.chain, x[:nb], x[nb:], substep=h, iterations=self.iterations)
         self._sims[row] = (sim, x.copy())
         return sim
 
     def step(self, x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
         x = np.asarray(x, dtype=float)
         u = np.asarray(u, dtype=float)
+        k = max(1, int(np.ceil(dt / self.substep - 1e-9)))
+        h = dt / k
         batch = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
         xb = np.broadcast_to(x, batch + x.shape[-1:]).reshape(-1, x.shape[-1])
         ub = np.broadcast_to(u, batch + u.shape[-1:]).reshape(-1, u.shape[-1])
         out = np.empty_like(xb)
         for r in range(xb.shape[0]):
-            sim = self._sim_for(r, xb[r])
-            sim.step_torque(ub[r], dt)
+            sim = self._sim_for(r, xb[r], h)
+            sim.step_torque(ub[r], k * h)
             out[r] = self.wrap(sim.x())
-            if not np.all(np.isfinite(out[r])):
+            if np.all(np.isfinite(out[r])):
+                self._sims[r] = (sim, out[r].copy())
+            else:
                 self._sims.pop(r, None)
-                continue
-            self._sims[r] = (sim, out[r].copy())
         return out.reshape(batch + x.shape[-1:])

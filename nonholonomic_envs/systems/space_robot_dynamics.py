@@ -37,16 +37,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any, Callable
+from typing import Any, Callable, ClassVar
 
 import numpy as np
 import sympy as sp
 
 from nonholonomic_envs.integrators import rk4_step
-from nonholonomic_envs.systems.base import SymbolicModel, System
+from nonholonomic_envs.systems.base import Params, SymbolicModel
+from nonholonomic_envs.systems.second_order import SecondOrder
 from nonholonomic_envs.systems.space_robot import SpaceRobot, SpaceRobotParams, _exact
 
-__all__ = ["SpaceRobotDynamics", "SpaceRobotDynamic", "SymbolicDynamics"]
+__all__ = ["SpaceRobotDynamics", "SpaceRobotDynamic", "SpaceRobotDynamicParams", "SymbolicDynamics"]
 
 
 @dataclass(frozen=True)
@@ -230,65 +231,65 @@ class SpaceRobotDynamics:
 
 
 
-class SpaceRobotDynamic(System):
-    """The reduced dynamic model of section 7.7 as a `System` (control-affine, with drift).
+@dataclass(frozen=True)
+class SpaceRobotDynamicParams(Params):
+    """The plant adds no parameter: masses, lengths, CoM offsets and inertias are those of
+    the kinematic `SpaceRobotParams` (the kinematic model (7.33) already depends on them)."""
 
-    State x = (theta_1, phi_1..phi_{n-1}, v_1..v_{n-1}) (dimension 2n - 1, v = phidot),
-    input tau (n - 1 joint torques [N m]):
 
-        xdot = f(x) + g(x) tau,   f = [G_q(q) v; -M^{-1} m(phi, v)],   g = [0; M^{-1}],
+class SpaceRobotDynamic(SecondOrder):
+    """The reduced dynamic model of section 7.7 as the env's plant (`systems.second_order`).
 
-    so the generic env integrates it like any kinematic model with drift (7.24) (RK4 with
-    substeps). The symbolic model (`_build_symbolic`) is the chapter-form reduction of
-    `SpaceRobotDynamics.symbolic` (sympy, from the geometric chain); the fast kernels are
-    `SpaceRobotDynamics.xdot`. `chain` is the kinematic `SpaceRobot` (geometry, drawer).
-    A(x) = [a(q); 0] carries the zero angular momentum constraint a(q)^T qdot = 0 of (7.30)
-    on the configuration part (A^T f = A^T g = 0: it holds by construction).
+    State x = (q, v) = (theta_1, phi_1..phi_{n-1}, v_1..v_{n-1}) (dimension 2n - 1,
+    v = phidot), input tau (n - 1 joint torques [N m], bound `tau_max`):
+
+        xdot = f(x) + g(x) tau,   f = [G_q(q) v; -M^{-1} m(phi, v)],   g = [0; M^{-1}].
+
+    `system` is the kinematic `SpaceRobot` (the task sees its q; body parameters live in its
+    params). The symbolic model (`_build_symbolic`) is the chapter-form reduction of
+    `SpaceRobotDynamics.symbolic` (sympy, from the geometric chain, M = G^T B G); the fast
+    kernels are `SpaceRobotDynamics.xdot`. A(x) = [a(q); 0] (from `SecondOrder`) carries
+    the zero angular momentum a(q)^T qdot = 0 (7.30); A^T f = A^T g = 0 by construction.
     """
 
-    name = "space_robot_dynamic"
-    Params = SpaceRobotParams
-    substeps = 5
+    action_bound_name: ClassVar[str] = "tau_max"
+    Params = SpaceRobotDynamicParams
 
-    def __init__(self, params: SpaceRobotParams | None = None, **kwargs: Any) -> None:
-        super().__init__(params, **kwargs)
-        self.dynamics = SpaceRobotDynamics(chain=SpaceRobot(self.params))
-        self.chain = self.dynamics.chain
-        self.n_bodies = self.chain.n_bodies
-
-    @property
-    def state_names(self) -> tuple[str, ...]:
-        return self.chain.state_names + tuple(f"v{i}" for i in range(1, self.n_bodies))
+    def __init__(self, params: SpaceRobotDynamicParams | None = None, *, system: SpaceRobot | None = None, **kwargs: Any) -> None:
+        if params is not None and not isinstance(params, SpaceRobotDynamicParams):
+            raise ValueError(f"params must be a SpaceRobotDynamicParams, got {type(params).__name__}")
+        if kwargs:
+            raise ValueError(f"unknown parameter(s) {sorted(kwargs)} for {type(self).__name__}; body parameters belong to the kinematic SpaceRobot")
+        system = SpaceRobot() if system is None else system
+        if not isinstance(system, SpaceRobot):
+            raise ValueError(f"system must be a SpaceRobot, got {system!r}")
+        super().__init__(system)
+        self.name = "space_robot_dynamic"
+        # RK4 with 5 substeps per control period: per-period error < 1e-8 at dt = 0.05 s.
+        self.substeps = 5
+        self.dynamics = SpaceRobotDynamics(chain=system)
+        self.chain = system
+        self.n_bodies = system.n_bodies
 
     @property
     def input_names(self) -> tuple[str, ...]:
         return tuple(f"tau{i}" for i in range(1, self.n_bodies))
 
-    @property
-    def angle_mask(self) -> tuple[bool, ...]:
-        return (True,) * self.n_bodies + (False,) * (self.n_bodies - 1)
-
-    @property
-    def has_drift(self) -> bool:
-        return True
-
     def _build_symbolic(self) -> SymbolicModel:
         # Building the reduction takes seconds; equal parameters give the same model.
-        key = self.params
+        key = self.chain.params
         if key not in _SYMBOLIC_CACHE:
             _SYMBOLIC_CACHE[key] = self._reduce_symbolic()
         return _SYMBOLIC_CACHE[key]
 
     def _reduce_symbolic(self) -> SymbolicModel:
         sym = self.dynamics.symbolic
-        Gq = self.chain.symbolic().G
+        ks = self.chain.symbolic()
         # one LU factorization of M for both the drift -M^{-1} m and the input matrix M^{-1}
         sol = sym.M.LUsolve(sp.Matrix.hstack(-sym.m_vec, sp.eye(self.n_bodies - 1)))
-        f = sp.Matrix.vstack(Gq * sp.Matrix(sym.v), sol[:, 0])
+        f = sp.Matrix.vstack(ks.G * sp.Matrix(sym.v), sol[:, 0])
         g = sp.Matrix.vstack(sp.zeros(self.n_bodies, self.n_bodies - 1), sol[:, 1:])
-        # Pfaffian matrix on x: the zero angular momentum a(q)^T qdot = 0 (7.30) on the
-        # configuration part (both f and the torque directions g satisfy it).
-        A = sp.Matrix.vstack(self.chain.symbolic().A, sp.zeros(self.n_bodies - 1, 1))
+        A = sp.Matrix.vstack(ks.A, sp.zeros(self.n_bodies - 1, 1))
         return SymbolicModel(q=tuple(sym.q) + tuple(sym.v), G=g, A=A, f=f)
 
     # The reference kernels are lambdified with common-subexpression elimination: the
@@ -296,21 +297,16 @@ class SpaceRobotDynamic(System):
     # base class default) takes minutes for n = 3.
     @cached_property
     def _ref_G(self):
-        return _cached_lambdify(self.params, "G", lambda: self.symbolic())
+        return _cached_lambdify(self.chain.params, "G", self.symbolic)
 
     @cached_property
     def _ref_f(self):
-        return _cached_lambdify(self.params, "f", lambda: self.symbolic())
+        return _cached_lambdify(self.chain.params, "f", self.symbolic)
 
     # fast kernels ----------------------------------------------------------------------
-    def configuration(self, x: np.ndarray) -> np.ndarray:
-        return self.dynamics.configuration(x)
-
-    def velocity(self, x: np.ndarray) -> np.ndarray:
-        return self.dynamics.velocity(x)
-
-    def join(self, q: np.ndarray, v: np.ndarray | None = None) -> np.ndarray:
-        return self.dynamics.join(q, v)
+    def acceleration(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """vdot = M^{-1} (tau - m(phi, v)) (section 7.7)."""
+        return self.dynamics.xdot(self.join(q, v), u)[..., self.n_bodies :]
 
     def qdot(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         return self.dynamics.xdot(x, u)
@@ -326,13 +322,15 @@ class SpaceRobotDynamic(System):
         out[..., nb:, :] = np.linalg.inv(self.dynamics.M(self.configuration(x)))
         return out
 
-    def A(self, x: np.ndarray) -> np.ndarray:
-        """[a(q); 0], (..., 2n-1, 1): a(q)^T qdot = 0 is the zero angular momentum (7.30)."""
+    def computed_torque(self, x: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """The torque (7.42) giving vdot = a at x: tau = M a + m(phi, v), (..., n-1)."""
         x = np.asarray(x, dtype=float)
-        a = self.chain.A(self.configuration(x))
-        return np.concatenate([a, np.zeros(x.shape[:-1] + (self.n_bodies - 1, 1))], axis=-2)
+        M = self.dynamics.M(self.configuration(x))
+        vdot0 = self.f(x)[..., self.n_bodies :]  # = -M^{-1} m
+        return np.einsum("...ij,...j->...i", M, np.asarray(a, dtype=float) - vdot0)
 
-    def kinetic_energy(self, x: np.ndarray) -> np.ndarray:
+    def energy(self, x: np.ndarray) -> np.ndarray:
+        """Kinetic energy 1/2 v^T M v [J] (no potential in free space), (...,)."""
         return self.dynamics.kinetic_energy(x)
 
 
@@ -359,6 +357,7 @@ _LAMBDIFY_CACHE: dict = {}
 
 
 def _cached_lambdify(params: SpaceRobotParams, which: str, symbolic: Callable[[], SymbolicModel]):
+    """Lambdified G or f of the plant with body parameters `params` (compiled once)."""
     key = (params, which)
     if key not in _LAMBDIFY_CACHE:
         sym = symbolic()

@@ -485,12 +485,14 @@ def test_zero_angular_momentum_along_env_trajectories(n):
 
 def test_env_layout_and_case_study_reset():
     env = gym.make("SpaceRobot-v0")
-    assert env.observation_space.shape == (6,) and env.action_space.shape == (2,)
+    assert env.observation_space.shape == (10,) and env.action_space.shape == (2,)
     q0 = np.array([30.0, -30.0, 30.0]) * DEG
     qf = np.array([90.0, 30.0, -30.0]) * DEG
     obs, info = env.reset(options={"state": q0, "goal": qf})
     e = q0 - qf
-    assert np.allclose(obs, np.ravel(np.column_stack([np.cos(e), np.sin(e)])), atol=1e-6)
+    # error as (cos, sin) pairs, then the absolute shape phi = q0[1:] as (cos, sin) pairs
+    expected = np.concatenate([np.ravel(np.column_stack([np.cos(e), np.sin(e)])), np.ravel(np.column_stack([np.cos(q0[1:]), np.sin(q0[1:])]))])
+    assert np.allclose(obs, expected, atol=1e-6)
     assert info["error"] == pytest.approx(np.linalg.norm(e))
     # starting distribution: theta_1 in [-pi, pi], phi in [-pi/2, pi/2]
     starts = []

@@ -84,18 +84,16 @@ class PPRReconfiguration(PointStabilization):
         return goal
 
     def observe(self, q: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        # Neither (7.37) nor (7.38) is invariant under rotations of q3 (the actions are
+        # world-frame end-effector velocities), so the error alone is not a Markov
+        # observation: the absolute joint angle q3 is appended.
         obs = super().observe(q, goal)
-        if self.system.inverse == "holonomic":
-            # (7.38) is not rotation invariant: its dynamics depend on the absolute q3
-            q3 = np.asarray(q, dtype=float)[..., 2:3]
-            obs = np.concatenate([obs, encode_angles(q3, (True,))], axis=-1)
-        return obs
+        q3 = np.asarray(q, dtype=float)[..., 2:3]
+        return np.concatenate([obs, encode_angles(q3, (True,))], axis=-1)
 
     def obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         lo, hi = super().obs_bounds()
-        if self.system.inverse == "holonomic":
-            lo, hi = np.concatenate([lo, -np.ones(2)]), np.concatenate([hi, np.ones(2)])
-        return lo, hi
+        return np.concatenate([lo, -np.ones(2)]), np.concatenate([hi, np.ones(2)])
 
 
 class PPREnv(NonholonomicEnv):
@@ -135,17 +133,18 @@ class PPREnv(NonholonomicEnv):
 
     Pseudoinverse: the error in the goal frame, e = (R(q_f3)^T ((q1, q2) - (q_f1, q_f2)),
     wrap(q3 - q_f3)); (7.37) is invariant under planar rotations (W weights x and y alike), so e
-    is itself a configuration with the same kinematics. Holonomic: e = q - q_f (q3 wrapped),
-    followed by (cos q3, sin q3) of the absolute joint angle, since (7.38) is not rotation
-    invariant. Angles encoded as (cos, sin): shape (4,) (pseudoinverse) or (6,) (holonomic),
-    plus 2k with `clock=True`.
+    is itself a configuration with the same kinematics - but the actions are world-frame
+    end-effector velocities, so a policy also needs the goal's orientation. Holonomic:
+    e = q - q_f (q3 wrapped); (7.38) is not rotation invariant. In both cases the observation
+    ends with (cos q3, sin q3) of the absolute joint angle (from which q_f3 = q3 - e3), which
+    makes it Markov. Angles encoded as (cos, sin): shape (6,), plus 2k with `clock=True`.
 
     | Num | Observation | Min | Max | Unit |
     |-----|-------------|-----|-----|------|
     | 0 | q1 error (goal frame for the pseudoinverse) | -2 sqrt(3) b | 2 sqrt(3) b | m |
     | 1 | q2 error (goal frame for the pseudoinverse) | -2 sqrt(3) b | 2 sqrt(3) b | m |
     | 2, 3 | cos, sin of wrap(q3 - q_f3) | -1 | 1 | |
-    | 4, 5 | holonomic only: cos(q3), sin(q3) | -1 | 1 | |
+    | 4, 5 | cos(q3), sin(q3) of the absolute joint angle | -1 | 1 | |
 
     (b = state_bound, default 5 m.)
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from nonholonomic_envs.envs.core import NonholonomicEnv
 from nonholonomic_envs.envs.rendering import space_robot as space_robot_drawer
-from nonholonomic_envs.envs.tasks import PointStabilization
+from nonholonomic_envs.envs.tasks import PointStabilization, encode_angles
 from nonholonomic_envs.systems.base import System
 from nonholonomic_envs.systems.space_robot import SpaceRobot
 
@@ -43,6 +43,22 @@ class SpaceRobotReconfiguration(PointStabilization):
             if np.any(np.abs(raw[mask]) > self.angle_limit):
                 raise ValueError(f"{name} angles must satisfy |angle| <= {self.angle_limit:g} rad (they are wrapped to [-pi, pi)), got {raw.tolist()}")
         return super().validate_state(q, name)
+
+    def observe(self, q: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        # The kinematics (7.33) depend on the absolute shape phi (not only on q - q_f), so the
+        # absolute joint angles are appended to make the observation Markov.
+        obs = super().observe(q, goal)
+        phi = np.asarray(q, dtype=float)[..., 1 : self.system.n]
+        return np.concatenate([obs, encode_angles(phi, (True,) * phi.shape[-1])], axis=-1)
+
+    @property
+    def obs_dim(self) -> int:
+        return super().obs_dim + 2 * (self.system.n - 1)
+
+    def obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        lo, hi = super().obs_bounds()
+        k = 2 * (self.system.n - 1)
+        return np.concatenate([lo, -np.ones(k)]), np.concatenate([hi, np.ones(k)])
 
     @classmethod
     def defaults_for(cls, system: System) -> dict[str, Any]:
@@ -90,8 +106,9 @@ class SpaceRobotEnv(NonholonomicEnv):
 
     ## Observation Space
 
-    The configuration error e = wrap(q - q_f), each coordinate encoded as (cos, sin):
-    `Box(-1, 1, (2 n_bodies,), float32)`, or (2 n_bodies + 2k,) with `clock=True`.
+    The configuration error e = wrap(q - q_f), each coordinate encoded as (cos, sin), then
+    the absolute joint angles phi as (cos, sin): `Box(-1, 1, (4 n_bodies - 2,), float32)`, or
+    (4 n_bodies - 2 + 2k,) with `clock=True`.
 
     | Num | Observation | Min | Max | Unit |
     |-----|-------------|-----|-----|------|
@@ -99,7 +116,8 @@ class SpaceRobotEnv(NonholonomicEnv):
     | 1 | sin(theta_1 - theta_1f) | -1 | 1 | |
     | 2i | cos(phi_i - phi_if), i = 1..n-1 | -1 | 1 | |
     | 2i+1 | sin(phi_i - phi_if) | -1 | 1 | |
-    | 2n.. | with `clock=True`: sin(w_j t), then cos(w_j t), for w_j in clock_frequencies | -1 | 1 | |
+    | 2n + 2i - 2, 2n + 2i - 1 | cos(phi_i), sin(phi_i) of the absolute joint angles, i = 1..n-1 (the kinematics (7.33) depend on phi) | -1 | 1 | |
+    | 4n - 2.. | with `clock=True`: sin(w_j t), then cos(w_j t), for w_j in clock_frequencies | -1 | 1 | |
 
     ## Rewards
 

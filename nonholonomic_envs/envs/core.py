@@ -27,7 +27,7 @@ Model order (the `plant` the env integrates; `env.unwrapped.plant`, `.order`):
     `env.unwrapped.q` its configuration, `env.unwrapped.system` the kinematic system.
 
 Env options:
-    dt (float > 0): control period; inputs are held constant over it (zero-order hold).
+    dt (float in (0, 1] s): control period; inputs are held constant over it (zero-order hold).
     order (1 or 2): the model order, see above.
     u_max (m floats > 0, order 1): the action bounds; the action space is Box(-u_max, u_max)
         and out-of-bound actions are clipped to it (as Pendulum does).
@@ -58,7 +58,10 @@ import numpy as np
 from gymnasium import spaces
 
 from nonholonomic_envs.envs.tasks import ORDER2_TASK_FIELDS, PointStabilization, TaskConfig
-from nonholonomic_envs.systems.base import System, check_positive
+from nonholonomic_envs.systems.base import System, check_positive, check_range
+
+#: Largest accepted control period dt [s].
+MAX_DT = 1.0
 from nonholonomic_envs.systems.second_order import SecondOrder
 
 __all__ = ["NonholonomicEnv", "ENV_OPTIONS", "Transition", "validate_action"]
@@ -254,7 +257,9 @@ class NonholonomicEnv(gym.Env):
         return env_kw, task_kw, sys_kw
 
     def _configure(self, opts: dict[str, Any], explicit: set[str] = frozenset()) -> None:
-        check_positive("dt", opts["dt"])
+        # An upper bound keeps a typo (dt=1e9) from turning one step into an endless
+        # integration (substepped RK4, pymunk substeps).
+        check_range("dt", opts["dt"], 0.0, MAX_DT, closed=(False, True))
         self.dt = float(opts["dt"])
         m = self.plant.m
         name = self.plant.action_bound_name

@@ -16,6 +16,8 @@ frame, itself a chained-form state): samson (time-varying), exponential (sigma-p
 sinusoidal, piecewise, polynomial.
 PPR robot under the weighted pseudoinverse (PPR-v0): holonomy (square cycle of section 7.8.2).
 Three-body space robot (SpaceRobot-v0, n_bodies = 3): holonomy (two-phase feedback of 7.8.4).
+Second-order / dynamic unicycle (Unicycle-v0 order=2, UnicycleDynamic-v0):
+hybrid+lift, polar+lift, canudas+lift (backstepping / computed torque, section 7.6).
 """
 
 from __future__ import annotations
@@ -102,3 +104,10 @@ def is_three_body_space_robot(c: EnvConstants) -> bool:
 
 
 add_variant("holonomy", is_three_body_space_robot, HolonomySpaceRobotAgent, "")
+
+
+from baselines.classical.lift import LiftAgent, is_unicycle_order2  # noqa: E402
+
+for _name, _cls in (("hybrid", HybridAgent), ("polar", PolarAgent), ("canudas", CanudasAgent)):
+    add_variant(f"{_name}+lift", is_unicycle_order2, (lambda cls: lambda c, **kw: LiftAgent(c, cls, **kw))(_cls),
+                f"{_name} lifted to the second-order/dynamic unicycle by backstepping (s. 7.6; computed torque for UnicycleDynamic-v0)")

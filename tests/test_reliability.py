@@ -37,6 +37,7 @@ from _reliability import (
     make_raw,
     plant_of,
     random_valid_params,
+    registered_kwargs,
 )
 
 SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much, HealthCheck.function_scoped_fixture])
@@ -271,3 +272,23 @@ def test_property_holonomic_integral_constant(variant, seed, fracs):
     q1 = system.flow(q, u, dt)  # unwrapped q3
     scale = 1.0 + np.abs(system.holonomic_h(q)) + float(system.params.l) + w
     assert np.allclose(system.holonomic_h(q1), system.holonomic_h(q), rtol=0, atol=1e-7 * np.max(scale))
+
+
+# ----- the registry carries the documented variants ---------------------------------------------------
+@pytest.mark.parametrize("env_id", sorted({v[0] for v in VARIANTS}))
+def test_registry_rows_carry_their_documented_variants(env_id):
+    """Every structural kwarg of an env (drive, inverse, n, n_trailers, ...), order=2 where the
+    env supports it, and clock=True appear in some documented variant of its registry row, so
+    the generic tests (check_env, these property tests) run on them."""
+    from nonholonomic_envs.envs.registry import entry
+
+    cls = env_class(env_id)
+    variants = entry(env_id).variants
+    given = {k for v in variants for k in v}
+    missing = [k for k in cls.system_kwargs if k not in given]
+    if 2 in getattr(cls, "orders", (1,)) and len(getattr(cls, "orders", (1,))) > 1 and not any(v.get("order") == 2 for v in variants):
+        missing.append("order=2")
+    if not any(v.get("clock") for v in variants):
+        missing.append("clock=True")
+    assert not missing, f"{env_id}: no registry variant sets {missing}"
+    assert {} in variants or any(k in registered_kwargs(env_id) for k in ("goal_conditioned",)), "the default configuration is a variant"

@@ -62,7 +62,7 @@ ENVS: list[EnvEntry] = [
         entry_point="nonholonomic_envs.envs.n_trailer:NTrailerEnv",
         max_episode_steps=800,
         description="car with N zero-hooked trailers (7.28), jackknife termination; parking",
-        variants=({}, {"n_trailers": 0}, {"n_trailers": 1}, {"n_trailers": 3}, {"order": 2}),
+        variants=({}, {"n_trailers": 0}, {"n_trailers": 1}, {"n_trailers": 3}, {"clock": True}, {"order": 2}),
     ),
     EnvEntry(
         id="ChainedForm-v0",
@@ -76,14 +76,14 @@ ENVS: list[EnvEntry] = [
         entry_point="nonholonomic_envs.envs.ppr:PPREnv",
         max_episode_steps=200,
         description="PPR robot under weighted pseudoinverse (7.37) or inverse='holonomic' (7.38); reconfiguration (7.48)",
-        variants=({}, {"inverse": "holonomic"}, {"order": 2}),
+        variants=({}, {"inverse": "holonomic"}, {"clock": True}, {"order": 2}),
     ),
     EnvEntry(
         id="SpaceRobot-v0",
         entry_point="nonholonomic_envs.envs.space_robot:SpaceRobotEnv",
         max_episode_steps=600,
         description="free-floating planar n-body space robot (7.33), reconfiguration",
-        variants=({}, {"n_bodies": 2}, {"n_bodies": 4}, {"clock": True}),
+        variants=({}, {"n_bodies": 2}, {"n_bodies": 4}, {"clock": True}, {"order": 2}),
     ),
     EnvEntry(
         id="SpaceRobotDynamic-v0",

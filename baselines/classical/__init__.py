@@ -14,6 +14,15 @@ Unicycle (any goal, through the goal-frame error of the observation):
 Chained form of any n (ChainedForm-v0, whose observation is the chained error in the goal's
 frame, itself a chained-form state): samson (time-varying), exponential (sigma-process),
 sinusoidal, piecewise, polynomial.
+Rear-wheel-drive car (CarLike-v0, drive="rear"), through the local chained chart of s. 7.8.1
+(valid for |theta_e| < pi/2 from the goal heading, |phi| < phi_max; parks with phi = 0):
+  samson (time-varying); sinusoidal, piecewise, polynomial (open loop). See `car`.
+N-trailer (NTrailer-v0): nothing registered. N = 0 is the car; for N >= 1 a chained chart
+exists only through the general (Goursat) construction of refs. [41, 56] (s. 7.8.1): the
+sufficient condition of s. 7.8.1 fails from N = 2 (`tests/test_analysis_systems.py::
+`test_ntrailer_sufficient_condition_fails_from_two_trailers`; Murray's test holds at generic
+points), and no
+chart is implemented and verified here.
 PPR robot under the weighted pseudoinverse (PPR-v0): holonomy (square cycle of section 7.8.2).
 Three-body space robot (SpaceRobot-v0, n_bodies = 3): holonomy (two-phase feedback of 7.8.4).
 """
@@ -24,6 +33,7 @@ from typing import Any, Callable
 
 from baselines.agents import Agent, EnvConstants, register_agent
 from baselines.classical.base import ClassicalAgent, decode_error, scale_to_bounds
+from baselines.classical.car import CarOpenLoopAgent, CarSamsonAgent, is_kinematic_rear_car
 from baselines.classical.chained import IdentityChart
 from baselines.classical.chained_feedback import ChainedSamsonAgent, SigmaExponentialAgent
 from baselines.classical.holonomy import HolonomyPPRAgent, HolonomySpaceRobotAgent
@@ -86,6 +96,11 @@ add_variant("samson", is_kinematic_chained, lambda c, **kw: ChainedSamsonAgent(c
 add_variant("exponential", lambda c: is_kinematic_chained(c) and c.n <= 4, lambda c, **kw: SigmaExponentialAgent(c, _chained(c), **kw), "exponential nonsmooth feedback of the chained form, sigma-process (Astolfi 1996; cf. ref. [74])")
 for _m in ("sinusoidal", "piecewise", "polynomial"):
     add_variant(_m, is_kinematic_chained, _open_loop(_m, _chained), "")
+
+
+add_variant("samson", is_kinematic_rear_car, CarSamsonAgent, "")
+for _m in ("sinusoidal", "piecewise", "polynomial"):
+    add_variant(_m, is_kinematic_rear_car, (lambda m: (lambda c, **kw: CarOpenLoopAgent(c, m, **kw)))(_m), "")
 
 
 def is_ppr_pseudoinverse(c: EnvConstants) -> bool:

@@ -1,0 +1,121 @@
+"""Rear-wheel-drive car (CarLike-v0, drive="rear") through the chained chart of section 7.8.1.
+
+The chapter's example (section 7.8.1) rescales the driving input of (7.27) so that it enters
+xdot directly, u~1 = u1 cos(theta) (xdot = cos(theta) u1 = u~1), and then takes
+
+    z1 = x,  z2 = sec^3(theta) tan(phi) / l,  z3 = tan(theta),  z4 = y,
+    u~1 = v1,
+    u2  = -3 sin(theta) sin^2(phi) / (l cos^2(theta)) v1 + l cos^3(theta) cos^2(phi) v2,
+
+which gives the 4-dim chained form (7.45): z1dot = v1, z2dot = v2, z3dot = z2 v1,
+z4dot = z3 v1 (`tests/test_classical_car.py::test_chart_is_the_chained_form` redoes this in
+sympy from the env's own G(q)). In the car's physical input the driving velocity is
+therefore u1 = v1 / cos(theta).
+
+The car's kinematics are SE(2)-invariant, so the chart is applied to the goal-frame pose error
+(x_e, y_e, theta_e) of the observation together with the *absolute* steering angle phi (the
+last observation pair; it is what enters G(q)). The chart origin z = 0 is the goal pose with the
+wheels straight (phi = 0): the agents park at (x_f, y_f, theta_f) with phi = 0, which is the
+env's default goal; a goal with phi_f != 0 is not reached in phi (phi_e -> -phi_f).
+
+Validity (the chart is local): |theta_e| < pi/2 (theta is measured from the goal heading:
+tan(theta_e) and sec(theta_e) blow up at +-pi/2) and |phi| < pi/2; the env adds the steering
+stop |phi| <= phi_max (default pi/4), i.e. |z2| <= sec^3(theta_e) tan(phi_max) / l, which the
+chained-form laws do not know about: where a law asks for more steering the stop holds phi and
+the closed loop leaves the chained model. The agents are tested (and meant) for starts with
+|theta_e| <= 0.5 rad and small |phi|; from |theta_e| near pi/2 the inputs grow like sec^3.
+The open-loop plans need z1 = x_e to change: when |x_e| is small they go through the
+intermediate point of section 7.8.1 (`chained._linear_plan`); sinusoidal steering moves z1 in
+its first phase anyway.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from baselines.agents import EnvConstants
+from baselines.classical.base import decode_error, wrap
+from baselines.classical.chained import ChainedChart
+from baselines.classical.chained_feedback import ChainedSamsonAgent
+from baselines.classical.openloop import OpenLoopAgent
+
+__all__ = ["CarChart", "car_decode", "CarSamsonAgent", "CarOpenLoopAgent", "is_kinematic_rear_car"]
+
+
+def is_kinematic_rear_car(c: EnvConstants) -> bool:
+    """CarLike-v0 with rear-wheel drive (7.27), first order."""
+    return c.system == "car_like" and c.order == 1 and c.extra.get("drive", "rear") == "rear"
+
+
+def car_decode(obs: np.ndarray, angle_mask) -> np.ndarray:
+    """(x_e, y_e, theta_e, phi_e, phi) (B, 5) from a CarLike-v0 observation (phi: entries 6, 7)."""
+    obs = np.asarray(obs, dtype=float)
+    e = decode_error(obs, angle_mask)
+    k = sum(2 if a else 1 for a in angle_mask)
+    phi = np.arctan2(obs[:, k + 1], obs[:, k])
+    return np.concatenate([e, phi[:, None]], axis=-1)
+
+
+class CarChart(ChainedChart):
+    """Chained chart of the rear-drive car (section 7.8.1) on the goal-frame error.
+
+    `to_z` takes (x_e, y_e, theta_e, phi_e, phi) (B, 5) (or (B, 4), then phi = phi_e, i.e. a
+    goal with phi_f = 0); `inputs(z, v)` returns the car's (u1, u2) from z alone, using
+    cos(theta) = 1 / sqrt(1 + z3^2) and tan(phi) = l z2 cos^3(theta) (valid for |theta| < pi/2).
+    """
+
+    n = 4
+
+    def __init__(self, l: float) -> None:
+        self.l = float(l)
+
+    def to_z(self, e):
+        e = np.asarray(e, dtype=float)
+        th = wrap(e[..., 2])
+        phi = e[..., 4] if e.shape[-1] >= 5 else e[..., 3]
+        c = np.cos(th)
+        return np.stack([e[..., 0], np.tan(phi) / (self.l * c ** 3), np.tan(th), e[..., 1]], axis=-1)
+
+    def goal_z(self) -> np.ndarray:
+        return np.zeros(4)
+
+    def inputs(self, z, v):
+        z = np.asarray(z, dtype=float)
+        v = np.asarray(v, dtype=float)
+        c = 1.0 / np.sqrt(1.0 + z[..., 2] ** 2)  # cos(theta), |theta| < pi/2
+        s = z[..., 2] * c
+        tphi = self.l * z[..., 1] * c ** 3
+        s2 = tphi ** 2 / (1.0 + tphi ** 2)  # sin^2(phi)
+        c2 = 1.0 / (1.0 + tphi ** 2)  # cos^2(phi)
+        u1 = v[..., 0] / c
+        u2 = -3.0 * s * s2 / (self.l * c ** 2) * v[..., 0] + self.l * c ** 3 * c2 * v[..., 1]
+        return np.stack([u1, u2], axis=-1)
+
+    def default_timing(self, method: str) -> dict:
+        # the planned z2 (steering) excursion grows like |dz4| / |dz1|^2: unless x_e must move
+        # by >= 2 m (2.5 m) anyway, the plans go through an intermediate point 2.5 m (3 m)
+        # aside, which keeps |phi| inside the default stop pi/4 from the tested starts
+        if method == "polynomial":
+            return {"T": 10.0, "min_dz1": 2.0, "z1_detour": 2.5}
+        if method == "piecewise":  # piecewise-constant v2 makes larger z2 excursions
+            return {"T": 12.0, "min_dz1": 2.5, "z1_detour": 3.0}
+        return {"t1": 2.0, "T": 6.0}
+
+
+class _CarDecode:
+    def decode(self, obs):
+        return car_decode(obs, self.constants.angle_mask)
+
+
+class CarSamsonAgent(_CarDecode, ChainedSamsonAgent):
+    """`ChainedSamsonAgent` (n = 4) on the car's chained chart (section 7.8.1)."""
+
+    def __init__(self, constants: EnvConstants, **kwargs) -> None:
+        super().__init__(constants, CarChart(constants.params.l), **kwargs)
+
+
+class CarOpenLoopAgent(_CarDecode, OpenLoopAgent):
+    """Open-loop chained-form steering (section 7.8.1) of the rear-drive car."""
+
+    def __init__(self, constants: EnvConstants, method: str, **timing) -> None:
+        super().__init__(constants, CarChart(constants.params.l), method, **timing)

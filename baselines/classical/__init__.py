@@ -17,10 +17,12 @@ sinusoidal, piecewise, polynomial.
 Rear-wheel-drive car (CarLike-v0, drive="rear"), through the local chained chart of s. 7.8.1
 (valid for |theta_e| < pi/2 from the goal heading, |phi| < phi_max; parks with phi = 0):
   samson (time-varying); sinusoidal, piecewise, polynomial (open loop). See `car`.
+Second-order / torque-level unicycle (Unicycle-v0 with order=2, UnicycleDynamic-v0):
+  dfl (dynamic feedback linearization, position stabilizer; singular at v1 = 0, guarded).
 N-trailer (NTrailer-v0): nothing registered. N = 0 is the car; for N >= 1 a chained chart
 exists only through the general (Goursat) construction of refs. [41, 56] (s. 7.8.1): the
 sufficient condition of s. 7.8.1 fails from N = 2 (`tests/test_analysis_systems.py::
-`test_ntrailer_sufficient_condition_fails_from_two_trailers`; Murray's test holds at generic
+test_ntrailer_sufficient_condition_fails_from_two_trailers`; Murray's test holds at generic
 points), and no
 chart is implemented and verified here.
 PPR robot under the weighted pseudoinverse (PPR-v0): holonomy (square cycle of section 7.8.2).
@@ -36,6 +38,7 @@ from baselines.classical.base import ClassicalAgent, decode_error, scale_to_boun
 from baselines.classical.car import CarOpenLoopAgent, CarSamsonAgent, is_kinematic_rear_car
 from baselines.classical.chained import IdentityChart
 from baselines.classical.chained_feedback import ChainedSamsonAgent, SigmaExponentialAgent
+from baselines.classical.dfl import DFLAgent, is_second_order_unicycle
 from baselines.classical.holonomy import HolonomyPPRAgent, HolonomySpaceRobotAgent
 from baselines.classical.openloop import OpenLoopAgent, UnicycleChart
 from baselines.classical.unicycle import CanudasAgent, HybridAgent, PolarAgent, RTRAgent, SamsonAgent
@@ -101,6 +104,9 @@ for _m in ("sinusoidal", "piecewise", "polynomial"):
 add_variant("samson", is_kinematic_rear_car, CarSamsonAgent, "")
 for _m in ("sinusoidal", "piecewise", "polynomial"):
     add_variant(_m, is_kinematic_rear_car, (lambda m: (lambda c, **kw: CarOpenLoopAgent(c, m, **kw)))(_m), "")
+
+
+add_variant("dfl", is_second_order_unicycle, DFLAgent, "dynamic feedback linearization of the unicycle, position stabilizer (s. 7.6; De Luca-Oriolo-Vendittelli)")
 
 
 def is_ppr_pseudoinverse(c: EnvConstants) -> bool:

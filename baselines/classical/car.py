@@ -24,6 +24,9 @@ stop |phi| <= phi_max (default pi/4), i.e. |z2| <= sec^3(theta_e) tan(phi_max) /
 chained-form laws do not know about: where a law asks for more steering the stop holds phi and
 the closed loop leaves the chained model. The agents are tested (and meant) for starts with
 |theta_e| <= 0.5 rad and small |phi|; from |theta_e| near pi/2 the inputs grow like sec^3.
+Outside the chart (|theta_e| >= pi/2, half of the env's default start distribution) tan and
+sec fold theta_e back and the agents do not park (measured: the open-loop plans succeed from
+1 of 6 default seeded starts within 30 s, samson from none); actions stay finite.
 The open-loop plans need z1 = x_e to change: when |x_e| is small they go through the
 intermediate point of section 7.8.1 (`chained._linear_plan`); sinusoidal steering moves z1 in
 its first phase anyway.

@@ -91,6 +91,10 @@ class PPRReconfiguration(PointStabilization):
         q3 = np.asarray(q, dtype=float)[..., 2:3]
         return np.concatenate([obs, encode_angles(q3, (True,))], axis=-1)
 
+    @property
+    def obs_dim(self) -> int:
+        return super().obs_dim + 2
+
     def obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         lo, hi = super().obs_bounds()
         return np.concatenate([lo, -np.ones(2)]), np.concatenate([hi, np.ones(2)])

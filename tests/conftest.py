@@ -15,3 +15,13 @@ def registered_variants():
 def variant_id(p):
     env_id, kw = p
     return env_id + ("" if not kw else "[" + ",".join(f"{k}={v}" for k, v in kw.items()) + "]")
+
+
+def flat_obs(obs):
+    """An observation as one flat float array (Dict observations of goal-conditioned envs
+    are concatenated in key order)."""
+    import numpy as np
+
+    if isinstance(obs, dict):
+        return np.concatenate([np.ravel(obs[k]) for k in sorted(obs)])
+    return np.ravel(obs)

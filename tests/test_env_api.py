@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 
-from conftest import registered_variants, variant_id
+from conftest import flat_obs, registered_variants, variant_id
 
 VARIANTS = registered_variants()
 
@@ -27,9 +27,13 @@ def test_sb3_check_env(variant):
     sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
     env_id, kw = variant
     env = gym.make(env_id, **kw)
+    # SB3 calls compute_reward on the env it is given, and Gymnasium 1.x wrappers do not
+    # forward attributes: a goal env is checked unwrapped (SB3's own VecEnvs reach it
+    # through get_wrapper_attr).
+    target = env.unwrapped if hasattr(env.unwrapped, "compute_reward") else env
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        sb3_checker.check_env(env, warn=False)
+        sb3_checker.check_env(target, warn=False)
     env.close()
 
 
@@ -49,7 +53,7 @@ def test_seed_determinism(variant):
             if term or trunc:
                 obs, _ = env.reset()
         env.close()
-        return np.concatenate([np.ravel(o) for o in out])
+        return np.concatenate([flat_obs(o) for o in out])
 
     a, b = run(), run()
     assert np.array_equal(a, b)
@@ -65,7 +69,7 @@ def test_bad_actions_raise_and_env_stays_usable(variant):
         with pytest.raises(ValueError, match="action"):
             env.step(bad)
     obs, r, term, trunc, info = env.step(np.zeros(m))
-    assert np.all(np.isfinite(obs)) and np.isfinite(r)
+    assert np.all(np.isfinite(flat_obs(obs))) and np.isfinite(r)
     env.close()
 
 
@@ -127,5 +131,5 @@ def test_numerical_fault_ends_episode_with_finite_observation(env_id, monkeypatc
     monkeypatch.setattr(system, "step", lambda q, u, dt: np.full(np.shape(q), np.nan))
     obs, r, term, trunc, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
     assert term and info["numerical_fault"]
-    assert np.all(np.isfinite(obs)) and np.isfinite(r)
-    assert np.allclose(obs, obs0, atol=1e-6) or env.unwrapped.clock
+    assert np.all(np.isfinite(flat_obs(obs))) and np.isfinite(r)
+    assert np.allclose(flat_obs(obs), flat_obs(obs0), atol=1e-6) or env.unwrapped.clock

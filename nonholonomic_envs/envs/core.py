@@ -22,6 +22,9 @@ Env options:
     terminate_on_success (bool): end the episode when the success test holds.
     render_extent ((xmin, xmax, ymin, ymax)): world window shown by `render`.
     render_size ((width, height)): frame size in pixels.
+    goal_conditioned (bool), reward_type ("dense" | "sparse"): the goal-env Dict observation
+        {observation, achieved_goal, desired_goal} with `compute_reward` for HER; random
+        goals and terminate_on_success=False by default in that mode (see `envs.goal`).
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from nonholonomic_envs.envs.goal import GOAL_OPTIONS, GoalMode, split_goal_options
 from nonholonomic_envs.envs.tasks import PointStabilization, TaskConfig
 from nonholonomic_envs.systems.base import System, check_positive
 
@@ -64,7 +68,7 @@ ENV_OPTIONS = (
     "terminate_on_success",
     "render_extent",
     "render_size",
-)
+) + GOAL_OPTIONS
 
 
 def validate_action(action: Any, m: int, batch_shape: tuple[int, ...] = ()) -> np.ndarray:
@@ -112,8 +116,14 @@ class NonholonomicEnv(gym.Env):
     def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
         super().__init__()
         env_kw, task_kw, sys_kw = self._split_kwargs(kwargs)
+        goal_kw, env_kw = split_goal_options(env_kw)
+        #: None, or the goal-conditioned mode (Dict observation + compute_reward), `envs.goal`
+        self.goal_mode: GoalMode | None = GoalMode.from_options(goal_kw)
         self.system: System = self.make_system(**sys_kw)
         self.task = self.make_task(self.system, **task_kw)
+        if self.goal_mode is not None:
+            task_kw = GoalMode.task_kwargs(task_kw, self.task.start_low, self.task.start_high)
+            self.task = self.make_task(self.system, **task_kw)
         opts = {
             "dt": 0.05,
             "u_max": np.ones(self.system.m),
@@ -125,6 +135,8 @@ class NonholonomicEnv(gym.Env):
             **self.env_defaults,
             **env_kw,
         }
+        if self.goal_mode is not None:
+            opts = GoalMode.env_options(opts, env_kw)
         self._configure(opts)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
@@ -137,6 +149,11 @@ class NonholonomicEnv(gym.Env):
             k = 2 * len(self.clock_frequencies)
             lo, hi = np.concatenate([lo, -np.ones(k)]), np.concatenate([hi, np.ones(k)])
         self.observation_space = spaces.Box(lo.astype(np.float32), hi.astype(np.float32), dtype=np.float32)
+        if self.goal_mode is not None:
+            self.observation_space = self.goal_mode.attach(self)
+            # an instance attribute, so that only goal-conditioned envs look like goal envs
+            # to SB3 (which tests hasattr(env.unwrapped, "compute_reward"))
+            self.compute_reward = self.goal_mode.compute_reward
 
         self.state: np.ndarray = np.zeros(self.system.n)
         self.goal: np.ndarray = self.task.goal.copy()
@@ -209,7 +226,12 @@ class NonholonomicEnv(gym.Env):
 
     # ----- batched transition (shared by the single env and the native vector env) -----
     def observe(self, state: np.ndarray, goal: np.ndarray, t: np.ndarray | float) -> np.ndarray:
-        """Observation of a batch: state, goal (..., n), t (...,) -> float32 (..., obs_dim)."""
+        """Observation of a batch: state, goal (..., n), t (...,) -> float32 (..., obs_dim).
+
+        In goal-conditioned mode: a dict of such batched arrays (`GoalMode.observe`).
+        """
+        if self.goal_mode is not None:
+            return self.goal_mode.observe(state, goal, t)
         obs = self.task.observe(state, goal)
         if self.clock:
             obs = np.concatenate([obs, self.clock_features(np.broadcast_to(t, obs.shape[:-1]))], axis=-1)
@@ -296,7 +318,13 @@ class NonholonomicEnv(gym.Env):
                 del self._trail[:1000]
         if self.render_mode == "human":
             self.render()
-        return self.observe(self.state, self.goal, self.t), float(tr.reward), bool(tr.terminated), False, info
+        obs = self.observe(self.state, self.goal, self.t)
+        reward = float(tr.reward)
+        if self.goal_mode is not None:
+            # the reward *is* compute_reward of this observation (HER and SB3's check_env rely on it)
+            info["u"] = u.copy()
+            reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))
+        return obs, reward, bool(tr.terminated), False, info
 
     # ----- rendering ---------------------------------------------------------------------------
     def render(self):

@@ -34,6 +34,14 @@ ENVS: list[EnvEntry] = [
         description="kinematic unicycle (7.26), pose stabilization",
         variants=({}, {"clock": True}),
     ),
+    EnvEntry(
+        id="UnicycleGoal-v0",
+        entry_point="nonholonomic_envs.envs.unicycle:UnicycleEnv",
+        max_episode_steps=400,
+        description="kinematic unicycle (7.26), goal-conditioned (HER), random goals, sparse reward",
+        kwargs={"goal_conditioned": True, "reward_type": "sparse"},
+        variants=({}, {"reward_type": "dense"}, {"clock": True}),
+    ),
 ]
 
 

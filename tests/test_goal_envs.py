@@ -167,8 +167,9 @@ def test_compute_reward_rejects_bad_shapes():
     env = gym.make("UnicycleGoal-v0")
     with pytest.raises(ValueError, match="goal"):
         env.unwrapped.compute_reward(np.zeros(3), np.zeros(3), {})
+    dense = gym.make("UnicycleGoal-v0", reward_type="dense")
     with pytest.raises(ValueError, match="info"):
-        env.unwrapped.compute_reward(np.zeros((4, 4)), np.zeros((4, 4)), [{}] * 3)
+        dense.unwrapped.compute_reward(np.zeros((4, 4)), np.zeros((4, 4)), [{}] * 3)
 
 
 def test_her_replay_buffer_relabels_with_compute_reward():

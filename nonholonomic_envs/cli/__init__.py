@@ -12,7 +12,7 @@ import sys
 
 __all__ = ["main", "SUBCOMMANDS"]
 
-SUBCOMMANDS = ["list_envs", "rollout"]
+SUBCOMMANDS = ["list_envs", "rollout", "train"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,83 @@
+"""Gymnasium wrappers used for training; each is named in a config's `env_wrapper` list
+(rl-zoo3's format), so `nonholonomic-envs train` and `python -m rl_zoo3.train` build the
+same training env.
+
+* `UnitActions`: the policy acts in [-1, 1]^m, mapped affinely to [-u_max, u_max]. PPO's
+  Gaussian policy starts with unit standard deviation, and SAC/TD3 squash to [-1, 1]
+  anyway; with this wrapper one set of hyperparameters fits every env. A learned agent
+  (`baselines.sb3.agent.LearnedAgent`) maps the policy's output back to physical inputs.
+* `ShapedReward`: training-only reward shaping, r' = r - step_penalty + success_bonus *
+  info["is_success"]. With termination on success, a constant step penalty makes the
+  return a (discounted) time-to-goal, which keeps rewarding precision where the quadratic
+  cost -dt e^T W e has become flat (|e| ~ pos_tol). Success is judged by the env's own
+  test, so evaluation (which reads `info["is_success"]`) is unaffected.
+* `FixedSeedResets`: every reset uses the next seed of a fixed list (`rewind()` restarts
+  it), which makes an evaluation set a fixed, reproducible set of (start, goal) pairs.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.wrappers import RescaleAction
+
+__all__ = ["UnitActions", "ShapedReward", "FixedSeedResets", "unit_to_physical", "INFERENCE_NEUTRAL"]
+
+
+def unit_to_physical(a: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Map actions in [-1, 1] to [low, high] (as `UnitActions` does), batched."""
+    a = np.clip(np.asarray(a, dtype=float), -1.0, 1.0)
+    return low + (a + 1.0) * 0.5 * (high - low)
+
+
+class UnitActions(RescaleAction):
+    """Action space [-1, 1]^m, rescaled affinely to the env's bounds."""
+
+    def __init__(self, env: gym.Env) -> None:
+        shape = env.action_space.shape
+        super().__init__(env, min_action=np.full(shape, -1.0, np.float32), max_action=np.full(shape, 1.0, np.float32))
+
+
+class ShapedReward(gym.Wrapper):
+    """r' = r - step_penalty + success_bonus * info["is_success"] (training only)."""
+
+    def __init__(self, env: gym.Env, step_penalty: float = 0.0, success_bonus: float = 0.0) -> None:
+        super().__init__(env)
+        if hasattr(env.unwrapped, "compute_reward"):
+            raise ValueError("ShapedReward cannot wrap a goal-conditioned env: its reward must stay compute_reward(...) for HER")
+        for name, v in (("step_penalty", step_penalty), ("success_bonus", success_bonus)):
+            if not np.isfinite(v) or v < 0:
+                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+        self.step_penalty = float(step_penalty)
+        self.success_bonus = float(success_bonus)
+
+    def step(self, action: Any):
+        obs, r, term, trunc, info = self.env.step(action)
+        r = float(r) - self.step_penalty + self.success_bonus * float(bool(info.get("is_success", False)))
+        return obs, r, term, trunc, info
+
+
+class FixedSeedResets(gym.Wrapper):
+    """Reset k uses seeds[k mod len(seeds)], whatever seed the caller passes."""
+
+    def __init__(self, env: gym.Env, seeds: Sequence[int]) -> None:
+        super().__init__(env)
+        if len(seeds) == 0:
+            raise ValueError("seeds must not be empty")
+        self.seeds = [int(s) for s in seeds]
+        self._k = 0
+
+    def rewind(self) -> None:
+        self._k = 0
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        s = self.seeds[self._k % len(self.seeds)]
+        self._k += 1
+        return self.env.reset(seed=s, options=options)
+
+
+#: Wrappers that only change actions' units or the training reward: a policy trained
+#: under them runs on the bare env (LearnedAgent undoes UnitActions).
+INFERENCE_NEUTRAL = {"baselines.sb3.wrappers.UnitActions", "baselines.sb3.wrappers.ShapedReward"}

@@ -1,0 +1,283 @@
+"""The verified model zoo (`baselines/zoo/`) and its learned agents.
+
+Layout: `baselines/zoo/<ENV_ID>/<name>/` holds one trained model - `model.zip`,
+`config.yml` (its rl-zoo3 hyperparameters, env kwargs and wrappers), `vecnormalize.pkl` if
+it was trained with VecNormalize, `summary.json` (command, seed, timesteps, wall time,
+versions), `eval.json` (the fixed-set evaluation through the agent interface) and
+`eval_curve.png`. `baselines/zoo/MANIFEST.json` records the SHA-256 of every file and the
+list of models.
+
+An SB3 zip and a VecNormalize file contain pickles, and unpickling can run arbitrary code;
+so nothing is loaded before its SHA-256 matches the manifest. A file that is missing from
+the manifest or whose hash differs is refused with `ZooIntegrityError` naming the file.
+
+Importing this module registers one learned agent per algorithm ("ppo", "sac", "td3",
+"her-sac", kind="learned"): `baselines.make_agent("ppo", env)` loads the zoo model trained
+for that env ID *and* its variant (clock features or not, dt, u_max), through the check,
+and returns a `LearnedAgent` (physical actions out, batched `predict`).
+
+Command line:
+    python -m baselines.sb3.zoo add RUN_DIR --env ENV_ID --name NAME   # copy a run in, evaluate, re-hash
+    python -m baselines.sb3.zoo verify                                  # check every hash
+    python -m baselines.sb3.zoo table                                   # rewrite the README table
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import shutil
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines.agents import EnvConstants, register_agent
+
+__all__ = ["ZOO_DIR", "ZooIntegrityError", "ZooEntry", "sha256_file", "verify_file", "verify_all", "entries",
+           "find_entry", "load_agent", "add_run", "write_manifest", "LEARNED_ALGOS"]
+
+ZOO_DIR = Path(__file__).resolve().parents[1] / "zoo"
+MANIFEST_NAME = "MANIFEST.json"
+LEARNED_ALGOS = ("ppo", "sac", "td3", "her-sac")
+
+
+class ZooIntegrityError(ValueError):
+    """A zoo file is not in the manifest or its SHA-256 does not match it."""
+
+
+def sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _manifest(zoo_dir: Path) -> dict[str, Any]:
+    p = zoo_dir / MANIFEST_NAME
+    if not p.exists():
+        return {"files": {}, "models": []}
+    return json.loads(p.read_text())
+
+
+def verify_file(path: Path, zoo_dir: Path = ZOO_DIR) -> Path:
+    """Return `path` if its SHA-256 matches the manifest; raise ZooIntegrityError otherwise."""
+    path = Path(path)
+    zoo_dir = Path(zoo_dir)
+    rel = path.resolve().relative_to(zoo_dir.resolve()).as_posix()
+    expected = _manifest(zoo_dir)["files"].get(rel)
+    if expected is None:
+        raise ZooIntegrityError(f"zoo file {rel} is not listed in {zoo_dir / MANIFEST_NAME}; refusing to load an unverified file")
+    if not path.exists():
+        raise ZooIntegrityError(f"zoo file {rel} is listed in the manifest but missing")
+    actual = sha256_file(path)
+    if actual != expected:
+        raise ZooIntegrityError(
+            f"zoo file {rel}: its SHA-256 {actual} does not match the manifest ({expected}); refusing to load it "
+            f"(SB3 zips and VecNormalize files contain pickles, which can run arbitrary code)"
+        )
+    return path
+
+
+def verify_all(zoo_dir: Path = ZOO_DIR) -> list[str]:
+    """Problems found (empty = every file on disk is listed and every hash matches)."""
+    zoo_dir = Path(zoo_dir)
+    files = _manifest(zoo_dir)["files"]
+    problems = []
+    for rel in sorted(files):
+        try:
+            verify_file(zoo_dir / rel, zoo_dir)
+        except ZooIntegrityError as exc:
+            problems.append(str(exc))
+    for p in sorted(zoo_dir.rglob("*")):
+        rel = p.relative_to(zoo_dir).as_posix()
+        if p.is_file() and rel not in files and rel not in (MANIFEST_NAME, "README.md"):
+            problems.append(f"zoo file {rel} is not listed in the manifest")
+    return problems
+
+
+@dataclass(frozen=True)
+class ZooEntry:
+    env_id: str
+    name: str
+    algo: str
+    dir: str  # relative to the zoo dir
+    env_kwargs: dict[str, Any]
+
+    def matches(self, c: EnvConstants, zoo_dir: Path = ZOO_DIR) -> bool:
+        """Same env ID and the same variant: clock features, dt and u_max."""
+        if self.env_id != c.env_id:
+            return False
+        kw = self.env_kwargs
+        if bool(kw.get("clock", False)) != bool(c.clock):
+            return False
+        # dt / u_max: compare with the registered defaults when the entry did not set them
+        import gymnasium as gym
+
+        import nonholonomic_envs  # noqa: F401
+
+        env = gym.make(self.env_id, **kw)
+        try:
+            u = env.unwrapped
+            return bool(np.isclose(u.dt, c.dt) and np.allclose(u.u_max, c.u_max)
+                        and (not c.clock or tuple(u.clock_frequencies) == tuple(c.clock_frequencies)))
+        finally:
+            env.close()
+
+
+def entries(zoo_dir: Path = ZOO_DIR) -> list[ZooEntry]:
+    return [ZooEntry(m["env_id"], m["name"], m["algo"], m["dir"], dict(m.get("env_kwargs") or {}))
+            for m in _manifest(Path(zoo_dir))["models"]]
+
+
+def find_entry(algo: str, c: EnvConstants, zoo_dir: Path = ZOO_DIR) -> ZooEntry | None:
+    for e in entries(zoo_dir):
+        if e.algo == algo and e.env_id == c.env_id and e.matches(c, zoo_dir):
+            return e
+    return None
+
+
+def load_agent(entry: ZooEntry, constants: EnvConstants | None = None, zoo_dir: Path = ZOO_DIR):
+    """Verify every file of `entry` against the manifest, then load it as a LearnedAgent."""
+    from baselines.sb3.agent import LearnedAgent
+
+    zoo_dir = Path(zoo_dir)
+    d = zoo_dir / entry.dir
+    listed = _manifest(zoo_dir)["files"]
+    model = verify_file(d / "model.zip", zoo_dir)
+    config = verify_file(d / "config.yml", zoo_dir)
+    vn_rel = f"{entry.dir}/vecnormalize.pkl"
+    vn = verify_file(d / "vecnormalize.pkl", zoo_dir) if (vn_rel in listed or (d / "vecnormalize.pkl").exists()) else None
+    return LearnedAgent.from_files(model, config, vn, env_id=entry.env_id, algo=entry.algo, constants=constants,
+                                   name=entry.algo)
+
+
+def _factory(algo: str):
+    def make(constants: EnvConstants, zoo_dir: Path = ZOO_DIR, **_: Any):
+        e = find_entry(algo, constants, zoo_dir)
+        if e is None:
+            raise ValueError(f"no {algo} model in the zoo for {constants.env_id} (clock={constants.clock})")
+        return load_agent(e, constants, zoo_dir)
+
+    return make
+
+
+def _applies(algo: str):
+    def applies(c: EnvConstants) -> bool:
+        return find_entry(algo, c) is not None
+
+    return applies
+
+
+for _algo in LEARNED_ALGOS:
+    register_agent(_algo, _factory(_algo), _applies(_algo),
+                   f"{_algo.upper()} policy from the verified model zoo (baselines/zoo)", kind="learned")
+
+
+# ----- maintenance ---------------------------------------------------------------------------------
+def write_manifest(zoo_dir: Path, models: list[dict[str, Any]]) -> dict[str, Any]:
+    zoo_dir = Path(zoo_dir)
+    files = {}
+    for p in sorted(zoo_dir.rglob("*")):
+        rel = p.relative_to(zoo_dir).as_posix()
+        if p.is_file() and rel not in (MANIFEST_NAME, "README.md"):
+            files[rel] = sha256_file(p)
+    man = {"about": "SHA-256 of every zoo file; baselines/sb3/zoo.py refuses to load a file whose hash differs",
+           "files": files, "models": sorted(models, key=lambda m: (m["env_id"], m["name"]))}
+    (zoo_dir / MANIFEST_NAME).write_text(json.dumps(man, indent=1) + "\n")
+    return man
+
+
+def add_run(run_dir: Path, env_id: str, name: str, zoo_dir: Path = ZOO_DIR, n_episodes: int = 100) -> dict[str, Any]:
+    """Copy a finished run into the zoo, evaluate it through the agent interface, re-hash."""
+    import yaml
+
+    from baselines.sb3.agent import LearnedAgent
+    from baselines.sb3.train import evaluate_fixed_set
+
+    run_dir, zoo_dir = Path(run_dir), Path(zoo_dir)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    if summary["env_id"] != env_id:
+        raise ValueError(f"{run_dir} trained {summary['env_id']}, not {env_id}")
+    algo = summary["algo"]
+    rel = f"{env_id}/{name}"
+    dest = zoo_dir / rel
+    dest.mkdir(parents=True, exist_ok=True)
+    for f in ("model.zip", "config.yml", "vecnormalize.pkl", "summary.json", "eval_curve.png"):
+        if (run_dir / f).exists():
+            shutil.copy2(run_dir / f, dest / f)
+    hp = yaml.safe_load((dest / "config.yml").read_text())[env_id]
+    env_kwargs = dict(hp.get("env_kwargs") or {})
+    vn = dest / "vecnormalize.pkl"
+    agent = LearnedAgent.from_files(dest / "model.zip", dest / "config.yml", vn if vn.exists() else None,
+                                    env_id=env_id, algo=algo)
+    ev = evaluate_fixed_set(lambda o: agent.predict(o)[0], env_id, env_kwargs, n_episodes)
+    stoch = None
+    if algo != "td3":
+        agent.reset()
+        st = evaluate_fixed_set(lambda o: agent.predict(o, deterministic=False)[0], env_id, env_kwargs, n_episodes)
+        stoch = {k: st[k] for k in ("success_rate", "median_final_error", "mean_length")} | {"seed": agent.seed}
+    ev = ev | {"stochastic": stoch,
+        "final_error_quantiles": dict(zip(("p10", "p50", "p90", "max"), np.quantile(ev["final_error"], [0.1, 0.5, 0.9, 1.0]).tolist())),
+        "through": "baselines.sb3.agent.LearnedAgent (physical actions) on the bare env",
+    }
+    (dest / "eval.json").write_text(json.dumps(ev, indent=1) + "\n")
+    models = [m for m in _manifest(zoo_dir)["models"] if m["dir"] != rel]
+    models.append({"env_id": env_id, "name": name, "algo": algo, "dir": rel, "env_kwargs": env_kwargs})
+    man = write_manifest(zoo_dir, models)
+    write_table(zoo_dir)
+    return man
+
+
+def write_table(zoo_dir: Path = ZOO_DIR) -> str:
+    """Rewrite the results table of the zoo README (between the TABLE markers)."""
+    zoo_dir = Path(zoo_dir)
+    rows = ["| env | model | algo | env kwargs | seed | timesteps | wall time | success, deterministic | success, stochastic | median final error (det.) | command |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for m in _manifest(zoo_dir)["models"]:
+        d = zoo_dir / m["dir"]
+        s = json.loads((d / "summary.json").read_text())
+        ev = json.loads((d / "eval.json").read_text())
+        kw = ", ".join(f"{k}={v}" for k, v in m["env_kwargs"].items()) or "-"
+        rows.append(f"| {m['env_id']} | {m['name']} | {m['algo']} | {kw} | {s['seed']} | {s['timesteps']:,} | "
+                    f"{s['wall_time_s'] / 60:.1f} min | {100 * ev['success_rate']:.0f} % of {ev['n_episodes']} | "
+                    f"{'-' if not ev.get('stochastic') else format(100 * ev['stochastic']['success_rate'], '.0f') + ' %'} | "
+                    f"{ev['median_final_error']:.3g} | `{s['command']}` |")
+    table = "\n".join(rows)
+    readme = zoo_dir / "README.md"
+    text = readme.read_text() if readme.exists() else "# Model zoo\n\n<!-- TABLE -->\n<!-- /TABLE -->\n"
+    start, end = text.index("<!-- TABLE -->"), text.index("<!-- /TABLE -->")
+    text = text[: start + len("<!-- TABLE -->")] + "\n" + table + "\n" + text[end:]
+    readme.write_text(text)
+    return table
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m baselines.sb3.zoo")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    a = sub.add_parser("add")
+    a.add_argument("run_dir", type=Path)
+    a.add_argument("--env", required=True)
+    a.add_argument("--name", required=True)
+    a.add_argument("--episodes", type=int, default=100)
+    sub.add_parser("verify")
+    sub.add_parser("table")
+    args = p.parse_args(argv)
+    if args.cmd == "add":
+        add_run(args.run_dir, args.env, args.name, n_episodes=args.episodes)
+        print((ZOO_DIR / args.env / args.name / "eval.json").read_text())
+    elif args.cmd == "verify":
+        problems = verify_all()
+        print("\n".join(problems) or f"all {len(_manifest(ZOO_DIR)['files'])} zoo files match {MANIFEST_NAME}")
+        return 1 if problems else 0
+    else:
+        print(write_table())
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

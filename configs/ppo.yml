@@ -1,0 +1,24 @@
+# PPO hyperparameters in rl-zoo3's format, keyed by env ID. Used by
+#   python -m nonholonomic_envs.cli train ENV_ID --algo ppo
+#   python -m rl_zoo3.train --algo ppo --env ENV_ID --gym-packages nonholonomic_envs --conf-file configs/ppo.yml
+# env_wrapper: UnitActions = policy acts in [-1, 1] (mapped to [-u_max, u_max]);
+# ShapedReward(step_penalty) = a constant cost per step until success (training only, see
+# baselines/sb3/wrappers.py): it keeps paying for precision where the quadratic cost is flat.
+
+Unicycle-v0:
+  n_envs: 8
+  n_timesteps: !!float 4e5
+  policy: 'MlpPolicy'
+  n_steps: 512
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-0.5)"
+  normalize: false
+  env_wrapper:
+    - baselines.sb3.wrappers.UnitActions
+    - baselines.sb3.wrappers.ShapedReward:
+        step_penalty: 0.05

@@ -1,0 +1,44 @@
+# SAC hyperparameters in rl-zoo3's format, keyed by env ID (see configs/ppo.yml).
+# The *Goal-v0 entries are HER settings (rl-zoo3 has no separate HER algorithm: HER is SAC
+# with replay_buffer_class: HerReplayBuffer); `nonholonomic-envs train ... --algo her-sac`
+# reads them from this file.
+
+Unicycle-v0:
+  n_envs: 1
+  n_timesteps: !!float 1e5
+  policy: 'MlpPolicy'
+  learning_rate: !!float 1e-3
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 2000
+  gamma: 0.99
+  tau: 0.01
+  train_freq: 1
+  gradient_steps: 1
+  policy_kwargs: "dict(net_arch=[128, 128])"
+  normalize: false
+  env_wrapper:
+    - baselines.sb3.wrappers.UnitActions
+    - baselines.sb3.wrappers.ShapedReward:
+        step_penalty: 0.05
+
+UnicycleGoal-v0:
+  n_envs: 1
+  n_timesteps: !!float 1e5
+  policy: 'MultiInputPolicy'
+  learning_rate: !!float 1e-3
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 2000
+  gamma: 0.98
+  tau: 0.01
+  train_freq: 1
+  gradient_steps: 1
+  policy_kwargs: "dict(net_arch=[256, 256])"
+  replay_buffer_class: HerReplayBuffer
+  replay_buffer_kwargs: "dict(goal_selection_strategy='future', n_sampled_goal=4)"
+  normalize: false
+  env_kwargs:
+    out_of_bounds_penalty: 500.0
+  env_wrapper:
+    - baselines.sb3.wrappers.UnitActions

@@ -137,6 +137,7 @@ def test_resume_continues_step_count(tmp_path):
     T.train(env_id, "sac", config=cfg, timesteps=128, out=out, eval_freq=64, n_eval_episodes=10,
             n_final_eval_episodes=10, checkpoint_freq=128, progress_bar=False)
     (out / "model.zip").unlink()  # as if the process had died before the end
+    first_wall = json.loads((out / "progress.json").read_text())["segments"][0]["wall_time_s"]
     assert (out / "checkpoints" / "model_128_steps.zip").exists()
     assert (out / "checkpoints" / "model_replay_buffer_128_steps.pkl").exists()
     res = T.train(env_id, "sac", config=cfg, timesteps=256, out=out, resume=True, eval_freq=64, n_eval_episodes=10,
@@ -144,6 +145,7 @@ def test_resume_continues_step_count(tmp_path):
     s = res.summary
     assert s["timesteps"] == 256
     assert [(g["start_steps"], g["end_steps"]) for g in s["segments"]] == [(0, 128), (128, 256)]
+    assert s["segments"][0]["wall_time_s"] == first_wall and s["wall_time_s"] >= first_wall  # wall time adds up
     t = np.load(out / "evaluations.npz")["timesteps"]
     assert list(t) == [64, 128, 192, 256]  # the evaluation history continues too
     from stable_baselines3 import SAC

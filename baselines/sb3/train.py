@@ -320,7 +320,7 @@ def train(
     torch.set_num_threads(1)  # the machine is shared; one core per run
     import nonholonomic_envs  # noqa: F401
     from stable_baselines3 import HerReplayBuffer
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
@@ -433,13 +433,30 @@ def train(
     ckpt_cb = CheckpointCallback(max(checkpoint_freq // prep.n_envs, 1), str(ckpt_dir), name_prefix="model",
                                  save_replay_buffer=hasattr(model, "replay_buffer"), save_vecnormalize=prep.normalize is not None)
     remaining = total - model.num_timesteps
+    start_steps = int(model.num_timesteps)
+    # segments that reached a checkpoint before being interrupted count with the wall time
+    # they had at that checkpoint (the one this run resumes from)
+    history["segments"] = [g for g in history["segments"] if g["end_steps"] <= start_steps]
     t0 = time.time()
+
+    def record(end_steps: int) -> None:
+        seg = {"start_steps": start_steps, "end_steps": end_steps, "wall_time_s": round(time.time() - t0, 2),
+               "command": command or ""}
+        progress_file.write_text(json.dumps({"segments": history["segments"] + [seg]}, indent=1))
+
+    class ProgressRecorder(BaseCallback):
+        """Writes progress.json at every checkpoint, so an interrupted run keeps its wall time."""
+
+        def _on_step(self) -> bool:
+            if self.n_calls % ckpt_cb.save_freq == 0:
+                record(int(self.num_timesteps))
+            return True
+
     if remaining > 0:
-        model.learn(remaining, callback=CallbackList([eval_cb, ckpt_cb]), progress_bar=progress_bar,
+        model.learn(remaining, callback=CallbackList([eval_cb, ckpt_cb, ProgressRecorder()]), progress_bar=progress_bar,
                     reset_num_timesteps=ckpt is None, tb_log_name=algo)
-    wall = time.time() - t0
-    history["segments"].append({"start_steps": total - remaining, "end_steps": int(model.num_timesteps), "wall_time_s": wall})
-    progress_file.write_text(json.dumps(history, indent=1))
+    record(int(model.num_timesteps))
+    history = json.loads(progress_file.read_text())
 
     model.save(str(out / "model.zip"))
     if prep.normalize is not None:
@@ -466,7 +483,9 @@ def train(
         "final_success_rate": final["success_rate"], "final_median_error": final["median_final_error"],
         "final_success_rate_stochastic": None if stoch is None else stoch["success_rate"],
         "final_eval_episodes": n_final_eval_episodes, "eval_seeds": final["eval_seeds"], "env_kwargs": prep.env_kwargs,
-        "config_file": str(cfg_path), "command": command or "", "torch_threads": 1,
+        "config_file": str(cfg_path), "torch_threads": 1,
+        # the command of every segment (an interrupted run lists its --resume too)
+        "command": " ; ".join(dict.fromkeys(g.get("command", "") for g in history["segments"] if g.get("command"))),
         "versions": {"python": platform.python_version(), "stable_baselines3": stable_baselines3.__version__,
                      "torch": _torch.__version__, "gymnasium": gym.__version__},
     }
@@ -493,7 +512,7 @@ def plot_eval_curve(npz: Path, png: Path, title: str) -> None:
         ax1.plot(t, 100 * np.mean(d["successes"], axis=1), "o-", color="tab:green", label="success rate")
     ax1.set_ylim(-3, 103)
     ax1.set_xlabel("training steps")
-    ax1.set_ylabel("success on the fixed set [%]", color="tab:green")
+    ax1.set_ylabel("success, deterministic policy,\non the fixed set [%]", color="tab:green")
     ax1.grid(alpha=0.3)
     ax2 = ax1.twinx()
     ax2.plot(t, np.mean(d["results"], axis=1), "s--", color="tab:blue", ms=3, label="mean return")

@@ -16,8 +16,8 @@ from nonholonomic_envs.envs.goal import decode_angles
 from nonholonomic_envs.envs.registry import ENVS
 
 GOAL_IDS = [e.id for e in ENVS if e.kwargs.get("goal_conditioned")]
-# every env of the suite accepts goal_conditioned=True (the registered Goal IDs plus the rest)
-ALL_IDS = sorted({e.id for e in ENVS})
+# every kinematic (order-1) env of the suite accepts goal_conditioned=True
+ALL_IDS = sorted({e.id for e in ENVS if gym.make(e.id).unwrapped.order == 1})
 
 
 def rollout(env, steps, seed=0, action_seed=1):
@@ -34,7 +34,7 @@ def rollout(env, steps, seed=0, action_seed=1):
 
 
 def test_goal_ids_registered():
-    assert "UnicycleGoal-v0" in GOAL_IDS
+    assert {"UnicycleGoal-v0", "CarLikeGoal-v0", "SpaceRobotGoal-v0"} <= set(GOAL_IDS)
 
 
 @pytest.mark.parametrize("env_id", ALL_IDS)
@@ -48,6 +48,11 @@ def test_every_env_has_goal_mode(env_id):
     # reachable through the gym.make wrappers, as SB3's VecEnv.env_method does it
     assert callable(env.get_wrapper_attr("compute_reward"))
     env.close()
+
+
+def test_goal_mode_refuses_order_2():
+    with pytest.raises(ValueError, match="order=1"):
+        gym.make("Unicycle-v0", goal_conditioned=True, order=2)
 
 
 def test_non_goal_env_is_not_a_goal_env():

@@ -1,6 +1,8 @@
 """The table of registered envs: one row per ID, registered on `import nonholonomic_envs`.
 
-Adding an env is one row here. `nonholonomic-envs list` prints this table.
+Adding an env is one row here. `nonholonomic-envs list` prints this table. Every kinematic
+env supports `order=2` (the second-order model (7.43), see `envs.core`); give each row an
+`{"order": 2}` variant so the generic tests cover it.
 """
 
 from __future__ import annotations
@@ -32,7 +34,56 @@ ENVS: list[EnvEntry] = [
         entry_point="nonholonomic_envs.envs.unicycle:UnicycleEnv",
         max_episode_steps=400,
         description="kinematic unicycle (7.26), pose stabilization",
-        variants=({}, {"clock": True}),
+        variants=({}, {"clock": True}, {"order": 2}),
+    ),
+    EnvEntry(
+        id="UnicycleDynamic-v0",
+        entry_point="nonholonomic_envs.envs.unicycle_dynamic:UnicycleDynamicEnv",
+        max_episode_steps=400,
+        description="dynamic unicycle (7.7), force/torque inputs, pose stabilization at rest",
+        variants=({}, {"clock": True}, {"m": 3.0, "J": 0.4, "tau_max": (10.0, 2.0)}),
+    ),
+    EnvEntry(
+        id="RollingDisk-v0",
+        entry_point="nonholonomic_envs.envs.rolling_disk:RollingDiskEnv",
+        max_episode_steps=400,
+        description="vertical rolling disk (7.4)-(7.5), configuration stabilization",
+        variants=({}, {"clock": True}, {"order": 2}, {"goal_conditioned": True}),
+    ),
+    EnvEntry(
+        id="CarLike-v0",
+        entry_point="nonholonomic_envs.envs.car_like:CarLikeEnv",
+        max_episode_steps=600,
+        description="car-like robot, rear-wheel drive (7.27) or drive='front', steering stop; parking",
+        variants=({}, {"drive": "front"}, {"clock": True}, {"order": 2}),
+    ),
+    EnvEntry(
+        id="NTrailer-v0",
+        entry_point="nonholonomic_envs.envs.n_trailer:NTrailerEnv",
+        max_episode_steps=800,
+        description="car with N zero-hooked trailers (7.28), jackknife termination; parking",
+        variants=({}, {"n_trailers": 0}, {"n_trailers": 1}, {"n_trailers": 3}, {"order": 2}, {"goal_conditioned": True}),
+    ),
+    EnvEntry(
+        id="ChainedForm-v0",
+        entry_point="nonholonomic_envs.envs.chained:ChainedFormEnv",
+        max_episode_steps=400,
+        description="one-chain form (7.45) of dimension n, exact polynomial flow; stabilization",
+        variants=({}, {"n": 3}, {"n": 6}, {"clock": True}, {"order": 2}, {"goal_conditioned": True}),
+    ),
+    EnvEntry(
+        id="PPR-v0",
+        entry_point="nonholonomic_envs.envs.ppr:PPREnv",
+        max_episode_steps=200,
+        description="PPR robot under weighted pseudoinverse (7.37) or inverse='holonomic' (7.38); reconfiguration (7.48)",
+        variants=({}, {"inverse": "holonomic"}, {"order": 2}, {"goal_conditioned": True}),
+    ),
+    EnvEntry(
+        id="SpaceRobot-v0",
+        entry_point="nonholonomic_envs.envs.space_robot:SpaceRobotEnv",
+        max_episode_steps=600,
+        description="free-floating planar n-body space robot (7.33), reconfiguration",
+        variants=({}, {"n_bodies": 2}, {"n_bodies": 4}, {"clock": True}),
     ),
     EnvEntry(
         id="UnicycleGoal-v0",
@@ -41,6 +92,22 @@ ENVS: list[EnvEntry] = [
         description="kinematic unicycle (7.26), goal-conditioned (HER), random goals, sparse reward",
         kwargs={"goal_conditioned": True, "reward_type": "sparse"},
         variants=({}, {"reward_type": "dense"}, {"clock": True}),
+    ),
+    EnvEntry(
+        id="CarLikeGoal-v0",
+        entry_point="nonholonomic_envs.envs.car_like:CarLikeEnv",
+        max_episode_steps=600,
+        description="car-like robot (7.27), goal-conditioned (HER), random goals, sparse reward",
+        kwargs={"goal_conditioned": True, "reward_type": "sparse"},
+        variants=({}, {"reward_type": "dense"}, {"drive": "front"}),
+    ),
+    EnvEntry(
+        id="SpaceRobotGoal-v0",
+        entry_point="nonholonomic_envs.envs.space_robot:SpaceRobotEnv",
+        max_episode_steps=600,
+        description="free-floating space robot (7.33), goal-conditioned (HER), random goals, sparse reward",
+        kwargs={"goal_conditioned": True, "reward_type": "sparse"},
+        variants=({}, {"reward_type": "dense"}, {"n_bodies": 2}),
     ),
 ]
 
@@ -62,7 +129,7 @@ def register_all() -> None:
 
 
 def describe(env_id: str) -> dict[str, Any]:
-    """n, m, order and description of a registered env (instantiates it once)."""
+    """n, m, order (the default), orders (supported), state_dim and description of a registered env."""
     e = entry(env_id)
     env = gym.make(env_id)
     try:
@@ -72,6 +139,8 @@ def describe(env_id: str) -> dict[str, Any]:
             "n": int(u.system.n),
             "m": int(u.system.m),
             "order": int(getattr(u, "order", 1)),
+            "orders": [int(o) for o in getattr(u, "orders", (1,))],
+            "state_dim": int(u.plant.state_dim) if hasattr(u, "plant") else int(u.system.n),
             "max_episode_steps": e.max_episode_steps,
             "description": e.description,
         }

@@ -22,3 +22,41 @@ Unicycle-v0:
     - baselines.sb3.wrappers.UnitActions
     - baselines.sb3.wrappers.ShapedReward:
         step_penalty: 0.05
+
+# Same settings for the other parking/reconfiguration envs (not yet trained for the zoo:
+# the CPU budget of the first zoo went to the Unicycle-v0 clock study).
+CarLike-v0:
+  n_envs: 8
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
+  n_steps: 512
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.995
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-0.5)"
+  normalize: false
+  env_wrapper:
+    - baselines.sb3.wrappers.UnitActions
+    - baselines.sb3.wrappers.ShapedReward:
+        step_penalty: 0.05
+
+SpaceRobot-v0:
+  n_envs: 8
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
+  n_steps: 512
+  batch_size: 256
+  n_epochs: 10
+  gamma: 0.995
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-0.5)"
+  normalize: false
+  env_wrapper:
+    - baselines.sb3.wrappers.UnitActions
+    - baselines.sb3.wrappers.ShapedReward:
+        step_penalty: 0.05

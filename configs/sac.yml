@@ -42,3 +42,41 @@ UnicycleGoal-v0:
     out_of_bounds_penalty: 500.0
   env_wrapper:
     - baselines.sb3.wrappers.UnitActions
+
+CarLikeGoal-v0:
+  n_envs: 1
+  n_timesteps: !!float 3e5
+  policy: 'MultiInputPolicy'
+  learning_rate: !!float 1e-3
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 2000
+  gamma: 0.98
+  tau: 0.01
+  policy_kwargs: "dict(net_arch=[256, 256])"
+  replay_buffer_class: HerReplayBuffer
+  replay_buffer_kwargs: "dict(goal_selection_strategy='future', n_sampled_goal=4)"
+  normalize: false
+  env_kwargs:
+    out_of_bounds_penalty: 700.0
+  env_wrapper:
+    - baselines.sb3.wrappers.UnitActions
+
+SpaceRobotGoal-v0:
+  n_envs: 1
+  n_timesteps: !!float 3e5
+  policy: 'MultiInputPolicy'
+  learning_rate: !!float 1e-3
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 2000
+  gamma: 0.98
+  tau: 0.01
+  policy_kwargs: "dict(net_arch=[256, 256])"
+  replay_buffer_class: HerReplayBuffer
+  replay_buffer_kwargs: "dict(goal_selection_strategy='future', n_sampled_goal=4)"
+  normalize: false
+  env_kwargs:
+    out_of_bounds_penalty: 700.0
+  env_wrapper:
+    - baselines.sb3.wrappers.UnitActions

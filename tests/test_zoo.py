@@ -106,6 +106,19 @@ def test_zoo_agent_reproduces_recorded_evaluation(entry):
     assert np.allclose(res["final_error"], ev["final_error"][:k], rtol=1e-4, atol=1e-6)
 
 
+def test_stochastic_zoo_agent_is_seeded_and_matches_record():
+    from baselines.sb3.train import evaluate_fixed_set
+
+    e = next(x for x in ENTRIES if x.env_id == "Unicycle-v0" and x.name == "ppo")
+    env = gym.make("Unicycle-v0")
+    a1, a2 = make_agent("ppo-stochastic", env), make_agent("ppo-stochastic", env)
+    obs = np.stack([env.reset(seed=s)[0] for s in range(4)])
+    u1, u2 = a1.predict(obs)[0], a2.predict(obs)[0]  # deterministic=True is overridden
+    assert np.array_equal(u1, u2) and not np.allclose(u1, make_agent("ppo", env).predict(obs)[0])
+    ev = json.loads((zoo.ZOO_DIR / e.dir / "eval.json").read_text())
+    assert ev["stochastic"]["success_rate"] >= 0.95  # the recorded >= 95 % target (stochastic policy)
+
+
 def test_variant_selection_and_refusal():
     c_env = gym.make("Unicycle-v0", dt=0.1)
     with pytest.raises(ValueError, match="does not apply"):

@@ -34,7 +34,7 @@ class LearnedAgent(Agent):
 
     def __init__(self, constants: EnvConstants, model: Any, *, unit_actions: bool, obs_rms: Any = None,
                  clip_obs: float = 10.0, epsilon: float = 1e-8, name: str = "learned", source: str = "",
-                 seed: int = 0) -> None:
+                 seed: int = 0, stochastic: bool = False) -> None:
         super().__init__(constants)
         self.model = model
         self.unit_actions = unit_actions
@@ -44,6 +44,8 @@ class LearnedAgent(Agent):
         self.name = name
         self.source = source
         self.seed = seed
+        #: always sample (the "<algo>-stochastic" zoo agents), whatever `deterministic` says
+        self.stochastic = stochastic
         self.rng = np.random.default_rng(seed)
 
     # ----- construction ----------------------------------------------------------------
@@ -123,7 +125,7 @@ class LearnedAgent(Agent):
             if single:
                 obs = obs[None]
         obs = self._normalize(obs)
-        if deterministic:
+        if deterministic and not self.stochastic:
             a, _ = self.model.predict(obs, deterministic=True)
         else:
             a = self._sample(obs)

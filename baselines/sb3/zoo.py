@@ -12,7 +12,8 @@ so nothing is loaded before its SHA-256 matches the manifest. A file that is mis
 the manifest or whose hash differs is refused with `ZooIntegrityError` naming the file.
 
 Importing this module registers one learned agent per algorithm ("ppo", "sac", "td3",
-"her-sac", kind="learned"): `baselines.make_agent("ppo", env)` loads the zoo model trained
+"her-sac", kind="learned"; plus "ppo-stochastic", "sac-stochastic", "her-sac-stochastic",
+which sample from the policy's distribution with a seeded generator): `baselines.make_agent("ppo", env)` loads the zoo model trained
 for that env ID *and* its variant (clock features or not, dt, u_max), through the check,
 and returns a `LearnedAgent` (physical actions out, batched `predict`).
 
@@ -156,12 +157,16 @@ def load_agent(entry: ZooEntry, constants: EnvConstants | None = None, zoo_dir: 
                                    name=entry.algo)
 
 
-def _factory(algo: str):
-    def make(constants: EnvConstants, zoo_dir: Path = ZOO_DIR, **_: Any):
+def _factory(algo: str, stochastic: bool = False):
+    def make(constants: EnvConstants, zoo_dir: Path = ZOO_DIR, seed: int = 0, **_: Any):
         e = find_entry(algo, constants, zoo_dir)
         if e is None:
             raise ValueError(f"no {algo} model in the zoo for {constants.env_id} (clock={constants.clock})")
-        return load_agent(e, constants, zoo_dir)
+        agent = load_agent(e, constants, zoo_dir)
+        if stochastic:
+            agent.stochastic, agent.seed, agent.name = True, seed, f"{algo}-stochastic"
+            agent.reset()
+        return agent
 
     return make
 
@@ -175,7 +180,11 @@ def _applies(algo: str):
 
 for _algo in LEARNED_ALGOS:
     register_agent(_algo, _factory(_algo), _applies(_algo),
-                   f"{_algo.upper()} policy from the verified model zoo (baselines/zoo)", kind="learned")
+                   f"{_algo.upper()} policy from the verified model zoo (baselines/zoo), deterministic (mean action)",
+                   kind="learned")
+    if _algo != "td3":  # TD3's policy is deterministic
+        register_agent(f"{_algo}-stochastic", _factory(_algo, stochastic=True), _applies(_algo),
+                       f"{_algo.upper()} zoo policy, actions drawn from its distribution (seeded generator)", kind="learned")
 
 
 # ----- maintenance ---------------------------------------------------------------------------------

@@ -158,11 +158,11 @@ class GoalMode:
         obs = ag
         if env.clock:
             obs = np.concatenate([ag, env.clock_features(np.broadcast_to(t, ag.shape[:-1]))], axis=-1)
-        return {
-            "observation": obs.astype(np.float32),
-            "achieved_goal": ag.astype(np.float32),
-            "desired_goal": dg.astype(np.float32),
-        }
+        # clipped to the spaces, as the non-goal observation is: the step that leaves the
+        # arena may overshoot it (out-of-bounds is still detected: the bound is 2 x the arena)
+        sp = self.env.observation_space
+        out = {"observation": obs, "achieved_goal": ag, "desired_goal": dg}
+        return {k: np.clip(v, sp[k].low, sp[k].high).astype(np.float32) for k, v in out.items()}
 
     # ----- reward ---------------------------------------------------------------------------
     def _inputs_from_info(self, info: Any, batch_shape: tuple[int, ...]) -> np.ndarray:

@@ -157,6 +157,8 @@ class NonholonomicEnv(gym.Env):
         goal_kw, env_kw = split_goal_options(env_kw)
         #: None, or the goal-conditioned mode (Dict observation + compute_reward), `envs.goal`
         self.goal_mode: GoalMode | None = GoalMode.from_options(goal_kw)
+        if self.goal_mode is not None:
+            self.orders = (1,)  # the goal is a configuration (see below)
         self.order: int = self._parse_order(env_kw.get("order", self.env_defaults.get("order", self.orders[0])))
         if self.order == 1:
             given = sorted(set(task_kw) & set(ORDER2_TASK_FIELDS))

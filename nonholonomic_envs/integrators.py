@@ -7,11 +7,12 @@
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import numpy as np
 
-__all__ = ["rk4_step", "unicycle_flow", "sinc"]
+__all__ = ["rk4_step", "unicycle_flow", "unicycle_flow_scalar", "sinc", "sinc_scalar"]
 
 
 def rk4_step(rhs: Callable[[np.ndarray], np.ndarray], x: np.ndarray, dt: float, substeps: int = 1) -> np.ndarray:
@@ -27,8 +28,31 @@ def rk4_step(rhs: Callable[[np.ndarray], np.ndarray], x: np.ndarray, dt: float, 
 
 
 def sinc(x: np.ndarray) -> np.ndarray:
-    """sin(x)/x with the removable singularity at 0 filled (unnormalized sinc)."""
-    return np.sinc(np.asarray(x) / np.pi)
+    """sin(x)/x with the removable singularity at 0 filled (unnormalized sinc).
+
+    Computed as sin(x) / x directly (np.sinc(x / pi) would round-trip through pi and costs
+    a `where` and several temporaries); 1 at x == 0, where sin(x)/x -> 1 is exact in floats
+    for |x| < 1e-8 anyway.
+    """
+    x = np.asarray(x, dtype=float)
+    if x.ndim == 0:
+        return np.float64(sinc_scalar(float(x)))
+    out = np.ones_like(x)
+    np.divide(np.sin(x), x, out=out, where=x != 0.0)
+    return out
+
+
+def sinc_scalar(x: float) -> float:
+    """Scalar twin of `sinc`."""
+    return math.sin(x) / x if x != 0.0 else 1.0
+
+
+def unicycle_flow_scalar(q: list[float], v: float, w: float, dt: float) -> list[float]:
+    """Scalar twin of `unicycle_flow` (same operations, same order)."""
+    half = 0.5 * w * dt
+    chord = v * dt * sinc_scalar(half)
+    mid = q[2] + half
+    return [q[0] + chord * math.cos(mid), q[1] + chord * math.sin(mid), q[2] + w * dt]
 
 
 def unicycle_flow(q: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:

@@ -34,6 +34,7 @@ import numpy as np
 from gymnasium import spaces
 
 from nonholonomic_envs.envs.tasks import PointStabilization, TaskConfig
+from nonholonomic_envs.scalar import twin_is_current
 from nonholonomic_envs.systems.base import System, check_positive
 
 __all__ = ["NonholonomicEnv", "ENV_OPTIONS", "Transition", "validate_action"]
@@ -142,6 +143,7 @@ class NonholonomicEnv(gym.Env):
         self.goal: np.ndarray = self.task.goal.copy()
         self.t: float = 0.0
         self._trail: list[np.ndarray] = []
+        self._init_scalar_path()
         self._canvas = None
         self._window = None
         self._clock_obj = None
@@ -249,6 +251,112 @@ class NonholonomicEnv(gym.Env):
         """Clip validated actions to the action bounds (documented behaviour)."""
         return np.clip(a, -self.u_max, self.u_max)
 
+    # ----- scalar twins of transition/observe (the single env's fast path) ----------------
+    #: (object attribute, batched method, scalar twin) pairs the fast path relies on.
+    SCALAR_TWINS: ClassVar[tuple[tuple[str, str, str], ...]] = (
+        ("system", "step", "step_scalar"), ("system", "flow", "step_scalar"),
+        ("system", "relative", "relative_scalar"), ("system", "singular", "singular_scalar"),
+        ("task", "error", "error_scalar"), ("task", "observe", "observe_scalar"),
+        ("task", "observe", "observe_error_scalar"),
+        ("task", "error_norm", "error_norm_scalar"), ("task", "is_success", "is_success_scalar"),
+        ("task", "out_of_bounds", "out_of_bounds_scalar"), ("task", "reward", "reward_scalar"),
+        ("task", "error_norm", "evaluate_scalar"), ("task", "is_success", "evaluate_scalar"),
+        ("task", "out_of_bounds", "evaluate_scalar"), ("task", "reward", "evaluate_scalar"),
+        ("self", "transition", "transition_scalar"), ("self", "observe", "observe_scalar"),
+        ("self", "clip_action", "clip_action_scalar"), ("self", "step", "_step_scalar"),
+    )
+
+    def _init_scalar_path(self) -> None:
+        """Decide once whether `step` may use the scalar twins (see nonholonomic_envs.scalar)."""
+        objs = {"self": self, "system": self.system, "task": self.task}
+        self._scalar_ok = all(twin_is_current(objs[o], [(b, s)]) for o, b, s in self.SCALAR_TWINS)
+        # names whose instance-level override (a monkeypatch) must disable the fast path
+        watch: dict[str, list[str]] = {}
+        for o, b, _ in self.SCALAR_TWINS:
+            watch.setdefault(o, []).append(b)
+        self._scalar_watch = tuple((objs[o].__dict__, tuple(names)) for o, names in watch.items())
+        self._scalar_watch_sizes: tuple[int, ...] = ()
+        self._scalar_watch_ok = False
+        self._u_lo = tuple(-float(v) for v in self.u_max)
+        self._u_hi = tuple(float(v) for v in self.u_max)
+        self._clock_w = tuple(self.clock_frequencies)
+        self._action_shape = (self.system.m,)
+
+    def observe_scalar(self, state: list[float], goal: list[float], t: float, e: list[float] | None = None) -> np.ndarray:
+        """Scalar twin of `observe` for one configuration (`e`: its error, if already known)."""
+        obs = self.task.observe_scalar(state, goal) if e is None else self.task.observe_error_scalar(e)
+        if self.clock:
+            obs += [math.sin(w * t) for w in self._clock_w]
+            obs += [math.cos(w * t) for w in self._clock_w]
+        return np.array(obs, dtype=np.float32)
+
+    def clip_action_scalar(self, a: list[float]) -> list[float]:
+        """Scalar twin of `clip_action`."""
+        return [hi if x > hi else (lo if x < lo else x) for x, lo, hi in zip(a, self._u_lo, self._u_hi)]
+
+
+    def transition_scalar(self, state: list[float], goal: list[float], t: float, u: list[float]) -> tuple:
+        """Scalar twin of `transition` for one configuration: (state, t, reward, terminated,
+        e, error, success, out_of_bounds, singular, fault), with Python floats/bools."""
+        system = self.system
+        state_new = system.step_scalar(state, u, self.dt)
+        # a sum is finite iff all terms are, unless it overflows: then check each
+        if math.isfinite(sum(state_new)) or all(map(math.isfinite, state_new)):
+            fault = False
+        else:
+            fault = True
+            state_new = list(state)
+        e = self.task.error_scalar(state_new, goal)
+        err, success, oob, reward = self.task.evaluate_scalar(state_new, e, u, self._u_hi, self.dt)
+        singular = system.singular_scalar(state_new)
+        terminated = oob or singular or fault or (self.terminate_on_success and success)
+        return state_new, t + self.dt, reward, terminated, e, err, success, oob, singular, fault
+
+    def _step_scalar(self, action: Any):
+        """`step` through the scalar twins; same results as the batched path (tested)."""
+        if type(action) is np.ndarray and action.shape == self._action_shape:
+            a = action.tolist()
+            if not math.isfinite(sum(a)):
+                validate_action(action, self.system.m)  # raises with the standard message if any is NaN/inf
+        else:
+            a = validate_action(action, self.system.m).tolist()
+        u = self.clip_action_scalar(a)
+        # lists from the arrays each step (cheap), so a user's assignment to env.state holds
+        goal = self.goal.tolist()
+        state, t, reward, terminated, e, err, success, oob, singular, fault = self.transition_scalar(
+            self.state.tolist(), goal, float(self.t), u
+        )
+        self.state = np.array(state)
+        self.t = t
+        info = {"error": err, "is_success": success, "t": t, "out_of_bounds": oob}
+        if singular:
+            info[self.system.singular_reason()] = True
+        if fault:
+            info["numerical_fault"] = True
+        if self.render_mode is not None:
+            self._after_step()
+        return self.observe_scalar(state, goal, t, e), reward, terminated, False, info
+
+    def _scalar_usable(self) -> bool:
+        if not self._scalar_ok:
+            return False
+        # re-check for instance-level overrides (monkeypatches) only when an instance dict
+        # changed size, which any new attribute does
+        d_env, d_sys, d_task = self.__dict__, self.system.__dict__, self.task.__dict__
+        sizes = (len(d_env), len(d_sys), len(d_task))
+        if sizes != self._scalar_watch_sizes:
+            self._scalar_watch_sizes = sizes
+            self._scalar_watch_ok = not any(name in d for d, names in self._scalar_watch for name in names)
+        return self._scalar_watch_ok
+
+    def _after_step(self) -> None:
+        if self.drawer is not None and self.render_mode is not None:
+            self._trail.append(self.drawer.trail_point(self.system, self.state))
+            if len(self._trail) > 2000:
+                del self._trail[:1000]
+        if self.render_mode == "human":
+            self.render()
+
     def _info(self, e: np.ndarray, success: bool) -> dict[str, Any]:
         return {"error": float(self.task.error_norm(e)), "is_success": bool(success), "t": self.t}
 
@@ -281,6 +389,8 @@ class NonholonomicEnv(gym.Env):
         return np.asarray(goal, dtype=float), np.asarray(q0, dtype=float)
 
     def step(self, action: Any):
+        if self._scalar_usable():
+            return self._step_scalar(action)
         u = self.clip_action(validate_action(action, self.system.m))
         tr = self.transition(self.state, self.goal, self.t, u)
         self.state = tr.state
@@ -290,12 +400,7 @@ class NonholonomicEnv(gym.Env):
             info[self.system.singular_reason()] = True
         if tr.fault:
             info["numerical_fault"] = True
-        if self.drawer is not None:
-            self._trail.append(self.drawer.trail_point(self.system, self.state))
-            if len(self._trail) > 2000:
-                del self._trail[:1000]
-        if self.render_mode == "human":
-            self.render()
+        self._after_step()
         return self.observe(self.state, self.goal, self.t), float(tr.reward), bool(tr.terminated), False, info
 
     # ----- rendering ---------------------------------------------------------------------------

@@ -22,6 +22,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from nonholonomic_envs.scalar import np_sum
 from nonholonomic_envs.systems.base import System, check_positive
 
 __all__ = ["TaskConfig", "PointStabilization", "encode_angles", "encoded_dim"]
@@ -41,6 +42,16 @@ def encode_angles(e: np.ndarray, angle_mask: Sequence[bool]) -> np.ndarray:
         else:
             parts.append(e[..., i : i + 1])
     return np.concatenate(parts, axis=-1)
+
+
+def _sum_sq(v: Sequence[float]) -> float:
+    """Scalar twin of np.sum(np.square(v), axis=-1) (numpy's summation order)."""
+    if len(v) < 8:
+        r = 0.0
+        for x in v:
+            r += x * x
+        return r
+    return np_sum([x * x for x in v])
 
 
 def encoded_dim(angle_mask: Sequence[bool]) -> int:
@@ -145,6 +156,13 @@ class PointStabilization:
         self.pos_tol = float(c.pos_tol)
         self.ang_tol = float(c.ang_tol)
         self._check_goal_in_bounds(self.goal, "goal")
+        # constants of the scalar twins, as Python floats/tuples
+        self._mask_t = tuple(bool(a) for a in mask)
+        self._lin_idx = tuple(i for i, a in enumerate(self._mask_t) if not a)
+        self._ang_idx = tuple(i for i, a in enumerate(self._mask_t) if a)
+        self._bound_lin = tuple(float(self.state_bound[i]) for i in self._lin_idx)
+        self._w_t = tuple(float(w) for w in self.error_weights)
+        self._bound_t = tuple(float(b) for b in self.state_bound)
 
     @classmethod
     def defaults_for(cls, system: System) -> dict[str, Any]:
@@ -216,3 +234,86 @@ class PointStabilization:
         cost = np.sum(self.error_weights * np.square(e), axis=-1)
         cost = cost + self.config.input_weight * np.sum(np.square(np.asarray(u) / u_max), axis=-1)
         return -dt * cost - self.config.out_of_bounds_penalty * np.asarray(out_of_bounds, dtype=float)
+
+    # ----- scalar twins (single-env fast path; same arithmetic, see nonholonomic_envs.scalar)
+    def error_scalar(self, q: Sequence[float], goal: Sequence[float]) -> list[float]:
+        return self.system.relative_scalar(q, goal)
+
+    def encode_scalar(self, e: Sequence[float]) -> list[float]:
+        """Scalar twin of `encode_angles(e, angle_mask)`."""
+        out: list[float] = []
+        for x, is_angle in zip(e, self._mask_t):
+            if is_angle:
+                out.append(math.cos(x))
+                out.append(math.sin(x))
+            else:
+                out.append(x)
+        return out
+
+    def observe_scalar(self, q: Sequence[float], goal: Sequence[float]) -> list[float]:
+        return self.encode_scalar(self.error_scalar(q, goal))
+
+    def observe_error_scalar(self, e: Sequence[float]) -> list[float]:
+        """`observe_scalar` given the error e = error_scalar(q, goal) already computed."""
+        return self.encode_scalar(e)
+
+    def error_norm_scalar(self, e: Sequence[float]) -> float:
+        return math.sqrt(_sum_sq(e))
+
+    def is_success_scalar(self, e: Sequence[float]) -> bool:
+        if not math.sqrt(_sum_sq([e[i] for i in self._lin_idx])) < self.pos_tol:
+            return False
+        for i in self._ang_idx:
+            if not abs(e[i]) < self.ang_tol:
+                return False
+        return True
+
+    def out_of_bounds_scalar(self, q: Sequence[float]) -> bool:
+        for i, b in zip(self._lin_idx, self._bound_lin):
+            if abs(q[i]) > b:
+                return True
+        return False
+
+    def reward_scalar(self, e: Sequence[float], u: Sequence[float], u_max: Sequence[float], dt: float, out_of_bounds: bool) -> float:
+        if len(e) < 8:  # numpy sums fewer than 8 terms left to right
+            cost = 0.0
+            for w, x in zip(self._w_t, e):
+                cost += w * (x * x)
+        else:
+            cost = np_sum([w * (x * x) for w, x in zip(self._w_t, e)])
+        cost = cost + self.config.input_weight * _sum_sq([a / b for a, b in zip(u, u_max)])
+        return -dt * cost - self.config.out_of_bounds_penalty * (1.0 if out_of_bounds else 0.0)
+
+    def evaluate_scalar(
+        self, q: Sequence[float], e: Sequence[float], u: Sequence[float], u_max: Sequence[float], dt: float
+    ) -> tuple[float, bool, bool, float]:
+        """(error_norm, is_success, out_of_bounds, reward) of one step, fused in one pass.
+
+        The same sums as the four scalar twins, each still accumulated left to right (numpy's
+        order below 8 terms); longer states use the separate twins.
+        """
+        if len(e) >= 8:
+            oob = self.out_of_bounds_scalar(q)
+            return self.error_norm_scalar(e), self.is_success_scalar(e), oob, self.reward_scalar(e, u, u_max, dt, oob)
+        sq = lin = cost = 0.0
+        ang_ok = True
+        oob = False
+        ang_tol = self.ang_tol
+        for x, w, is_angle, qi, b in zip(e, self._w_t, self._mask_t, q, self._bound_t):
+            x2 = x * x
+            sq += x2
+            cost += w * x2
+            if is_angle:
+                if not abs(x) < ang_tol:
+                    ang_ok = False
+            else:
+                lin += x2
+                if abs(qi) > b:
+                    oob = True
+        ucost = 0.0
+        for a, b in zip(u, u_max):
+            y = a / b
+            ucost += y * y
+        cost = cost + self.config.input_weight * ucost
+        reward = -dt * cost - self.config.out_of_bounds_penalty * (1.0 if oob else 0.0)
+        return math.sqrt(sq), ang_ok and math.sqrt(lin) < self.pos_tol, oob, reward

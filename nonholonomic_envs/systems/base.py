@@ -32,6 +32,7 @@ import numpy as np
 import sympy as sp
 
 from nonholonomic_envs.integrators import rk4_step
+from nonholonomic_envs.scalar import wrap_angle_scalar
 
 __all__ = ["Params", "SymbolicModel", "System", "wrap_angle", "check_positive", "check_range"]
 
@@ -277,6 +278,53 @@ class System(ABC):
     def flow(self, q: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
         """Unwrapped solution at t = dt of qdot = f(q) + G(q) u with u constant."""
         return rk4_step(lambda x: self.qdot(x, u), np.asarray(q, dtype=float), dt, self.substeps)
+
+    # ----- scalar twins (one configuration as Python floats; see nonholonomic_envs.scalar) --
+    @cached_property
+    def _scalar_rhs(self) -> Callable[..., Sequence[float]]:
+        """f(q) + G(q) u from the symbolic model, lambdified for Python floats (math module)."""
+        sym = self.symbolic()
+        u = sp.symbols(f"u_1:{sym.m + 1}", real=True)
+        rhs = sym.G * sp.Matrix(u)
+        if sym.f is not None:
+            rhs = rhs + sym.f
+        return sp.lambdify((sym.q, u), list(rhs), modules="math", cse=True)
+
+    def step_scalar(self, q: Sequence[float], u: Sequence[float], dt: float) -> list[float]:
+        """Scalar twin of `step` for the default integrator (RK4 of the symbolic model).
+
+        Same RK4 stages and angle wrapping as `step`; the right-hand side is the sympy model
+        itself, so it agrees with the batched path to rounding (tested to 1e-12). A system
+        that overrides `step` or `flow` must override this too, else the env uses `step`.
+        """
+        rhs = self._scalar_rhs
+        h = dt / self.substeps
+        x = [float(v) for v in q]
+        n = len(x)
+        r = range(n)
+        for _ in range(self.substeps):
+            k1 = rhs(x, u)
+            k2 = rhs([x[i] + 0.5 * h * k1[i] for i in r], u)
+            k3 = rhs([x[i] + 0.5 * h * k2[i] for i in r], u)
+            k4 = rhs([x[i] + h * k3[i] for i in r], u)
+            c = h / 6.0
+            x = [x[i] + c * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in r]
+        return self.wrap_scalar(x)
+
+    def wrap_scalar(self, q: list[float]) -> list[float]:
+        """Scalar twin of `wrap` (in place on a list of floats, returned)."""
+        for i, is_angle in enumerate(self.angle_mask):
+            if is_angle:
+                q[i] = wrap_angle_scalar(q[i])
+        return q
+
+    def relative_scalar(self, q: Sequence[float], goal: Sequence[float]) -> list[float]:
+        """Scalar twin of the default `relative` (q - goal, angles wrapped)."""
+        return [wrap_angle_scalar(a - b) if m else a - b for a, b, m in zip(q, goal, self.angle_mask)]
+
+    def singular_scalar(self, q: Sequence[float]) -> bool:
+        """Scalar twin of the default `singular` (no singularity)."""
+        return False
 
     def wrap(self, q: np.ndarray) -> np.ndarray:
         """Wrap the angle coordinates of q to [-pi, pi)."""

@@ -7,11 +7,15 @@ coordinates (steering angle, trailer angles relative to the world) are handled b
 
 from __future__ import annotations
 
+import math
+from typing import Sequence
+
 import numpy as np
 
+from nonholonomic_envs.scalar import wrap_angle_scalar
 from nonholonomic_envs.systems.base import wrap_angle
 
-__all__ = ["se2_relative", "se2_compose"]
+__all__ = ["se2_relative", "se2_relative_scalar", "se2_compose"]
 
 
 def se2_relative(q: np.ndarray, goal: np.ndarray, heading_index: int = 2, wrapped: tuple[int, ...] = ()) -> np.ndarray:
@@ -33,6 +37,22 @@ def se2_relative(q: np.ndarray, goal: np.ndarray, heading_index: int = 2, wrappe
     e[..., heading_index] = wrap_angle(q[..., heading_index] - goal[..., heading_index])
     for i in wrapped:
         e[..., i] = wrap_angle(q[..., i] - goal[..., i])
+    return e
+
+
+def se2_relative_scalar(
+    q: Sequence[float], goal: Sequence[float], heading_index: int = 2, wrapped: tuple[int, ...] = ()
+) -> list[float]:
+    """Scalar twin of `se2_relative` (same operations in the same order, Python floats)."""
+    e = [a - b for a, b in zip(q, goal)]
+    c = math.cos(goal[heading_index])
+    s = math.sin(goal[heading_index])
+    dx, dy = e[0], e[1]
+    e[0] = c * dx + s * dy
+    e[1] = -s * dx + c * dy
+    e[heading_index] = wrap_angle_scalar(q[heading_index] - goal[heading_index])
+    for i in wrapped:
+        e[i] = wrap_angle_scalar(q[i] - goal[i])
     return e
 
 

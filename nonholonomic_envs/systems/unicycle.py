@@ -15,9 +15,12 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from nonholonomic_envs.integrators import unicycle_flow
+from typing import Sequence
+
+from nonholonomic_envs.integrators import unicycle_flow, unicycle_flow_scalar
+from nonholonomic_envs.scalar import wrap_angle_scalar
 from nonholonomic_envs.systems.base import Params, SymbolicModel, System, wrap_angle
-from nonholonomic_envs.systems.se2 import se2_compose, se2_relative
+from nonholonomic_envs.systems.se2 import se2_compose, se2_relative, se2_relative_scalar
 
 __all__ = ["Unicycle", "UnicycleParams"]
 
@@ -88,3 +91,12 @@ class Unicycle(System):
 
     def compose(self, goal: np.ndarray, e: np.ndarray) -> np.ndarray:
         return se2_compose(goal, e)
+
+    # scalar twins (single-env fast path, see nonholonomic_envs.scalar) -------------------
+    def step_scalar(self, q: Sequence[float], u: Sequence[float], dt: float) -> list[float]:
+        x = unicycle_flow_scalar(q, u[0], u[1], dt)
+        x[2] = wrap_angle_scalar(x[2])
+        return x
+
+    def relative_scalar(self, q: Sequence[float], goal: Sequence[float]) -> list[float]:
+        return se2_relative_scalar(q, goal)

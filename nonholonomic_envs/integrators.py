@@ -37,8 +37,11 @@ def sinc(x: np.ndarray) -> np.ndarray:
     x = np.asarray(x, dtype=float)
     if x.ndim == 0:
         return np.float64(sinc_scalar(float(x)))
-    out = np.ones_like(x)
-    np.divide(np.sin(x), x, out=out, where=x != 0.0)
+    zero = x == 0.0
+    if not zero.any():
+        return np.sin(x) / x
+    out = np.sin(x) / np.where(zero, 1.0, x)
+    out[zero] = 1.0
     return out
 
 

@@ -56,6 +56,8 @@ class Transition(NamedTuple):
     out_of_bounds: np.ndarray
     singular: np.ndarray
     fault: np.ndarray
+    #: the configuration error task.error(state, goal), reused by `observe_error`
+    e: np.ndarray | None = None
 
 ENV_OPTIONS = (
     "dt",
@@ -217,6 +219,14 @@ class NonholonomicEnv(gym.Env):
             obs = np.concatenate([obs, self.clock_features(np.broadcast_to(t, obs.shape[:-1]))], axis=-1)
         return obs.astype(np.float32)
 
+    def observe_error(self, e: np.ndarray, t: np.ndarray | float) -> np.ndarray:
+        """`observe` given the error e = task.error(state, goal) already computed (as by
+        `transition`); used by the vector env when `observe` is not overridden."""
+        obs = self.task.observe_error(e)
+        if self.clock:
+            obs = np.concatenate([obs, self.clock_features(np.broadcast_to(t, obs.shape[:-1]))], axis=-1)
+        return obs.astype(np.float32)
+
     def clock_features(self, t: float | np.ndarray) -> np.ndarray:
         """[sin(w t), cos(w t)] for each clock frequency w, shape (..., 2k)."""
         t = np.asarray(t, dtype=float)[..., None]
@@ -230,8 +240,11 @@ class NonholonomicEnv(gym.Env):
         the episode, so no NaN ever reaches an observation.
         """
         state_new = self.system.step(state, u, self.dt)
-        fault = ~np.all(np.isfinite(state_new), axis=-1)
-        if np.any(fault):
+        finite = np.isfinite(state_new)
+        if finite.all():  # the common case, without a per-row reduction
+            fault = np.zeros(finite.shape[:-1], dtype=bool)
+        else:
+            fault = ~np.all(finite, axis=-1)
             state_new = np.where(fault[..., None], state, state_new)
         t_new = np.asarray(t, dtype=float) + self.dt
         e = self.task.error(state_new, goal)
@@ -244,12 +257,20 @@ class NonholonomicEnv(gym.Env):
             terminated = terminated | success
         return Transition(
             state=state_new, t=t_new, reward=reward, terminated=terminated, error=np.asarray(self.task.error_norm(e)),
-            success=success, out_of_bounds=oob, singular=singular, fault=fault,
+            success=success, out_of_bounds=oob, singular=singular, fault=fault, e=e,
         )
 
     def clip_action(self, a: np.ndarray) -> np.ndarray:
         """Clip validated actions to the action bounds (documented behaviour)."""
-        return np.clip(a, -self.u_max, self.u_max)
+        a = np.asarray(a, dtype=float)
+        if a.ndim < 2:
+            return np.clip(a, -self.u_max, self.u_max)
+        # column by column with scalar bounds: the same values as np.clip(a, -u_max, u_max),
+        # without numpy iterating an inner loop of length m per row
+        out = np.empty_like(a)
+        for i, (lo, hi) in enumerate(zip(self._u_lo, self._u_hi)):
+            np.clip(a[..., i], lo, hi, out=out[..., i])
+        return out
 
     # ----- scalar twins of transition/observe (the single env's fast path) ----------------
     #: (object attribute, batched method, scalar twin) pairs the fast path relies on.
@@ -374,7 +395,10 @@ class NonholonomicEnv(gym.Env):
 
     def sample_reset(self, rng: np.random.Generator, options: dict[str, Any] | None) -> tuple[np.ndarray, np.ndarray]:
         """(goal, start state) for a new episode: from `options` if given, else sampled with rng."""
-        options = dict(options or {})
+        if not options:  # the common case (every autoreset)
+            goal = self.task.sample_goal(rng)
+            return np.asarray(goal, dtype=float), np.asarray(self.task.sample_start(rng, goal), dtype=float)
+        options = dict(options)
         unknown = set(options) - {"state", "goal"}
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: ['goal', 'state']")

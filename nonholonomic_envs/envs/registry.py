@@ -20,6 +20,7 @@ class EnvEntry:
     max_episode_steps: int
     description: str
     kwargs: dict[str, Any] = field(default_factory=dict)
+    #: None: the generic native vector env `nonholonomic_envs.envs.vector:<id>` (see there).
     vector_entry_point: str | None = None
     #: Documented kwarg variants; the test suite runs check_env and the system checks on
     #: each, so a new env (or variant) is covered without editing the tests.
@@ -49,8 +50,12 @@ def register_all() -> None:
     for e in ENVS:
         if e.id in gym.registry:
             continue
-        extra = {} if e.vector_entry_point is None else {"vector_entry_point": e.vector_entry_point}
-        gym.register(id=e.id, entry_point=e.entry_point, max_episode_steps=e.max_episode_steps, kwargs=dict(e.kwargs), **extra)
+        # one generic native vector env for every row (envs/vector.py), unless a row names another
+        vector_entry_point = e.vector_entry_point or f"nonholonomic_envs.envs.vector:{e.id}"
+        gym.register(
+            id=e.id, entry_point=e.entry_point, max_episode_steps=e.max_episode_steps, kwargs=dict(e.kwargs),
+            vector_entry_point=vector_entry_point,
+        )
 
 
 def describe(env_id: str) -> dict[str, Any]:

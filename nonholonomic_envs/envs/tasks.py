@@ -22,10 +22,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from nonholonomic_envs.batch import sum_last, sum_sq_last
 from nonholonomic_envs.scalar import np_sum
 from nonholonomic_envs.systems.base import System, check_positive
 
-__all__ = ["TaskConfig", "PointStabilization", "encode_angles", "encoded_dim"]
+__all__ = ["TaskConfig", "PointStabilization", "encode_angles", "encoded_dim", "uniform"]
 
 
 def encode_angles(e: np.ndarray, angle_mask: Sequence[bool]) -> np.ndarray:
@@ -34,14 +35,28 @@ def encode_angles(e: np.ndarray, angle_mask: Sequence[bool]) -> np.ndarray:
     The output order is the coordinate order, an angle contributing two entries.
     """
     e = np.asarray(e, dtype=float)
-    parts = []
+    out = np.empty(e.shape[:-1] + (encoded_dim(angle_mask),))
+    j = 0
     for i, is_angle in enumerate(angle_mask):
         if is_angle:
-            parts.append(np.cos(e[..., i : i + 1]))
-            parts.append(np.sin(e[..., i : i + 1]))
+            out[..., j] = np.cos(e[..., i])
+            out[..., j + 1] = np.sin(e[..., i])
+            j += 2
         else:
-            parts.append(e[..., i : i + 1])
-    return np.concatenate(parts, axis=-1)
+            out[..., j] = e[..., i]
+            j += 1
+    return out
+
+
+def uniform(rng: np.random.Generator, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Exactly `rng.uniform(low, high)` for arrays of equal shape, ~10x cheaper.
+
+    numpy's Generator.uniform computes low + (high - low) * next_double() per element, in
+    element order (random_uniform in numpy/random/src/distributions); this is the same
+    arithmetic on the same stream without the argument broadcasting and checks
+    (tests/test_vector.py::test_uniform_is_generator_uniform).
+    """
+    return low + (high - low) * rng.random(np.shape(low))
 
 
 def _sum_sq(v: Sequence[float]) -> float:
@@ -160,6 +175,7 @@ class PointStabilization:
         self._mask_t = tuple(bool(a) for a in mask)
         self._lin_idx = tuple(i for i, a in enumerate(self._mask_t) if not a)
         self._ang_idx = tuple(i for i, a in enumerate(self._mask_t) if a)
+        self._lin_arr = np.array(self._lin_idx, dtype=np.intp)
         self._bound_lin = tuple(float(self.state_bound[i]) for i in self._lin_idx)
         self._w_t = tuple(float(w) for w in self.error_weights)
         self._bound_t = tuple(float(b) for b in self.state_bound)
@@ -178,10 +194,10 @@ class PointStabilization:
     def sample_goal(self, rng: np.random.Generator) -> np.ndarray:
         if self.goal_low is None:
             return self.goal.copy()
-        return self.system.wrap(rng.uniform(self.goal_low, self.goal_high))
+        return self.system.wrap(uniform(rng, self.goal_low, self.goal_high))
 
     def sample_start(self, rng: np.random.Generator, goal: np.ndarray) -> np.ndarray:
-        return self.system.wrap(rng.uniform(self.start_low, self.start_high))
+        return self.system.wrap(uniform(rng, self.start_low, self.start_high))
 
     def validate_state(self, q: Any, name: str) -> np.ndarray:
         """Check a user-supplied configuration (reset options) and return it wrapped."""
@@ -206,6 +222,10 @@ class PointStabilization:
         """The observation of the configuration error (angles as cos/sin), (..., obs_dim)."""
         return encode_angles(self.error(q, goal), self.angle_mask)
 
+    def observe_error(self, e: np.ndarray) -> np.ndarray:
+        """`observe` given e = error(q, goal) already computed."""
+        return encode_angles(e, self.angle_mask)
+
     def obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Bounds of `observe` (for the Box space): linear errors within twice the arena."""
         hi = []
@@ -215,24 +235,39 @@ class PointStabilization:
         return -hi, hi
 
     def error_norm(self, e: np.ndarray) -> np.ndarray:
-        return np.sqrt(np.sum(np.square(e), axis=-1))
+        return np.sqrt(sum_sq_last(e))
 
     def is_success(self, e: np.ndarray) -> np.ndarray:
-        lin = ~self.angle_mask
-        lin_ok = np.sqrt(np.sum(np.square(e[..., lin]), axis=-1)) < self.pos_tol
-        if self.angle_mask.any():
-            ang_ok = np.max(np.abs(e[..., self.angle_mask]), axis=-1) < self.ang_tol
-        else:
-            ang_ok = np.ones_like(lin_ok)
-        return lin_ok & ang_ok
+        # column-wise (see nonholonomic_envs.batch): same values as reducing over the last axis
+        e = np.asarray(e)
+        lin_ok = np.sqrt(sum_sq_last(e[..., self._lin_arr])) < self.pos_tol
+        for i in self._ang_idx:  # max_i |e_i| < tol  <=>  every |e_i| < tol
+            lin_ok &= np.abs(e[..., i]) < self.ang_tol
+        return lin_ok
 
     def out_of_bounds(self, q: np.ndarray) -> np.ndarray:
-        lin = ~self.angle_mask
-        return np.any(np.abs(q[..., lin]) > self.state_bound[lin], axis=-1)
+        q = np.asarray(q)
+        oob = np.zeros(q.shape[:-1], dtype=bool)
+        for i, b in zip(self._lin_idx, self._bound_lin):
+            oob |= np.abs(q[..., i]) > b
+        return oob
 
     def reward(self, e: np.ndarray, u: np.ndarray, u_max: np.ndarray, dt: float, out_of_bounds: np.ndarray) -> np.ndarray:
-        cost = np.sum(self.error_weights * np.square(e), axis=-1)
-        cost = cost + self.config.input_weight * np.sum(np.square(np.asarray(u) / u_max), axis=-1)
+        e, u = np.asarray(e), np.asarray(u)
+        if e.ndim >= 2 and e.shape[-1] < 8 and u.shape[-1] < 8:
+            # column by column (numpy's left-to-right order below 8 terms): the same values
+            # as sum(W * e^2, -1) without numpy's per-row inner loop of length n
+            cost = self._w_t[0] * np.square(e[..., 0])
+            for i in range(1, e.shape[-1]):
+                cost += self._w_t[i] * np.square(e[..., i])
+            u_max = np.broadcast_to(u_max, u.shape[-1:])
+            uc = np.square(u[..., 0] / u_max[0])
+            for i in range(1, u.shape[-1]):
+                uc += np.square(u[..., i] / u_max[i])
+        else:
+            cost = sum_last(self.error_weights * np.square(e))
+            uc = sum_sq_last(u / u_max)
+        cost = cost + self.config.input_weight * uc
         return -dt * cost - self.config.out_of_bounds_penalty * np.asarray(out_of_bounds, dtype=float)
 
     # ----- scalar twins (single-env fast path; same arithmetic, see nonholonomic_envs.scalar)

@@ -38,8 +38,20 @@ __all__ = ["Params", "SymbolicModel", "System", "wrap_angle", "check_positive", 
 
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray:
-    """Wrap angles to [-pi, pi)."""
-    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+    """Wrap angles to [-pi, pi): (a + pi) mod 2 pi - pi.
+
+    The remainder is taken only where a + pi is outside [0, 2 pi), where it is the identity
+    (fmod(x, y) = x exactly for 0 <= x < y): bitwise the same result, without the slow
+    floating-point remainder on the angles that are already in range (most of them).
+    """
+    x = np.asarray(a) + np.pi
+    if x.ndim == 0:
+        return x % (2.0 * np.pi) - np.pi
+    out = (x < 0.0) | (x >= 2.0 * np.pi)
+    if out.any():
+        x[out] = np.remainder(x[out], 2.0 * np.pi)
+    x -= np.pi
+    return x
 
 
 def check_positive(name: str, value: Any) -> None:

@@ -27,13 +27,14 @@ def se2_relative(q: np.ndarray, goal: np.ndarray, heading_index: int = 2, wrappe
     """
     q = np.asarray(q, dtype=float)
     goal = np.asarray(goal, dtype=float)
-    e = q - goal
+    e = q - goal  # a new array of the broadcast shape
     c = np.cos(goal[..., heading_index])
     s = np.sin(goal[..., heading_index])
     dx, dy = e[..., 0], e[..., 1]
-    e = np.array(np.broadcast_to(e, np.broadcast_shapes(q.shape, goal.shape)), copy=True)
-    e[..., 0] = c * dx + s * dy
-    e[..., 1] = -s * dx + c * dy
+    ex = c * dx + s * dy
+    ey = -s * dx + c * dy
+    e[..., 0] = ex
+    e[..., 1] = ey
     e[..., heading_index] = wrap_angle(q[..., heading_index] - goal[..., heading_index])
     for i in wrapped:
         e[..., i] = wrap_angle(q[..., i] - goal[..., i])

@@ -1,0 +1,393 @@
+"""Native numpy vector env: N copies of a registered env stepped as one batch.
+
+`NonholonomicVectorEnv` holds one *prototype* single env (the same class `gym.make` builds,
+constructed with the same kwargs) and batched arrays: state (N, n), goal (N, .), t (N,), the
+step counters and one random generator per sub-env. Every step is a single call of the
+prototype's batched pure methods, the same code the single env runs (principle 3):
+
+    actions -> validate_action(a, m, (N,)) -> clip_action -> transition(state, goal, t, u)
+            -> observe(state, goal, t)
+
+and every (auto)reset calls the prototype's `sample_reset(rng_i, options)` with sub-env i's
+own generator. Nothing here is specific to a system, a task or an order: a state x = (q, v)
+or a Dict observation is whatever the prototype's methods return.
+
+Equivalence with single envs. `reset(seed=s)` seeds sub-env i with s + i (gymnasium's
+convention for vector envs), or with seed[i] when a list is given. Sub-env i then produces
+exactly the sequence of `gym.make(ID, **kwargs)` reset with seed s + i and stepped with the
+same actions, with the single env reset by hand after each episode end (tests/test_vector.py:
+bitwise for envs whose scalar twins mirror the batched arithmetic, 1e-12 otherwise).
+
+Autoreset. `metadata["autoreset_mode"]` is NEXT_STEP by default, like gymnasium's native
+vector envs (`CartPoleVectorEnv`): the step that ends an episode returns its last
+observation; the next `step` call resets that sub-env (its action is ignored, reward 0,
+terminated = truncated = False) and returns the first observation of the new episode.
+`autoreset_mode=AutoresetMode.SAME_STEP` (used by the SB3 adapter) resets in the same step
+and puts the last observation and info in `info["final_obs"]` / `info["final_info"]`;
+`DISABLED` never resets by itself (use `reset(options={"reset_mask": mask})`).
+
+Truncation: `max_episode_steps` (`gym.make_vec` passes the registered value), counted per
+sub-env, truncated = steps >= max_episode_steps as gymnasium's `TimeLimit` does.
+
+Infos: dicts of arrays with gymnasium's `_key` masks: `error`, `is_success`, `t` for every
+sub-env, `out_of_bounds` for the sub-envs that stepped, and the singular reason (e.g.
+`jackknife`) / `numerical_fault` only where they fired, as in the single env's info.
+
+Rendering: `render_mode="rgb_array"` renders sub-env 0 (its goal, pose and trail), a frame of
+the prototype's `render_size`.
+
+Registration: every row of the registry gets `vector_entry_point =
+"nonholonomic_envs.envs.vector:<ID>"` (this module resolves any registered ID to a factory),
+so `gym.make_vec(ID, num_envs=N)` returns this class. An env class that cannot be batched (the
+pymunk twin `SpaceRobotPhysics-v0`) declares `native_vector = False`; its factory then returns
+gymnasium's `SyncVectorEnv` over `gym.make` copies with the same autoreset mode.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.envs.registration import load_env_creator
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from nonholonomic_envs.envs.core import validate_action
+from nonholonomic_envs.scalar import twin_is_current
+
+__all__ = ["NonholonomicVectorEnv", "make_vector_env", "vector_entry_point"]
+
+_PER_ENV_OPTIONS = ("state", "goal")
+
+
+def vector_entry_point(env_id: str) -> str:
+    """The `vector_entry_point` string registered for `env_id` (the same factory for all)."""
+    return f"{__name__}:{env_id}"
+
+
+def __getattr__(name: str):
+    """Resolve `nonholonomic_envs.envs.vector:<ID>` (gymnasium's `load_env_creator`)."""
+    if name.startswith("__"):
+        raise AttributeError(name)
+    import nonholonomic_envs  # noqa: F401  (registers the IDs)
+
+    if name not in gym.registry:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r} (not a registered env ID)")
+
+    def factory(num_envs: int = 1, **kwargs: Any) -> VectorEnv:
+        return make_vector_env(name, num_envs=num_envs, **kwargs)
+
+    factory.__name__ = factory.__qualname__ = f"make_vector_env[{name}]"
+    return factory
+
+
+def make_vector_env(
+    env_id: str,
+    num_envs: int = 1,
+    *,
+    max_episode_steps: int | None = None,
+    autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+    render_mode: str | None = None,
+    **kwargs: Any,
+) -> VectorEnv:
+    """`NonholonomicVectorEnv` for `env_id`, or the documented SyncVectorEnv fallback."""
+    spec = gym.spec(env_id)
+    env_cls = load_env_creator(spec.entry_point) if isinstance(spec.entry_point, str) else spec.entry_point
+    if getattr(env_cls, "native_vector", True) and _is_batched(env_cls):
+        return NonholonomicVectorEnv(
+            env_id, num_envs, max_episode_steps=max_episode_steps, autoreset_mode=autoreset_mode,
+            render_mode=render_mode, **kwargs,
+        )
+    kw = {**spec.kwargs, **kwargs}
+
+    def make_one() -> gym.Env:
+        return gym.make(env_id, max_episode_steps=max_episode_steps, render_mode=render_mode, **kw)
+
+    return gym.vector.SyncVectorEnv([make_one] * _check_num_envs(num_envs), autoreset_mode=AutoresetMode(autoreset_mode))
+
+
+def _is_batched(env_cls: Any) -> bool:
+    return all(callable(getattr(env_cls, name, None)) for name in ("transition", "observe", "sample_reset", "clip_action"))
+
+
+def _check_num_envs(num_envs: Any) -> int:
+    if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+    return int(num_envs)
+
+
+def _rows(obs: Any, index: Any) -> Any:
+    """obs[index] for an array or a dict of arrays (Dict observations)."""
+    if isinstance(obs, dict):
+        return {k: _rows(v, index) for k, v in obs.items()}
+    return obs[index]
+
+
+def _set_rows(obs: Any, mask: np.ndarray, value: Any) -> None:
+    if isinstance(obs, dict):
+        for k in obs:
+            _set_rows(obs[k], mask, value[k])
+    else:
+        obs[mask] = value
+
+
+class NonholonomicVectorEnv(VectorEnv):
+    """N sub-envs of one registered env in numpy arrays; see the module docstring."""
+
+    metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"], "render_fps": 20}
+
+    def __init__(
+        self,
+        env_id: str,
+        num_envs: int = 1,
+        *,
+        max_episode_steps: int | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        render_mode: str | None = None,
+        **kwargs: Any,
+    ) -> None:
+        spec = gym.spec(env_id)
+        env_cls = load_env_creator(spec.entry_point) if isinstance(spec.entry_point, str) else spec.entry_point
+        self.num_envs = _check_num_envs(num_envs)
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1
+        ):
+            raise ValueError(f"max_episode_steps must be an integer >= 1 or None, got {max_episode_steps!r}")
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        try:
+            self.autoreset_mode = AutoresetMode(autoreset_mode)
+        except ValueError as exc:
+            raise ValueError(f"autoreset_mode must be one of {[m.value for m in AutoresetMode]}, got {autoreset_mode!r}") from exc
+        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.render_mode = render_mode
+
+        #: The prototype single env: its batched methods are the whole step.
+        self.env = env_cls(render_mode=render_mode, **{**spec.kwargs, **kwargs})
+        self.metadata["render_fps"] = self.env.metadata.get("render_fps", 20)
+        self.single_observation_space = self.env.observation_space
+        self.single_action_space = self.env.action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._m = int(self.single_action_space.shape[0])
+
+        N = self.num_envs
+        self.state: np.ndarray | None = None
+        self.goal: np.ndarray | None = None
+        self.t = np.zeros(N)
+        self.steps = np.zeros(N, dtype=np.int64)
+        self._rngs: list[np.random.Generator | None] = [None] * N
+        self._autoreset = np.zeros(N, dtype=bool)
+        self._singular_key = self.env.system.singular_reason() if hasattr(self.env, "system") else "singular"
+        self._trail: list[np.ndarray] = []
+        # observe from the transition's error when neither env nor task overrides `observe`
+        task = getattr(self.env, "task", None)
+        self._obs_from_error = (
+            task is not None and twin_is_current(self.env, [("observe", "observe_error")])
+            and twin_is_current(task, [("observe", "observe_error")])
+        )
+        self._all_seeded = False
+
+    # ----- random generators ---------------------------------------------------------------
+    @property
+    def np_randoms(self) -> list[np.random.Generator]:
+        """The sub-envs' generators (created unseeded on first use, like `Env.np_random`)."""
+        if not self._all_seeded:
+            for i, r in enumerate(self._rngs):
+                if r is None:
+                    self._rngs[i], _ = seeding.np_random()
+            self._all_seeded = True
+        return self._rngs  # type: ignore[return-value]
+
+    def _seeds(self, seed: int | Sequence[int | None] | None) -> list[int | None]:
+        N = self.num_envs
+        if seed is None:
+            return [None] * N
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            return [int(seed) + i for i in range(N)]
+        seeds = list(seed)
+        if len(seeds) != N:
+            raise ValueError(f"seed must be an int, None, or a list of {N} ints/None, got length {len(seeds)}")
+        return seeds
+
+    # ----- gym.vector API -------------------------------------------------------------------
+    def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
+        """Reset all sub-envs, or those in `options["reset_mask"]`.
+
+        options: "state"/"goal" of shape (n,) (every sub-env) or (N, n) (one row each), and
+        "reset_mask" (bool array (N,)) as in gymnasium's vector envs.
+        """
+        N = self.num_envs
+        seeds = self._seeds(seed)
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            mask = np.ones(N, dtype=bool)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (N,) or mask.dtype != np.bool_ or not mask.any():
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({N},) with a True entry, got {mask!r}")
+            if self.state is None and not mask.all():
+                raise ValueError("the first reset must reset every sub-env (no reset_mask)")
+        for i, s in enumerate(seeds):
+            if s is not None and mask[i]:
+                self._rngs[i], _ = seeding.np_random(s)
+        self._reset_rows(np.flatnonzero(mask), options)
+        obs = self.env.observe(self.state, self.goal, self.t)
+        return obs, self._reset_info(mask)
+
+    def _reset_rows(self, idx: np.ndarray, options: dict[str, Any]) -> None:
+        per_env = {}
+        for k, v in options.items():
+            if k in _PER_ENV_OPTIONS and v is not None and np.ndim(v) == 2:
+                if np.shape(v)[0] != self.num_envs:
+                    raise ValueError(f"reset option {k!r} must have shape (n,) or ({self.num_envs}, n), got {np.shape(v)}")
+                per_env[k] = np.asarray(v)
+        rngs = self.np_randoms
+        sample = self.env.sample_reset
+        for i in idx:
+            opts = options if not per_env else {**options, **{k: v[i] for k, v in per_env.items()}}
+            goal, q0 = sample(rngs[i], opts or None)
+            if self.state is None:
+                self.state = np.zeros((self.num_envs,) + np.shape(q0))
+                self.goal = np.zeros((self.num_envs,) + np.shape(goal))
+            self.state[i] = q0
+            self.goal[i] = goal
+        self.t[idx] = 0.0
+        self.steps[idx] = 0
+        self._autoreset[idx] = False
+        if self.render_mode is not None and 0 in idx:
+            self._trail = [self._trail_point()]
+
+    def _reset_info(self, mask: np.ndarray) -> dict[str, Any]:
+        task = self.env.task
+        e = task.error(self.state, self.goal)
+        return {
+            "error": np.asarray(task.error_norm(e), dtype=float), "_error": mask.copy(),
+            "is_success": np.asarray(task.is_success(e), dtype=bool), "_is_success": mask.copy(),
+            "t": self.t.copy(), "_t": mask.copy(),
+        }
+
+    def step(self, actions: Any):
+        if self.state is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        N = self.num_envs
+        env = self.env
+        a = validate_action(actions, self._m, (N,))
+        u = env.clip_action(a)
+        tr = env.transition(self.state, self.goal, self.t, u)
+        self.state = tr.state
+        self.t = tr.t
+        self.steps += 1
+        terminated = np.array(tr.terminated, dtype=bool)
+        if self.max_episode_steps is not None:
+            truncated = self.steps >= self.max_episode_steps
+        else:
+            truncated = np.zeros(N, dtype=bool)
+        reward = np.array(tr.reward, dtype=np.float64)
+        error = np.array(tr.error, dtype=float)
+        success = np.array(tr.success, dtype=bool)
+        stepped = np.ones(N, dtype=bool)
+
+        if self.autoreset_mode is AutoresetMode.NEXT_STEP and self._autoreset.any():
+            # sub-envs whose episode ended at the previous step start a new one instead
+            idx = np.flatnonzero(self._autoreset)
+            self._reset_rows(idx, {})
+            reward[idx] = 0.0
+            terminated[idx] = False
+            truncated[idx] = False
+            stepped[idx] = False
+            e_new = env.task.error(self.state[idx], self.goal[idx])
+            error[idx] = env.task.error_norm(e_new)
+            success[idx] = env.task.is_success(e_new)
+
+        if self._obs_from_error and tr.e is not None:
+            e = tr.e
+            if not stepped.all():  # rows reset in this call: their new error
+                e = e.copy()
+                e[~stepped] = e_new
+            obs = env.observe_error(e, self.t)
+        else:
+            obs = env.observe(self.state, self.goal, self.t)
+        info: dict[str, Any] = {
+            "error": error, "_error": np.ones(N, dtype=bool),
+            "is_success": success, "_is_success": np.ones(N, dtype=bool),
+            "t": self.t.copy(), "_t": np.ones(N, dtype=bool),
+            "out_of_bounds": np.asarray(tr.out_of_bounds, dtype=bool) & stepped, "_out_of_bounds": stepped,
+        }
+        singular = np.asarray(tr.singular, dtype=bool) & stepped
+        if singular.any():
+            info[self._singular_key], info["_" + self._singular_key] = singular, singular.copy()
+        fault = np.asarray(tr.fault, dtype=bool) & stepped
+        if fault.any():
+            info["numerical_fault"], info["_numerical_fault"] = fault, fault.copy()
+
+        done = terminated | truncated
+        if self.autoreset_mode is AutoresetMode.NEXT_STEP:
+            self._autoreset = done
+        elif self.autoreset_mode is AutoresetMode.SAME_STEP and done.any():
+            idx = np.flatnonzero(done)
+            final_obs = np.full(N, None, dtype=object)
+            for i in idx:
+                final_obs[i] = _rows(obs, i)
+            final_info = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in info.items()}
+            for k in list(final_info):
+                if k.startswith("_"):
+                    final_info[k] = final_info[k] & done
+            self._reset_rows(idx, {})
+            _set_rows(obs, done, env.observe(self.state[idx], self.goal[idx], self.t[idx]))
+            info.update(self._reset_info_rows(idx, done, info))
+            info["final_obs"], info["_final_obs"] = final_obs, done.copy()
+            info["final_info"], info["_final_info"] = final_info, done.copy()
+
+        if self.render_mode is not None:
+            self._trail.append(self._trail_point())
+            if len(self._trail) > 2000:
+                del self._trail[:1000]
+        return obs, reward, terminated, truncated, info
+
+    def _reset_info_rows(self, idx: np.ndarray, mask: np.ndarray, info: dict[str, Any]) -> dict[str, Any]:
+        """The info entries of the sub-envs reset in this step (SAME_STEP): reset values."""
+        task = self.env.task
+        e = task.error(self.state[idx], self.goal[idx])
+        out = {k: info[k].copy() for k in ("error", "is_success", "t")}
+        out["error"][idx] = task.error_norm(e)
+        out["is_success"][idx] = task.is_success(e)
+        out["t"][idx] = self.t[idx]
+        return out
+
+    # ----- rendering ------------------------------------------------------------------------
+    def _trail_point(self) -> np.ndarray | None:
+        drawer = getattr(self.env, "drawer", None)
+        return None if drawer is None else drawer.trail_point(self.env.system, self.state[0])
+
+    def render(self) -> np.ndarray | None:
+        """Frame (H, W, 3) uint8 of sub-env 0, drawn by the prototype's renderer."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' to gym.make_vec")
+            return None
+        if self.state is None:
+            raise gym.error.ResetNeeded("call reset() before render()")
+        env = self.env
+        env.state, env.goal, env.t = self.state[0].copy(), self.goal[0].copy(), float(self.t[0])
+        env._trail = [p for p in self._trail if p is not None]
+        return env.render()
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self.env.close()
+
+    # ----- per-sub-env views (used by the SB3 adapter's get_attr) ---------------------------
+    def sub_env_attr(self, name: str, i: int) -> Any:
+        """Attribute `name` of sub-env i: the batched per-env quantities, else the prototype's."""
+        if name in ("state", "goal"):
+            return getattr(self, name)[i].copy()
+        if name == "t":
+            return float(self.t[i])
+        if name == "np_random":
+            return self.np_randoms[i]
+        if name == "elapsed_steps":
+            return int(self.steps[i])
+        return getattr(self.env, name)

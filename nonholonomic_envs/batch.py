@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["sum_last", "sum_sq_last", "any_last"]
+__all__ = ["sum_last", "sum_sq_last", "any_last", "cos_sin"]
 
 
 def sum_last(x: np.ndarray) -> np.ndarray:
@@ -40,3 +40,18 @@ def any_last(x: np.ndarray) -> np.ndarray:
     for i in range(1, n):
         r |= x[..., i]
     return r
+
+
+def cos_sin(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(cos x, sin x); computed once and broadcast when every entry of x is the same value.
+
+    A batch of sub-envs with the task's fixed goal has one goal heading in every row, and
+    the two transcendental calls per row are the dearest operations of the goal-frame
+    error. The values are those of np.cos/np.sin of the entries (bitwise).
+    """
+    x = np.asarray(x)
+    if x.ndim >= 1 and x.size > 16:
+        x0 = x.flat[0]
+        if (x == x0).all():
+            return np.full(x.shape, np.cos(x0)), np.full(x.shape, np.sin(x0))
+    return np.cos(x), np.sin(x)

@@ -71,7 +71,18 @@ def unicycle_flow(q: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float) -> np.
     chord = v * dt * sinc(half)
     mid = q[..., 2] + half
     out = np.empty(np.broadcast_shapes(q.shape, np.shape(chord) + (3,)))
-    out[..., 0] = q[..., 0] + chord * np.cos(mid)
-    out[..., 1] = q[..., 1] + chord * np.sin(mid)
-    out[..., 2] = q[..., 2] + w * dt
+    if out.ndim == 1:
+        out[0] = q[0] + chord * np.cos(mid)
+        out[1] = q[1] + chord * np.sin(mid)
+        out[2] = q[2] + w * dt
+        return out
+    # the same operations written into the output columns (no temporaries)
+    tmp = np.cos(mid)
+    tmp *= chord
+    np.add(q[..., 0], tmp, out=out[..., 0])
+    np.sin(mid, out=tmp)
+    tmp *= chord
+    np.add(q[..., 1], tmp, out=out[..., 1])
+    np.multiply(w, dt, out=tmp)
+    np.add(q[..., 2], tmp, out=out[..., 2])
     return out

@@ -39,8 +39,8 @@ def encode_angles(e: np.ndarray, angle_mask: Sequence[bool]) -> np.ndarray:
     j = 0
     for i, is_angle in enumerate(angle_mask):
         if is_angle:
-            out[..., j] = np.cos(e[..., i])
-            out[..., j + 1] = np.sin(e[..., i])
+            np.cos(e[..., i], out=out[..., j])
+            np.sin(e[..., i], out=out[..., j + 1])
             j += 2
         else:
             out[..., j] = e[..., i]

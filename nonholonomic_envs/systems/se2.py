@@ -12,6 +12,7 @@ from typing import Sequence
 
 import numpy as np
 
+from nonholonomic_envs.batch import cos_sin
 from nonholonomic_envs.scalar import wrap_angle_scalar
 from nonholonomic_envs.systems.base import wrap_angle
 
@@ -28,8 +29,7 @@ def se2_relative(q: np.ndarray, goal: np.ndarray, heading_index: int = 2, wrappe
     q = np.asarray(q, dtype=float)
     goal = np.asarray(goal, dtype=float)
     e = q - goal  # a new array of the broadcast shape
-    c = np.cos(goal[..., heading_index])
-    s = np.sin(goal[..., heading_index])
+    c, s = cos_sin(goal[..., heading_index])
     dx, dy = e[..., 0], e[..., 1]
     ex = c * dx + s * dy
     ey = -s * dx + c * dy

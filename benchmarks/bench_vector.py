@@ -1,0 +1,69 @@
+"""Native vector throughput: `gym.make_vec(ID, num_envs=N)` for every registered env vs
+Gymnasium's native `CartPoleVectorEnv` at the same N (steps of one sub-env per second).
+
+    python -m benchmarks.bench_vector [--sizes 256 4096 65536] [--ids Unicycle-v0 ...]
+
+Both are stepped with pre-sampled batched actions (16 arrays, cycled), NEXT_STEP autoreset,
+and their registered episode lengths, so resets are included in both.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from benchmarks.common import interleaved, machine_info, save
+
+
+def stepper(venv, steps: int):
+    import numpy as np
+
+    venv.action_space.seed(0)
+    actions = [venv.action_space.sample() for _ in range(16)]
+    venv.reset(seed=0)
+    n = venv.num_envs
+    k = [0]
+
+    def run() -> int:
+        for _ in range(steps):
+            venv.step(actions[k[0] & 15])
+            k[0] += 1
+        return steps * n
+
+    return run
+
+
+def main(argv=None) -> dict:
+    import gymnasium as gym
+
+    import nonholonomic_envs  # noqa: F401
+    from nonholonomic_envs.envs.registry import ENVS
+
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--sizes", type=int, nargs="+", default=[256, 4096, 65536])
+    p.add_argument("--ids", nargs="+", default=[e.id for e in ENVS])
+    p.add_argument("--rounds", type=int, default=7)
+    p.add_argument("--min-time", type=float, default=0.4)
+    args = p.parse_args(argv)
+    rows = []
+    for n in args.sizes:
+        ref = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
+        steps = max(1, 20000 // n)
+        ref_run = stepper(ref, steps)
+        for env_id in args.ids:
+            venv = gym.make_vec(env_id, num_envs=n)
+            native = type(venv).__name__
+            res = interleaved(stepper(venv, steps), ref_run, args.rounds, args.min_time)
+            row = {"id": env_id, "num_envs": n, "class": native, **res}
+            rows.append(row)
+            print(f"{env_id:28s} N={n:6d} {native:24s} {res['candidate_per_s']:12.0f} steps/s   "
+                  f"CartPoleVectorEnv {res['reference_per_s']:12.0f} steps/s   ratio {res['ratio']:.2f} "
+                  f"[{res['ratio_min']:.2f}, {res['ratio_max']:.2f}]", flush=True)
+            venv.close()
+        ref.close()
+    payload = {"machine": machine_info(), "rows": rows}
+    print("saved", save("vector", payload))
+    return payload
+
+
+if __name__ == "__main__":
+    main()

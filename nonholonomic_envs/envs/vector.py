@@ -119,10 +119,10 @@ def _check_num_envs(num_envs: Any) -> int:
 
 
 def _rows(obs: Any, index: Any) -> Any:
-    """obs[index] for an array or a dict of arrays (Dict observations)."""
+    """A copy of obs[index] for an array or a dict of arrays (Dict observations)."""
     if isinstance(obs, dict):
         return {k: _rows(v, index) for k, v in obs.items()}
-    return obs[index]
+    return np.array(obs[index])
 
 
 def _set_rows(obs: Any, mask: np.ndarray, value: Any) -> None:
@@ -167,6 +167,7 @@ class NonholonomicVectorEnv(VectorEnv):
 
         #: The prototype single env: its batched methods are the whole step.
         self.env = env_cls(render_mode=render_mode, **{**spec.kwargs, **kwargs})
+        self.env.spec = spec  # as gym.make would set it (the renderer prints the ID)
         self.metadata["render_fps"] = self.env.metadata.get("render_fps", 20)
         self.single_observation_space = self.env.observation_space
         self.single_action_space = self.env.action_space
@@ -369,11 +370,15 @@ class NonholonomicVectorEnv(VectorEnv):
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' to gym.make_vec")
             return None
+        return self.render_sub_env(0)
+
+    def render_sub_env(self, i: int) -> np.ndarray | None:
+        """Frame of sub-env i (its trail is drawn for sub-env 0 only)."""
         if self.state is None:
             raise gym.error.ResetNeeded("call reset() before render()")
         env = self.env
-        env.state, env.goal, env.t = self.state[0].copy(), self.goal[0].copy(), float(self.t[0])
-        env._trail = [p for p in self._trail if p is not None]
+        env.state, env.goal, env.t = self.state[i].copy(), self.goal[i].copy(), float(self.t[i])
+        env._trail = [p for p in self._trail if p is not None] if i == 0 else []
         return env.render()
 
     def close_extras(self, **kwargs: Any) -> None:

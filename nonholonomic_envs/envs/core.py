@@ -76,10 +76,12 @@ def validate_action(action: Any, m: int, batch_shape: tuple[int, ...] = ()) -> n
     A scalar is accepted for m = 1. NaN/inf and wrongly shaped actions are rejected (the
     env never integrates them), naming the problem.
     """
-    try:
-        a = np.asarray(action, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"action must be numeric with shape {batch_shape + (m,)}, got {action!r}") from exc
+    raw = np.asarray(action) if not isinstance(action, np.ndarray) else action
+    # Only real integer/float actions: complex (silently truncated by numpy), bool, str and
+    # object arrays are rejected rather than coerced.
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(f"action must be a real numeric array of shape {batch_shape + (m,)}, got dtype {raw.dtype} ({action!r})")
+    a = raw.astype(float, copy=False)
     expected = batch_shape + (m,)
     if a.shape != expected:
         if m == 1 and a.shape == batch_shape:
@@ -402,11 +404,15 @@ class NonholonomicEnv(gym.Env):
         unknown = set(options) - {"state", "goal"}
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: ['goal', 'state']")
+        has_state = options.get("state") is not None
         if options.get("goal") is not None:
             goal = self.task.validate_state(options["goal"], "goal")
+        elif has_state:
+            # a task whose goal depends on the start (PPR-v0's reconfiguration) derives it
+            goal = self.task.sample_goal_given_start(rng, self.task.validate_state(options["state"], "state"))
         else:
             goal = self.task.sample_goal(rng)
-        if options.get("state") is not None:
+        if has_state:
             q0 = self.task.validate_state(options["state"], "state")
         else:
             q0 = self.task.sample_start(rng, goal)

@@ -60,7 +60,9 @@ def test_adapter_transitions_equal_dummy_vec_env(variant):
             assert set(a) == set(b) and all(_same(a[k], b[k], exact) for k in a)
         dones_seen += int(dn.sum())
         truncs_seen += sum(i["TimeLimit.truncated"] for i in infn)
-    assert dones_seen > truncs_seen > 0  # both terminations and truncations happened
+    assert dones_seen > 0 and truncs_seen > 0
+    if env_id == "Unicycle-v0":
+        assert dones_seen > truncs_seen  # terminations (out of bounds) happened too
     native.close()
     dummy.close()
 

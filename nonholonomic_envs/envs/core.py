@@ -337,7 +337,7 @@ class NonholonomicEnv(gym.Env):
 
     def _step_scalar(self, action: Any):
         """`step` through the scalar twins; same results as the batched path (tested)."""
-        if type(action) is np.ndarray and action.shape == self._action_shape:
+        if type(action) is np.ndarray and action.shape == self._action_shape and action.dtype.kind in "iuf":
             a = action.tolist()
             if not math.isfinite(sum(a)):
                 validate_action(action, self.system.m)  # raises with the standard message if any is NaN/inf

@@ -182,12 +182,14 @@ class NonholonomicVectorEnv(VectorEnv):
         self.steps = np.zeros(N, dtype=np.int64)
         self._rngs: list[np.random.Generator | None] = [None] * N
         self._autoreset = np.zeros(N, dtype=bool)
-        self._singular_key = self.env.system.singular_reason() if hasattr(self.env, "system") else "singular"
+        plant = getattr(self.env, "plant", getattr(self.env, "system", None))
+        self._singular_key = plant.singular_reason() if plant is not None else "singular"
         self._trail: list[np.ndarray] = []
         # observe from the transition's error when neither env nor task overrides `observe`
         task = getattr(self.env, "task", None)
         self._obs_from_error = (
-            task is not None and twin_is_current(self.env, [("observe", "observe_error")])
+            task is not None and getattr(self.env, "order", 1) == 1
+            and twin_is_current(self.env, [("observe", "observe_error")])
             and twin_is_current(task, [("observe", "observe_error")])
         )
         self._all_seeded = False
@@ -263,12 +265,22 @@ class NonholonomicVectorEnv(VectorEnv):
         if self.render_mode is not None and 0 in idx:
             self._trail = [self._trail_point()]
 
+    def _config(self, state: np.ndarray) -> np.ndarray:
+        """The configurations q of plant states x (x itself at order 1)."""
+        plant = getattr(self.env, "plant", None)
+        return state if plant is None else plant.configuration(state)
+
+    def _success(self, state: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """The single env's success test at reset (order 2: also at rest)."""
+        f = getattr(self.env, "_is_success", None)
+        return np.asarray(f(state, e) if f is not None else self.env.task.is_success(e), dtype=bool)
+
     def _reset_info(self, mask: np.ndarray) -> dict[str, Any]:
         task = self.env.task
-        e = task.error(self.state, self.goal)
+        e = task.error(self._config(self.state), self.goal)
         return {
             "error": np.asarray(task.error_norm(e), dtype=float), "_error": mask.copy(),
-            "is_success": np.asarray(task.is_success(e), dtype=bool), "_is_success": mask.copy(),
+            "is_success": self._success(self.state, e), "_is_success": mask.copy(),
             "t": self.t.copy(), "_t": mask.copy(),
         }
 
@@ -301,9 +313,9 @@ class NonholonomicVectorEnv(VectorEnv):
             terminated[idx] = False
             truncated[idx] = False
             stepped[idx] = False
-            e_new = env.task.error(self.state[idx], self.goal[idx])
+            e_new = env.task.error(self._config(self.state[idx]), self.goal[idx])
             error[idx] = env.task.error_norm(e_new)
-            success[idx] = env.task.is_success(e_new)
+            success[idx] = self._success(self.state[idx], e_new)
 
         if self._obs_from_error and tr.e is not None:
             e = tr.e
@@ -353,17 +365,21 @@ class NonholonomicVectorEnv(VectorEnv):
     def _reset_info_rows(self, idx: np.ndarray, mask: np.ndarray, info: dict[str, Any]) -> dict[str, Any]:
         """The info entries of the sub-envs reset in this step (SAME_STEP): reset values."""
         task = self.env.task
-        e = task.error(self.state[idx], self.goal[idx])
+        e = task.error(self._config(self.state[idx]), self.goal[idx])
         out = {k: info[k].copy() for k in ("error", "is_success", "t")}
         out["error"][idx] = task.error_norm(e)
-        out["is_success"][idx] = task.is_success(e)
+        out["is_success"][idx] = self._success(self.state[idx], e)
         out["t"][idx] = self.t[idx]
         return out
 
     # ----- rendering ------------------------------------------------------------------------
     def _trail_point(self) -> np.ndarray | None:
         drawer = getattr(self.env, "drawer", None)
-        return None if drawer is None else drawer.trail_point(self.env.system, self.state[0])
+        if drawer is None:
+            return None
+        plant = getattr(self.env, "plant", None)
+        q = plant.configuration(self.state[0]) if plant is not None else self.state[0]
+        return drawer.trail_point(self.env.system, q)
 
     def render(self) -> np.ndarray | None:
         """Frame (H, W, 3) uint8 of sub-env 0, drawn by the prototype's renderer."""

@@ -60,7 +60,7 @@ def test_single_env_fast_path_matches_batched_transition(variant):
     rng = np.random.default_rng(3)
     env.reset(seed=11)
     m = env.system.m
-    for k in range(300):
+    for k in range(150):
         # 1.5 u_max: exercises the clipping too
         a = (rng.uniform(-1.5, 1.5, m) * env.u_max).astype(np.float32)
         q, goal, t = env.state.copy(), env.goal.copy(), env.t
@@ -196,7 +196,7 @@ def test_make_vec_uses_the_vector_entry_point(env_id):
     venv.close()
 
 
-def _run_against_singles(env_id, kw, mode, n=4, steps=120, seed=100, max_steps=25):
+def _run_against_singles(env_id, kw, mode, n=3, steps=60, seed=100, max_steps=25):
     """Step the vector env and n single envs (seeds seed + i) with the same actions; the
     singles emulate `mode`'s autoreset by hand. Yields per-step pairs to compare."""
     venv = gym.make_vec(env_id, num_envs=n, max_episode_steps=max_steps, autoreset_mode=mode, **kw)

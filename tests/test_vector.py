@@ -56,6 +56,8 @@ def test_single_env_fast_path_matches_batched_transition(variant):
     """env.step (scalar twins when available) equals transition/observe on the same inputs."""
     env_id, kw = variant
     env = gym.make(env_id, **kw).unwrapped
+    if not env._scalar_ok:
+        pytest.skip("no scalar twins (order 2, dynamic plant or overridden kernels): step runs transition itself")
     exact = _exact_twins(env)
     rng = np.random.default_rng(3)
     env.reset(seed=11)

@@ -51,7 +51,7 @@ Env options:
 from __future__ import annotations
 
 import math
-from typing import Any, ClassVar, NamedTuple
+from typing import Any, ClassVar, Mapping, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -157,7 +157,7 @@ class NonholonomicEnv(gym.Env):
         if self.order == 1:
             given = sorted(set(task_kw) & set(ORDER2_TASK_FIELDS))
             if given:
-                raise ValueError(f"{given} apply only with order=2 (velocity states); this env has order=1")
+                raise ValueError(f"{given} apply only with order=2 (velocity states); this env has order=1, where they are not allowed")
         plant_names = set(self.plant_cls.Params.field_names()) if self.plant_cls is not None else set()
         plant_kw = {k: v for k, v in sys_kw.items() if k in plant_names}
         sys_kw = {k: v for k, v in sys_kw.items() if k not in plant_names}
@@ -193,6 +193,10 @@ class NonholonomicEnv(gym.Env):
             k = 2 * len(self.clock_frequencies)
             lo, hi = np.concatenate([lo, -np.ones(k)]), np.concatenate([hi, np.ones(k)])
         self.observation_space = spaces.Box(lo.astype(np.float32), hi.astype(np.float32), dtype=np.float32)
+        # observations are clipped to the space: a step that leaves the arena (and ends the
+        # episode out of bounds) may overshoot the bounds, and no value may overflow float32
+        f32 = float(np.finfo(np.float32).max)
+        self._obs_clip = (np.maximum(lo, -f32), np.minimum(hi, f32))
 
         self.state: np.ndarray = np.zeros(self.plant.state_dim)
         self.goal: np.ndarray = self.task.goal.copy()
@@ -261,15 +265,17 @@ class NonholonomicEnv(gym.Env):
         for other in ("u_max", "a_max", "tau_max"):
             if other != name and other in explicit:
                 meaning = {"u_max": "velocity inputs u (order=1)", "a_max": "accelerations a (order=2)", "tau_max": "forces/torques tau (dynamic envs)"}
-                raise ValueError(f"{other} bounds the {meaning[other]}; this env's actions are bounded by {name} (order={self.order})")
+                raise ValueError(f"{other} bounds the {meaning[other]}; this env's actions are bounded by {name} (order={self.order}), the only action bound allowed here")
         try:
             u_max = np.asarray(opts[name], dtype=float)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{name} must be {m} positive numbers, got {opts[name]!r}") from exc
         if u_max.ndim == 0:
             u_max = np.full(m, float(u_max))
-        if u_max.shape != (m,) or not np.all(np.isfinite(u_max)) or np.any(u_max <= 0):
-            raise ValueError(f"{name} must be {m} finite numbers > 0, got {np.asarray(opts[name]).tolist()}")
+        # the bound must be representable in the float32 action space (else Box(-inf, inf))
+        f32 = float(np.finfo(np.float32).max)
+        if u_max.shape != (m,) or not np.all(np.isfinite(u_max)) or np.any(u_max <= 0) or np.any(u_max > f32):
+            raise ValueError(f"{name} must be {m} finite numbers in (0, {f32:.4g}], got {np.asarray(opts[name]).tolist()}")
         #: the action bound, whatever its kwarg name (u_max, a_max or tau_max)
         self.u_max = u_max
         self.clock = _as_bool("clock", opts["clock"])
@@ -280,11 +286,17 @@ class NonholonomicEnv(gym.Env):
             check_positive("clock_frequencies", w)
         self.clock_frequencies = tuple(float(w) for w in freqs)
         self.terminate_on_success = _as_bool("terminate_on_success", opts["terminate_on_success"])
-        ext = tuple(float(v) for v in opts["render_extent"])
+        try:
+            ext = tuple(float(v) for v in opts["render_extent"])
+        except (TypeError, ValueError):
+            ext = ()
         if len(ext) != 4 or not all(math.isfinite(v) for v in ext) or ext[1] <= ext[0] or ext[3] <= ext[2]:
             raise ValueError(f"render_extent must be (xmin, xmax, ymin, ymax) with xmin < xmax, ymin < ymax, got {opts['render_extent']!r}")
         self.render_extent = ext
-        size = tuple(int(v) for v in opts["render_size"])
+        try:
+            size = tuple(int(v) for v in opts["render_size"])
+        except (TypeError, ValueError):
+            size = ()
         if len(size) != 2 or min(size) < 16:
             raise ValueError(f"render_size must be (width, height) of at least 16 pixels, got {opts['render_size']!r}")
         self.render_size = size
@@ -302,7 +314,7 @@ class NonholonomicEnv(gym.Env):
             obs = np.concatenate([obs, self.plant.velocity(state)], axis=-1)
         if self.clock:
             obs = np.concatenate([obs, self.clock_features(np.broadcast_to(t, obs.shape[:-1]))], axis=-1)
-        return obs.astype(np.float32)
+        return np.clip(obs, *self._obs_clip).astype(np.float32)
 
     def observe_error(self, e: np.ndarray, t: np.ndarray | float) -> np.ndarray:
         """`observe` at order 1 given the error e = task.error(q, goal) already computed (as by
@@ -312,7 +324,7 @@ class NonholonomicEnv(gym.Env):
         obs = self.task.observe_error(e)
         if self.clock:
             obs = np.concatenate([obs, self.clock_features(np.broadcast_to(t, obs.shape[:-1]))], axis=-1)
-        return obs.astype(np.float32)
+        return np.clip(obs, *self._obs_clip).astype(np.float32)
 
     def clock_features(self, t: float | np.ndarray) -> np.ndarray:
         """[sin(w t), cos(w t)] for each clock frequency w, shape (..., 2k)."""
@@ -323,32 +335,36 @@ class NonholonomicEnv(gym.Env):
     def transition(self, state: np.ndarray, goal: np.ndarray, t: np.ndarray | float, u: np.ndarray) -> Transition:
         """One control period for a batch: pure function of (state, goal, t, u), u already clipped.
 
-        A non-finite integration result (a numerical fault) keeps the previous state and ends
-        the episode, so no NaN ever reaches an observation.
+        A non-finite integration result, or a finite one whose cost overflows (a runaway step
+        under huge action bounds), is a numerical fault: the previous state is kept and the
+        episode ends, so no NaN/inf ever reaches an observation or a reward.
         """
         state_new = self.plant.step(state, u, self.dt)
-        finite = np.isfinite(state_new)
-        if finite.all():  # the common case, without a per-row reduction
-            fault = np.zeros(finite.shape[:-1], dtype=bool)
-        else:
-            fault = ~np.all(finite, axis=-1)
-            state_new = np.where(fault[..., None], state, state_new)
+        fault = ~np.all(np.isfinite(state_new), axis=-1)
+        for _ in range(2):
+            if np.any(fault):
+                state_new = np.where(fault[..., None], state, state_new)
+            q_new = self.plant.configuration(state_new)
+            e = self.task.error(q_new, goal)
+            oob = np.asarray(self.task.out_of_bounds(q_new))
+            singular = np.asarray(self.plant.singular(state_new))
+            success = np.asarray(self.task.is_success(e))
+            reward = np.asarray(self.task.reward(e, u, self.u_max, self.dt, oob), dtype=float)
+            if self.order == 2:
+                v_new = self.plant.velocity(state_new)
+                success = success & np.asarray(self.task.velocity_settled(v_new))
+                reward = reward - self.dt * np.asarray(self.task.velocity_cost(v_new), dtype=float)
+            error = np.asarray(self.task.error_norm(e))
+            overflow = ~(np.isfinite(reward) & np.isfinite(error)) & ~fault
+            if not np.any(overflow):
+                break
+            fault = fault | overflow
         t_new = np.asarray(t, dtype=float) + self.dt
-        q_new = self.plant.configuration(state_new)
-        e = self.task.error(q_new, goal)
-        oob = np.asarray(self.task.out_of_bounds(q_new))
-        singular = np.asarray(self.plant.singular(state_new))
-        success = np.asarray(self.task.is_success(e))
-        reward = np.asarray(self.task.reward(e, u, self.u_max, self.dt, oob), dtype=float)
-        if self.order == 2:
-            v_new = self.plant.velocity(state_new)
-            success = success & np.asarray(self.task.velocity_settled(v_new))
-            reward = reward - self.dt * np.asarray(self.task.velocity_cost(v_new), dtype=float)
         terminated = oob | singular | fault
         if self.terminate_on_success:
             terminated = terminated | success
         return Transition(
-            state=state_new, t=t_new, reward=reward, terminated=terminated, error=np.asarray(self.task.error_norm(e)),
+            state=state_new, t=t_new, reward=reward, terminated=terminated, error=error,
             success=success, out_of_bounds=oob, singular=singular, fault=fault, e=e,
         )
 
@@ -398,6 +414,8 @@ class NonholonomicEnv(gym.Env):
         self._u_lo = tuple(-float(v) for v in self.u_max)
         self._u_hi = tuple(float(v) for v in self.u_max)
         self._clock_w = tuple(self.clock_frequencies)
+        self._obs_lo_t = tuple(float(v) for v in self._obs_clip[0])
+        self._obs_hi_t = tuple(float(v) for v in self._obs_clip[1])
         self._action_shape = (self.plant.m,)
 
     def observe_scalar(self, state: list[float], goal: list[float], t: float, e: list[float] | None = None) -> np.ndarray:
@@ -406,7 +424,8 @@ class NonholonomicEnv(gym.Env):
         if self.clock:
             obs += [math.sin(w * t) for w in self._clock_w]
             obs += [math.cos(w * t) for w in self._clock_w]
-        return np.array(obs, dtype=np.float32)
+        # np.clip(obs, lo, hi) element by element (min(max(x, lo), hi))
+        return np.array([hi if x > hi else (lo if x < lo else x) for x, lo, hi in zip(obs, self._obs_lo_t, self._obs_hi_t)], dtype=np.float32)
 
     def clip_action_scalar(self, a: list[float]) -> list[float]:
         """Scalar twin of `clip_action`."""
@@ -424,9 +443,15 @@ class NonholonomicEnv(gym.Env):
         else:
             fault = True
             state_new = list(state)
-        e = self.task.error_scalar(state_new, goal)
-        err, success, oob, reward = self.task.evaluate_scalar(state_new, e, u, self._u_hi, self.dt)
-        singular = system.singular_scalar(state_new)
+        for _ in range(2):
+            e = self.task.error_scalar(state_new, goal)
+            err, success, oob, reward = self.task.evaluate_scalar(state_new, e, u, self._u_hi, self.dt)
+            singular = system.singular_scalar(state_new)
+            # a finite state whose cost overflows is a numerical fault too (as in `transition`)
+            if fault or (math.isfinite(reward) and math.isfinite(err)):
+                break
+            fault = True
+            state_new = list(state)
         terminated = oob or singular or fault or (self.terminate_on_success and success)
         return state_new, t + self.dt, reward, terminated, e, err, success, oob, singular, fault
 
@@ -502,6 +527,8 @@ class NonholonomicEnv(gym.Env):
         At order 2 the sampled start is at rest (v = 0); `options["state"]` may be q (v = 0)
         or the full state x = (q, v).
         """
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"options must be a dict with the allowed keys ['goal', 'state'] (or None), got {options!r}")
         if not options:  # the common case (every autoreset)
             goal = self.task.sample_goal(rng)
             return np.asarray(goal, dtype=float), np.asarray(self._lift(self.task.sample_start(rng, goal)), dtype=float)

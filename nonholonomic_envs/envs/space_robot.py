@@ -28,6 +28,11 @@ class SpaceRobotReconfiguration(PointStabilization):
     #: the wrap loses precision and the value is almost surely a units mistake).
     angle_limit: float = 1e4
 
+    def __init__(self, system: System, config=None, **kwargs: Any) -> None:
+        super().__init__(system, config, **kwargs)
+        # the fixed goal obeys the same limits as a goal given in reset options
+        self.goal = self.validate_state(self.goal, "goal")
+
     def validate_state(self, q: Any, name: str) -> np.ndarray:
         try:
             raw = np.asarray(q, dtype=float)
@@ -132,6 +137,11 @@ class SpaceRobotEnv(NonholonomicEnv):
       inertias [kg m^2], each a number (every body) or a sequence of n_bodies numbers; J
       defaults to m l^2 / 12 (uniform thin rods). Defaults: section 7.8.4 (10 kg, 1 m, 0.5 m).
     * `render_extent` defaults to a square that fits the fully stretched chain.
+
+    With `order=2`: the second-order kinematic model (7.43), state (q, v) with v = phidot the
+    joint velocities, action the joint accelerations a = vdot bounded by `a_max` (default
+    2 u_max), observation followed by v, success also at rest; see `envs.core`. The
+    torque-level model is `SpaceRobotDynamic-v0`.
 
     Invalid values (n_bodies < 2, non-positive m, l, J, d outside [0, l]) raise `ValueError`
     naming the argument.

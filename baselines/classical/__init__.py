@@ -14,8 +14,21 @@ Unicycle (any goal, through the goal-frame error of the observation):
 Chained form of any n (ChainedForm-v0, whose observation is the chained error in the goal's
 frame, itself a chained-form state): samson (time-varying), exponential (sigma-process),
 sinusoidal, piecewise, polynomial.
+Rear-wheel-drive car (CarLike-v0, drive="rear"), through the local chained chart of s. 7.8.1
+(valid for |theta_e| < pi/2 from the goal heading, |phi| < phi_max; parks with phi = 0):
+  samson (time-varying); sinusoidal, piecewise, polynomial (open loop). See `car`.
+Second-order / torque-level unicycle (Unicycle-v0 with order=2, UnicycleDynamic-v0):
+  dfl (dynamic feedback linearization, position stabilizer; singular at v1 = 0, guarded).
+N-trailer (NTrailer-v0): nothing registered. N = 0 is the car; for N >= 1 a chained chart
+exists only through the general (Goursat) construction of refs. [41, 56] (s. 7.8.1): the
+sufficient condition of s. 7.8.1 fails from N = 2 (`tests/test_analysis_systems.py::
+test_ntrailer_sufficient_condition_fails_from_two_trailers`; Murray's test holds at generic
+points), and no
+chart is implemented and verified here.
 PPR robot under the weighted pseudoinverse (PPR-v0): holonomy (square cycle of section 7.8.2).
 Three-body space robot (SpaceRobot-v0, n_bodies = 3): holonomy (two-phase feedback of 7.8.4).
+Second-order / dynamic unicycle (Unicycle-v0 order=2, UnicycleDynamic-v0):
+hybrid+lift, polar+lift, canudas+lift (backstepping / computed torque, section 7.6).
 """
 
 from __future__ import annotations
@@ -24,8 +37,10 @@ from typing import Any, Callable
 
 from baselines.agents import Agent, EnvConstants, register_agent
 from baselines.classical.base import ClassicalAgent, decode_error, scale_to_bounds
+from baselines.classical.car import CarOpenLoopAgent, CarSamsonAgent, is_kinematic_rear_car
 from baselines.classical.chained import IdentityChart
 from baselines.classical.chained_feedback import ChainedSamsonAgent, SigmaExponentialAgent
+from baselines.classical.dfl import DFLAgent, is_second_order_unicycle
 from baselines.classical.holonomy import HolonomyPPRAgent, HolonomySpaceRobotAgent
 from baselines.classical.openloop import OpenLoopAgent, UnicycleChart
 from baselines.classical.unicycle import CanudasAgent, HybridAgent, PolarAgent, RTRAgent, SamsonAgent
@@ -88,6 +103,14 @@ for _m in ("sinusoidal", "piecewise", "polynomial"):
     add_variant(_m, is_kinematic_chained, _open_loop(_m, _chained), "")
 
 
+add_variant("samson", is_kinematic_rear_car, CarSamsonAgent, "")
+for _m in ("sinusoidal", "piecewise", "polynomial"):
+    add_variant(_m, is_kinematic_rear_car, (lambda m: (lambda c, **kw: CarOpenLoopAgent(c, m, **kw)))(_m), "")
+
+
+add_variant("dfl", is_second_order_unicycle, DFLAgent, "dynamic feedback linearization of the unicycle, position stabilizer (s. 7.6; De Luca-Oriolo-Vendittelli)")
+
+
 def is_ppr_pseudoinverse(c: EnvConstants) -> bool:
     """PPR-v0 with the weighted pseudoinverse (7.37) (the holonomic inverse (7.38) cannot reconfigure)."""
     return c.system == "ppr" and c.order == 1 and c.extra.get("inverse", "pseudoinverse") == "pseudoinverse"
@@ -102,3 +125,10 @@ def is_three_body_space_robot(c: EnvConstants) -> bool:
 
 
 add_variant("holonomy", is_three_body_space_robot, HolonomySpaceRobotAgent, "")
+
+
+from baselines.classical.lift import LiftAgent, is_unicycle_order2  # noqa: E402
+
+for _name, _cls in (("hybrid", HybridAgent), ("polar", PolarAgent), ("canudas", CanudasAgent)):
+    add_variant(f"{_name}+lift", is_unicycle_order2, (lambda cls: lambda c, **kw: LiftAgent(c, cls, **kw))(_cls),
+                f"{_name} lifted to the second-order/dynamic unicycle by backstepping (s. 7.6; computed torque for UnicycleDynamic-v0)")

@@ -7,11 +7,16 @@ coordinates (steering angle, trailer angles relative to the world) are handled b
 
 from __future__ import annotations
 
+import math
+from typing import Sequence
+
 import numpy as np
 
+from nonholonomic_envs.batch import cos_sin
+from nonholonomic_envs.scalar import wrap_angle_scalar
 from nonholonomic_envs.systems.base import wrap_angle
 
-__all__ = ["se2_relative", "se2_compose"]
+__all__ = ["se2_relative", "se2_relative_scalar", "se2_compose"]
 
 
 def se2_relative(q: np.ndarray, goal: np.ndarray, heading_index: int = 2, wrapped: tuple[int, ...] = ()) -> np.ndarray:
@@ -23,16 +28,32 @@ def se2_relative(q: np.ndarray, goal: np.ndarray, heading_index: int = 2, wrappe
     """
     q = np.asarray(q, dtype=float)
     goal = np.asarray(goal, dtype=float)
-    e = q - goal
-    c = np.cos(goal[..., heading_index])
-    s = np.sin(goal[..., heading_index])
+    e = q - goal  # a new array of the broadcast shape
+    c, s = cos_sin(goal[..., heading_index])
     dx, dy = e[..., 0], e[..., 1]
-    e = np.array(np.broadcast_to(e, np.broadcast_shapes(q.shape, goal.shape)), copy=True)
-    e[..., 0] = c * dx + s * dy
-    e[..., 1] = -s * dx + c * dy
+    ex = c * dx + s * dy
+    ey = -s * dx + c * dy
+    e[..., 0] = ex
+    e[..., 1] = ey
     e[..., heading_index] = wrap_angle(q[..., heading_index] - goal[..., heading_index])
     for i in wrapped:
         e[..., i] = wrap_angle(q[..., i] - goal[..., i])
+    return e
+
+
+def se2_relative_scalar(
+    q: Sequence[float], goal: Sequence[float], heading_index: int = 2, wrapped: tuple[int, ...] = ()
+) -> list[float]:
+    """Scalar twin of `se2_relative` (same operations in the same order, Python floats)."""
+    e = [a - b for a, b in zip(q, goal)]
+    c = math.cos(goal[heading_index])
+    s = math.sin(goal[heading_index])
+    dx, dy = e[0], e[1]
+    e[0] = c * dx + s * dy
+    e[1] = -s * dx + c * dy
+    e[heading_index] = wrap_angle_scalar(q[heading_index] - goal[heading_index])
+    for i in wrapped:
+        e[i] = wrap_angle_scalar(q[i] - goal[i])
     return e
 
 

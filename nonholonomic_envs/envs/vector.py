@@ -188,7 +188,7 @@ class NonholonomicVectorEnv(VectorEnv):
         # observe from the transition's error when neither env nor task overrides `observe`
         task = getattr(self.env, "task", None)
         self._obs_from_error = (
-            task is not None and getattr(self.env, "order", 1) == 1
+            task is not None and getattr(self.env, "order", 1) == 1 and getattr(self.env, "goal_mode", None) is None
             and twin_is_current(self.env, [("observe", "observe_error")])
             and twin_is_current(task, [("observe", "observe_error")])
         )
@@ -331,6 +331,12 @@ class NonholonomicVectorEnv(VectorEnv):
             "t": self.t.copy(), "_t": np.ones(N, dtype=bool),
             "out_of_bounds": np.asarray(tr.out_of_bounds, dtype=bool) & stepped, "_out_of_bounds": stepped,
         }
+        if getattr(env, "goal_mode", None) is not None:
+            # goal-conditioned envs: the reward is compute_reward of the observation, as in the
+            # single env (which also reports the applied input u in its info)
+            r = np.asarray(env.compute_reward(obs["achieved_goal"], obs["desired_goal"], {"u": u}), dtype=float)
+            reward = np.where(stepped, r, 0.0)
+            info["u"], info["_u"] = u, stepped.copy()
         singular = np.asarray(tr.singular, dtype=bool) & stepped
         if singular.any():
             info[self._singular_key], info["_" + self._singular_key] = singular, singular.copy()

@@ -12,7 +12,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormali
 
 from baselines.sb3.vec_adapter import NativeVecEnv, make_native_vec_env  # noqa: E402
 from conftest import registered_variants, variant_id  # noqa: E402
-from test_vector import NATIVE_VARIANTS, NATIVE_IDS, _exact_twins  # noqa: E402
+from test_vector import NATIVE_VARIANTS, NATIVE_IDS, _exact_twins, _flat, _small_arena  # noqa: E402
 
 
 def _pair(env_id, kw, n, max_steps):
@@ -22,6 +22,7 @@ def _pair(env_id, kw, n, max_steps):
 
 
 def _same(a, b, exact):
+    a, b = _flat(a), _flat(b)
     if exact:
         return np.array_equal(a, b)
     return np.allclose(a, b, rtol=1e-6, atol=1e-6)
@@ -32,7 +33,7 @@ def test_adapter_transitions_equal_dummy_vec_env(variant):
     """Same seeds, same actions: observations, rewards, dones, infos (terminal_observation,
     TimeLimit.truncated, ...) and reset_infos equal DummyVecEnv over gym.make copies."""
     env_id, kw = variant
-    kw = {**kw, "state_bound": 2.5}  # frequent out-of-bounds terminations
+    kw = _small_arena(env_id, kw)  # frequent out-of-bounds terminations
     n = 3
     native, dummy = _pair(env_id, kw, n, max_steps=20)
     exact = _exact_twins(native.venv.env)

@@ -34,8 +34,25 @@ def _exact_twins(env) -> bool:
     return type(env.system).step_scalar is not System.step_scalar
 
 
+def _flat(o):
+    """An observation as one array (Dict observations: their entries side by side)."""
+    if isinstance(o, dict):
+        return np.concatenate([np.asarray(o[k], dtype=float) for k in sorted(o)], axis=-1)
+    return np.asarray(o)
+
+
+def _small_arena(env_id, kw):
+    """kw with state_bound = 2.5 (frequent out-of-bounds ends) where the env accepts it (a
+    goal box may reach beyond it)."""
+    try:
+        gym.make(env_id, **kw, state_bound=2.5).close()
+    except ValueError:
+        return dict(kw)
+    return {**kw, "state_bound": 2.5}
+
+
 def _assert_same(a, b, exact, what):
-    a, b = np.asarray(a), np.asarray(b)
+    a, b = _flat(a), _flat(b)
     if exact:
         assert np.array_equal(a, b), (what, a, b)
     else:
@@ -248,7 +265,7 @@ def test_vector_env_equals_single_envs(variant, mode):
     """Sub-env i == gym.make(ID) seeded with seed + i, through terminations (a small arena
     makes out-of-bounds frequent), truncations and autoresets."""
     env_id, kw = variant
-    kw = {**kw, "state_bound": 2.5}
+    kw = _small_arena(env_id, kw)
     ended = 0
     for kind, v, s, singles in _run_against_singles(env_id, kw, mode):
         exact = _exact_twins(singles[0].unwrapped)
@@ -259,15 +276,15 @@ def test_vector_env_equals_single_envs(variant, mode):
             _assert_same(venv.goal[i], e.unwrapped.goal, exact, "goal")
         if kind == "reset":
             vobs, vinfo, _ = v
-            _assert_same(vobs, np.stack([x[0] for x in s]), exact, "reset obs")
+            _assert_same(vobs, np.stack([_flat(x[0]) for x in s]), exact, "reset obs")
             continue
         (vobs, vr, vte, vtr, vinfo), _ = v
         assert np.array_equal(vte, [x[2] for x in s]) and np.array_equal(vtr, [x[3] for x in s])
         if exact:
-            assert np.array_equal(vobs, np.stack([x[0] for x in s]))
+            assert np.array_equal(_flat(vobs), np.stack([_flat(x[0]) for x in s]))
             assert np.array_equal(vr, [x[1] for x in s])
         else:
-            np.testing.assert_allclose(vobs, np.stack([x[0] for x in s]), rtol=1e-6, atol=1e-6)
+            np.testing.assert_allclose(_flat(vobs), np.stack([_flat(x[0]) for x in s]), rtol=1e-6, atol=1e-6)
             np.testing.assert_allclose(vr, [x[1] for x in s], **tol)
         for i, (_, _, te, tr, inf) in enumerate(s):
             if mode is AutoresetMode.SAME_STEP and (te or tr):
@@ -329,7 +346,7 @@ def test_vector_bad_actions_raise_and_env_stays_usable(env_id):
         with pytest.raises(ValueError, match="action"):
             venv.step(bad)
     obs, r, term, trunc, info = venv.step(good)
-    assert np.all(np.isfinite(obs)) and np.all(np.isfinite(r))
+    assert np.all(np.isfinite(_flat(obs))) and np.all(np.isfinite(r))
 
 
 def test_vector_bad_constructor_arguments():

@@ -122,7 +122,7 @@ class NativeVecEnv(VecEnv):
             d = {}
             for k, v, mask in cols:
                 if mask is None or mask[i]:
-                    d[k] = v[i].item() if v.ndim == 1 and v.dtype != object else v[i]
+                    d[k] = v[i].item() if v.ndim == 1 and v.dtype != object else (np.array(v[i]) if v.dtype != object else v[i])
             out.append(d)
         return out
 

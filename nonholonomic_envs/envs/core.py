@@ -433,8 +433,7 @@ class NonholonomicEnv(gym.Env):
         Only the kinematic model (order 1, the plant is the system) has scalar twins."""
         objs = {"self": self, "system": self.system, "task": self.task}
         self._scalar_ok = (
-            # goal-conditioned observations are Dicts: the scalar twins cover the Box layout only
-            self.order == 1 and self.plant is self.system and self.goal_mode is None
+            self.order == 1 and self.plant is self.system and getattr(self, "goal_mode", None) is None
             and all(twin_is_current(objs[o], [(b, s)]) for o, b, s in self.SCALAR_TWINS)
         )
         # names whose instance-level override (a monkeypatch) must disable the fast path

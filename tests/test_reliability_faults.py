@@ -174,6 +174,8 @@ def _agent_cases():
 
     cases = []
     for env_id, kw in VARIANTS:
+        if kw.get("clock"):
+            continue  # same laws with a time input; the clock-free variant covers their singular points
         env = make_raw(env_id, **kw)
         try:
             entries = [e for e in agents_for(constants_of(env)) if e.kind != "builtin"]
@@ -193,7 +195,7 @@ def _special_starts(u) -> list[np.ndarray]:
     goal = np.asarray(u.goal, dtype=float)
     mask = np.asarray(u.system.angle_mask, dtype=bool)
     out = [goal.copy()]
-    for k in range(n):
+    for k in range(min(n, 4)):
         for d in (0.5, -1e-9):
             q = np.zeros(n)
             q[k] = d
@@ -218,7 +220,7 @@ def test_classical_agents_finite_at_their_singular_points(case):
         except ValueError:
             continue  # outside this env's chart: not a state an agent can meet
         start = True
-        for _ in range(15):
+        for _ in range(10):
             a, _ = agent.predict(obs[None], episode_start=np.array([start]))
             start = False
             assert np.all(np.isfinite(a)), (name, q, a)

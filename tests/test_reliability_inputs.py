@@ -108,7 +108,8 @@ def test_out_of_bound_actions_are_clipped(variant):
 def _bad_vectors(u) -> list:
     n = u.system.n
     lin = np.flatnonzero(~np.asarray(u.system.angle_mask, dtype=bool))
-    bad = [np.full(n, np.nan), np.full(n, np.inf), np.r_[np.zeros(n - 1), -np.inf], np.zeros(n + 1), np.zeros((2, n)),
+    sd = int(getattr(plant_of(u), "state_dim", n))  # (q, v) is a valid `state` at order 2
+    bad = [np.full(n, np.nan), np.full(n, np.inf), np.r_[np.zeros(n - 1), -np.inf], np.zeros(max(n, sd) + 1), np.zeros((2, n)),
            np.zeros(0), "abc", {"q": 0}, [None] * n, np.full(n, 1e300)]
     if len(lin):  # just outside the arena
         far = np.zeros(n)

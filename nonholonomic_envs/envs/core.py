@@ -256,6 +256,9 @@ class NonholonomicEnv(gym.Env):
     def _configure(self, opts: dict[str, Any], explicit: set[str] = frozenset()) -> None:
         check_positive("dt", opts["dt"])
         self.dt = float(opts["dt"])
+        max_dt = float(getattr(self.plant, "max_dt", math.inf))  # e.g. a substepped physics twin
+        if self.dt > max_dt:
+            raise ValueError(f"dt must be in (0, {max_dt:g}] for {type(self.plant).__name__}, got {opts['dt']!r}")
         m = self.plant.m
         name = self.plant.action_bound_name
         for other in ("u_max", "a_max", "tau_max"):

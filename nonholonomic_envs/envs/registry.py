@@ -90,14 +90,14 @@ ENVS: list[EnvEntry] = [
         entry_point="nonholonomic_envs.envs.space_robot_dynamic:SpaceRobotDynamicEnv",
         max_episode_steps=600,
         description="n-body space robot at the torque level (7.7), reduced state (theta_1, phi, v); reconfiguration at rest",
-        variants=({}, {"n_bodies": 2}),
+        variants=({}, {"n_bodies": 2}, {"clock": True}),
     ),
     EnvEntry(
         id="SpaceRobotPhysics-v0",
         entry_point="nonholonomic_envs.envs.space_robot_dynamic:SpaceRobotPhysicsEnv",
         max_episode_steps=600,
         description="SpaceRobotDynamic-v0 simulated by pymunk rigid bodies (same spaces)",
-        variants=({},),
+        variants=({}, {"clock": True}),
     ),
 ]
 

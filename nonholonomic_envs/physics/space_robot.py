@@ -276,9 +276,20 @@ class SpaceRobotPhysics(SpaceRobotDynamic):
         self._sims[row] = (sim, x.copy())
         return sim
 
+    #: Most pymunk substeps per control period: a larger dt would stall the simulation
+    #: (the env rejects it at make time through `max_dt`).
+    max_substeps: int = 100_000
+
+    @property
+    def max_dt(self) -> float:
+        """The largest control period this plant integrates: max_substeps * substep [s]."""
+        return self.max_substeps * self.substep
+
     def step(self, x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
         x = np.asarray(x, dtype=float)
         u = np.asarray(u, dtype=float)
+        if not dt <= self.max_dt:
+            raise ValueError(f"dt must be in (0, {self.max_dt:g}] s for the pymunk twin ({self.max_substeps} substeps of {self.substep:g} s), got {dt!r}")
         k = max(1, int(np.ceil(dt / self.substep - 1e-9)))
         h = dt / k
         batch = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])

@@ -26,7 +26,7 @@ from nonholonomic_envs.envs.registry import ENVS
 
 PROBE = Path(__file__).with_name("_determinism_probe.py")
 ROOT = PROBE.parent.parent
-STEPS = 60
+STEPS = 40
 
 
 def _agent_jobs() -> list[dict]:

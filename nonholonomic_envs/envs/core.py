@@ -27,7 +27,7 @@ Model order (the `plant` the env integrates; `env.unwrapped.plant`, `.order`):
     `env.unwrapped.q` its configuration, `env.unwrapped.system` the kinematic system.
 
 Env options:
-    dt (float > 0): control period; inputs are held constant over it (zero-order hold).
+    dt (float in (0, 1] s): control period; inputs are held constant over it (zero-order hold).
     order (1 or 2): the model order, see above.
     u_max (m floats > 0, order 1): the action bounds; the action space is Box(-u_max, u_max)
         and out-of-bound actions are clipped to it (as Pendulum does).
@@ -46,6 +46,9 @@ Env options:
     terminate_on_success (bool): end the episode when the success test holds.
     render_extent ((xmin, xmax, ymin, ymax)): world window shown by `render`.
     render_size ((width, height)): frame size in pixels.
+    goal_conditioned (bool), reward_type ("dense" | "sparse"): the goal-env Dict observation
+        {observation, achieved_goal, desired_goal} with `compute_reward` for HER; random
+        goals and terminate_on_success=False by default in that mode (see `envs.goal`).
 """
 
 from __future__ import annotations
@@ -57,8 +60,12 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from nonholonomic_envs.envs.goal import GOAL_OPTIONS, GoalMode, split_goal_options
 from nonholonomic_envs.envs.tasks import ORDER2_TASK_FIELDS, PointStabilization, TaskConfig
-from nonholonomic_envs.systems.base import System, check_positive
+from nonholonomic_envs.systems.base import System, check_positive, check_range
+
+#: Largest accepted control period dt [s].
+MAX_DT = 1.0
 from nonholonomic_envs.systems.second_order import SecondOrder
 
 __all__ = ["NonholonomicEnv", "ENV_OPTIONS", "Transition", "validate_action"]
@@ -92,7 +99,7 @@ ENV_OPTIONS = (
     "terminate_on_success",
     "render_extent",
     "render_size",
-)
+) + GOAL_OPTIONS
 
 
 def validate_action(action: Any, m: int, batch_shape: tuple[int, ...] = ()) -> np.ndarray:
@@ -150,17 +157,28 @@ class NonholonomicEnv(gym.Env):
     def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
         super().__init__()
         env_kw, task_kw, sys_kw = self._split_kwargs(kwargs)
+        goal_kw, env_kw = split_goal_options(env_kw)
+        #: None, or the goal-conditioned mode (Dict observation + compute_reward), `envs.goal`
+        self.goal_mode: GoalMode | None = GoalMode.from_options(goal_kw)
+        if self.goal_mode is not None:
+            self.orders = (1,)  # the goal is a configuration (see below)
         self.order: int = self._parse_order(env_kw.get("order", self.env_defaults.get("order", self.orders[0])))
         if self.order == 1:
             given = sorted(set(task_kw) & set(ORDER2_TASK_FIELDS))
             if given:
                 raise ValueError(f"{given} apply only with order=2 (velocity states); this env has order=1, where they are not allowed")
+        elif self.goal_mode is not None:
+            raise ValueError("goal_conditioned=True supports order=1 only (the goal is a configuration; at order 2 "
+                             "success also needs the velocities at rest, which a goal vector does not carry)")
         plant_names = set(self.plant_cls.Params.field_names()) if self.plant_cls is not None else set()
         plant_kw = {k: v for k, v in sys_kw.items() if k in plant_names}
         sys_kw = {k: v for k, v in sys_kw.items() if k not in plant_names}
         self.system: System = self.make_system(**sys_kw)
         self.plant: System = self.make_plant(self.system, self.order, **plant_kw)
         self.task = self.make_task(self.system, **task_kw)
+        if self.goal_mode is not None:
+            task_kw = GoalMode.task_kwargs(task_kw, self.task.start_low, self.task.start_high)
+            self.task = self.make_task(self.system, **task_kw)
         opts = {
             "dt": 0.05,
             "u_max": np.ones(self.system.m),
@@ -172,6 +190,8 @@ class NonholonomicEnv(gym.Env):
             **self.env_defaults,
             **env_kw,
         }
+        if self.goal_mode is not None:
+            opts = GoalMode.env_options(opts, env_kw)
         # order 2: reach the env's default velocity bound from rest in 0.5 s
         opts.setdefault("a_max", 2.0 * np.asarray(self.env_defaults.get("u_max", np.ones(self.system.m)), dtype=float))
         opts.setdefault("tau_max", np.ones(self.plant.m))
@@ -194,6 +214,11 @@ class NonholonomicEnv(gym.Env):
         # episode out of bounds) may overshoot the bounds, and no value may overflow float32
         f32 = float(np.finfo(np.float32).max)
         self._obs_clip = (np.maximum(lo, -f32), np.minimum(hi, f32))
+        if self.goal_mode is not None:
+            self.observation_space = self.goal_mode.attach(self)
+            # an instance attribute, so that only goal-conditioned envs look like goal envs
+            # to SB3 (which tests hasattr(env.unwrapped, "compute_reward"))
+            self.compute_reward = self.goal_mode.compute_reward
 
         self.state: np.ndarray = np.zeros(self.plant.state_dim)
         self.goal: np.ndarray = self.task.goal.copy()
@@ -254,7 +279,9 @@ class NonholonomicEnv(gym.Env):
         return env_kw, task_kw, sys_kw
 
     def _configure(self, opts: dict[str, Any], explicit: set[str] = frozenset()) -> None:
-        check_positive("dt", opts["dt"])
+        # An upper bound keeps a typo (dt=1e9) from turning one step into an endless
+        # integration (substepped RK4, pymunk substeps).
+        check_range("dt", opts["dt"], 0.0, MAX_DT, closed=(False, True))
         self.dt = float(opts["dt"])
         max_dt = float(getattr(self.plant, "max_dt", math.inf))  # e.g. a substepped physics twin
         if self.dt > max_dt:
@@ -307,7 +334,12 @@ class NonholonomicEnv(gym.Env):
         return self.plant.configuration(self.state)
 
     def observe(self, state: np.ndarray, goal: np.ndarray, t: np.ndarray | float) -> np.ndarray:
-        """Observation of a batch: state (..., state_dim), goal (..., n), t (...,) -> float32 (..., obs_dim)."""
+        """Observation of a batch: state (..., state_dim), goal (..., n), t (...,) -> float32 (..., obs_dim).
+
+        In goal-conditioned mode: a dict of such batched arrays (`GoalMode.observe`).
+        """
+        if self.goal_mode is not None:
+            return self.goal_mode.observe(self.plant.configuration(state), goal, t)
         obs = self.task.observe(self.plant.configuration(state), goal)
         if self.order == 2:
             obs = np.concatenate([obs, self.plant.velocity(state)], axis=-1)
@@ -443,7 +475,13 @@ class NonholonomicEnv(gym.Env):
                 del self._trail[:1000]
         if self.render_mode == "human":
             self.render()
-        return self.observe(self.state, self.goal, self.t), float(tr.reward), bool(tr.terminated), False, info
+        obs = self.observe(self.state, self.goal, self.t)
+        reward = float(tr.reward)
+        if self.goal_mode is not None:
+            # the reward *is* compute_reward of this observation (HER and SB3's check_env rely on it)
+            info["u"] = u.copy()
+            reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))
+        return obs, reward, bool(tr.terminated), False, info
 
     # ----- rendering ---------------------------------------------------------------------------
     def render(self):

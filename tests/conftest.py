@@ -25,3 +25,14 @@ def flat_obs(obs):
     if isinstance(obs, dict):
         return np.concatenate([np.ravel(obs[k]) for k in sorted(obs)])
     return np.ravel(obs)
+
+
+def env_system(env_id, **kw):
+    """The kinematic system of a registered env (with those kwargs)."""
+    import gymnasium as gym
+
+    env = gym.make(env_id, **kw)
+    try:
+        return env.unwrapped.system
+    finally:
+        env.close()

@@ -11,6 +11,7 @@ import pytest
 import sympy as sp
 
 import nonholonomic_envs  # noqa: F401
+from conftest import env_system
 from nonholonomic_envs.analysis import (
     analyze,
     brockett,
@@ -34,14 +35,6 @@ from nonholonomic_envs.analysis.examples import (
     make_example,
 )
 from nonholonomic_envs.analysis.lie import FieldJets
-
-
-def env_system(env_id, **kw):
-    env = gym.make(env_id, **kw)
-    try:
-        return env.unwrapped.system
-    finally:
-        env.close()
 
 
 def _same_foliation(ours, theirs, q, fields):

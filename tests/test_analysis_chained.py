@@ -12,6 +12,7 @@ import sympy as sp
 from scipy.integrate import solve_ivp
 
 import nonholonomic_envs  # noqa: F401
+from conftest import env_system
 from nonholonomic_envs.analysis import (
     analyze,
     ad,
@@ -24,14 +25,6 @@ from nonholonomic_envs.analysis import (
 )
 from nonholonomic_envs.analysis.examples import BrockettExample, R3SingleConstraint
 from nonholonomic_envs.systems.base import SymbolicModel
-
-
-def env_system(env_id, **kw):
-    env = gym.make(env_id, **kw)
-    try:
-        return env.unwrapped.system
-    finally:
-        env.close()
 
 
 # ----- the chained form itself (7.45), from its definition ----------------------------------------------

@@ -11,6 +11,7 @@ import pytest
 import sympy as sp
 
 import nonholonomic_envs  # noqa: F401
+from conftest import env_system
 from nonholonomic_envs.systems.base import batched_lambdify
 from nonholonomic_envs.analysis import (
     ad,
@@ -25,14 +26,6 @@ from nonholonomic_envs.analysis import (
     sufficient_test,
     transform_from_functions,
 )
-
-
-def env_system(env_id, **kw):
-    env = gym.make(env_id, **kw)
-    try:
-        return env.unwrapped.system
-    finally:
-        env.close()
 
 
 # ----- rolling disk --------------------------------------------------------------------------------

@@ -164,6 +164,9 @@ class NonholonomicEnv(gym.Env):
         #: None, or the goal-conditioned mode (Dict observation + compute_reward), `envs.goal`
         self.goal_mode: GoalMode | None = GoalMode.from_options(goal_kw)
         if self.goal_mode is not None:
+            if 1 not in self.orders:
+                raise ValueError(f"goal_conditioned=True is not allowed for {type(self).__name__} (order {list(self.orders)} only): "
+                                 "goal-conditioned mode supports order=1 envs only; allowed: goal_conditioned=False")
             self.orders = (1,)  # the goal is a configuration (see below)
         self.order: int = self._parse_order(env_kw.get("order", self.env_defaults.get("order", self.orders[0])))
         if self.order == 1:

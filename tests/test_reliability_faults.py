@@ -29,6 +29,7 @@ from _reliability import (
     check_observation,
     check_termination_explained,
     configuration,
+    flat,
     make_raw,
     plant_of,
 )
@@ -72,7 +73,7 @@ def test_backing_into_a_jackknife_ends_the_episode(variant, jackknife_angle):
     assert np.max(np.abs(s.relative_angles(configuration(env)))) >= ja
     for _ in range(3):  # stepping on after the termination stays finite, no exception
         obs, r, *_ = env.step(a)
-        assert np.all(np.isfinite(obs)) and math.isfinite(r)
+        assert np.all(np.isfinite(flat(obs))) and math.isfinite(r)
 
 
 STEERED = [v for v in VARIANTS if hasattr(make_raw(v[0], **v[1]).task, "phi_max")]
@@ -175,6 +176,8 @@ def _agent_cases():
     cases = []
     for env_id, kw in VARIANTS:
         env = make_raw(env_id, **kw)
+        if getattr(env, "goal_mode", None) is not None:
+            continue  # goal-conditioned: Dict observations, which the agents here do not take
         try:
             entries = [e for e in agents_for(constants_of(env)) if e.kind != "builtin"]
         except Exception:  # pragma: no cover - an agent registry bug shows up in its own tests

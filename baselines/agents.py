@@ -51,6 +51,9 @@ class EnvConstants:
     clock: bool = False
     clock_frequencies: tuple[float, ...] = ()
     order: int = 1
+    #: the env's observations are goal-env Dicts (goal_conditioned=True): only agents that
+    #: read Dict observations (the learned ones) apply
+    goal_conditioned: bool = False
     plant_params: Any = None
     extra: dict[str, Any] = dataclasses.field(default_factory=dict)
 
@@ -84,6 +87,7 @@ def constants_of(env: Any) -> EnvConstants:
         clock=bool(getattr(base, "clock", False)),
         clock_frequencies=tuple(getattr(base, "clock_frequencies", ())),
         order=int(getattr(base, "order", 1)),
+        goal_conditioned=getattr(base, "goal_mode", None) is not None,
         plant_params=plant_params,
         extra=dict(getattr(base, "agent_constants", lambda: {})()),
     )
@@ -201,9 +205,17 @@ def agent_names() -> list[str]:
     return sorted(_REGISTRY)
 
 
+def _applies(e: AgentEntry, c: EnvConstants) -> bool:
+    # classical and built-in agents act on Box observations (the goal-frame error); a
+    # goal-conditioned env's Dict observation is for the learned (MultiInput) policies
+    if c.goal_conditioned and e.kind != "learned":
+        return False
+    return bool(e.applies(c))
+
+
 def agents_for(constants: EnvConstants) -> list[AgentEntry]:
     _load_plugins()
-    return [e for e in _REGISTRY.values() if e.applies(constants)]
+    return [e for e in _REGISTRY.values() if _applies(e, constants)]
 
 
 def make_agent(name: str, env: Any, **kwargs: Any) -> Agent:
@@ -213,7 +225,7 @@ def make_agent(name: str, env: Any, **kwargs: Any) -> Agent:
         raise ValueError(f"unknown agent {name!r}; available: {sorted(_REGISTRY)}")
     c = env if isinstance(env, EnvConstants) else constants_of(env)
     e = _REGISTRY[name]
-    if not e.applies(c):
+    if not _applies(e, c):
         ok = [a.name for a in agents_for(c)]
         raise ValueError(f"agent {name!r} does not apply to {c.env_id}; agents for it: {ok}")
     return e.factory(c, **kwargs)

@@ -10,7 +10,9 @@ Each job is a dict with "key" and "kind":
   "vec":   {"id", "kwargs", "num_envs", "seed", "steps"}: gym.make_vec with the registry's
            vector entry point (the native batched env), reset(seed=seed);
   "agent": {"id", "kwargs", "agent", "seed", "steps"}: a registered agent (classical or
-           learned) acting on the single env;
+           built-in) acting on the single env;
+  "zoo":   {"id", "kwargs", "agent", "episodes"}: the fixed-set evaluation
+           (`baselines.sb3.train.evaluate_fixed_set`) of a learned zoo agent;
 The hash covers observations, rewards, termination/truncation flags, the boolean and float
 entries of `info`, and the full simulator state.
 """
@@ -99,7 +101,20 @@ def run_agent(job: dict) -> str:
     return h.hexdigest()
 
 
-RUNNERS = {"env": run_env, "vec": run_vec, "agent": run_agent}
+def run_zoo(job: dict) -> str:
+    """The fixed-set evaluation of a zoo model (the function that wrote its eval.json)."""
+    import torch
+
+    from baselines.agents import make_agent
+    from baselines.sb3.train import evaluate_fixed_set
+
+    torch.set_num_threads(1)
+    agent = make_agent(job["agent"], gym.make(job["id"], **job["kwargs"]))
+    result = evaluate_fixed_set(lambda obs: agent.predict(obs, deterministic=True)[0], job["id"], job["kwargs"], n_episodes=job["episodes"])
+    return hashlib.sha256(json.dumps(result, sort_keys=True, default=float).encode()).hexdigest()
+
+
+RUNNERS = {"env": run_env, "vec": run_vec, "agent": run_agent, "zoo": run_zoo}
 
 
 def main() -> None:

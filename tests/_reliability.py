@@ -205,3 +205,12 @@ def random_valid_params(env, variant_kw: dict, fracs: list[float]) -> dict:
         else:
             kw[name] = valid_value(low, high, closed, default, f)
     return kw
+
+
+def agent_signature(env, agent_name: str) -> tuple:
+    """What makes an (agent, env variant) pair different for the agent tests: the system, its
+    dimension, the model order and the observation kind (variants differing only in clock
+    features, reward type or kwargs the law ignores are covered once)."""
+    u = env.unwrapped
+    return (agent_name, type(u.system).__name__, type(plant_of(u)).__name__, u.system.n, getattr(u, "order", 1),
+            isinstance(env.observation_space, gym.spaces.Dict))

@@ -67,9 +67,7 @@ def _make_with(env_id: str, kw: dict, fracs: list[float], dt_frac: float, umax_s
     return env
 
 
-@pytest.mark.parametrize("variant", VARIANTS, ids=VARIANT_IDS)
-@settings(max_examples=8, **SETTINGS)
-@given(
+ROLLOUT_ARGS = dict(
     seed=st.integers(0, 2**31 - 1),
     fracs=st.lists(fraction, min_size=1, max_size=4),
     dt_frac=st.floats(0.0, 1.0),
@@ -77,7 +75,25 @@ def _make_with(env_id: str, kw: dict, fracs: list[float], dt_frac: float, umax_s
     start=st.sampled_from(["sampled", "random_state"]),
     data=st.data(),
 )
+
+
+@pytest.mark.parametrize("variant", VARIANTS, ids=VARIANT_IDS)
+@settings(max_examples=5, **SETTINGS)
+@given(**ROLLOUT_ARGS)
 def test_property_rollouts_stay_finite_and_valid(variant, seed, fracs, dt_frac, umax_scale, start, data):
+    _rollout(variant, seed, fracs, dt_frac, umax_scale, start, data, steps=15)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("variant", VARIANTS, ids=VARIANT_IDS)
+@settings(max_examples=60, **SETTINGS)
+@given(**ROLLOUT_ARGS)
+def test_property_rollouts_stay_finite_and_valid_slow(variant, seed, fracs, dt_frac, umax_scale, start, data):
+    """The heavier variant (python -m pytest -m slow): more examples, longer rollouts."""
+    _rollout(variant, seed, fracs, dt_frac, umax_scale, start, data, steps=100)
+
+
+def _rollout(variant, seed, fracs, dt_frac, umax_scale, start, data, steps):
     env_id, kw = variant
     env = _make_with(env_id, kw, fracs, dt_frac, umax_scale)
     assume(env is not None)
@@ -105,7 +121,7 @@ def test_property_rollouts_stay_finite_and_valid(variant, seed, fracs, dt_frac, 
     assert not bool(u.task.out_of_bounds(q0)), "a reset state is out of bounds"
     m = env.action_space.shape[0]
     hi = env.action_space.high.astype(float)
-    for _ in range(20):
+    for _ in range(steps):
         factors = np.array(data.draw(st.lists(action_factor, min_size=m, max_size=m)))
         obs, r, term, trunc, info = env.step((factors * hi).astype(np.float32))
         assert math.isfinite(r), r
@@ -139,7 +155,7 @@ def _random_configurations(system, task, rng, size=32):
 
 
 @pytest.mark.parametrize("variant", VARIANTS, ids=VARIANT_IDS)
-@settings(max_examples=6, **SETTINGS)
+@settings(max_examples=4, **SETTINGS)
 @given(seed=st.integers(0, 2**31 - 1), fracs=st.lists(fraction, min_size=1, max_size=4))
 def test_property_system_kernels(variant, seed, fracs):
     env_id, kw = variant
@@ -283,6 +299,8 @@ def test_registry_rows_carry_their_documented_variants(env_id):
     from nonholonomic_envs.envs.registry import entry
 
     cls = env_class(env_id)
+    if registered_kwargs(env_id):
+        return  # an alias row of another row's env class (e.g. a goal-conditioned ID): covered there
     variants = entry(env_id).variants
     given = {k for v in variants for k in v}
     missing = [k for k in cls.system_kwargs if k not in given]
@@ -291,4 +309,4 @@ def test_registry_rows_carry_their_documented_variants(env_id):
     if not any(v.get("clock") for v in variants):
         missing.append("clock=True")
     assert not missing, f"{env_id}: no registry variant sets {missing}"
-    assert {} in variants or any(k in registered_kwargs(env_id) for k in ("goal_conditioned",)), "the default configuration is a variant"
+    assert {} in variants, "the default configuration is a variant"

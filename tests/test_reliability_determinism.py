@@ -4,8 +4,8 @@ fresh processes with different hash seeds (PYTHONHASHSEED), for
 * every registered env and documented variant (single env, random actions from a seeded
   generator);
 * the native vector env of every registry row that declares a `vector_entry_point`;
-* every registered agent (classical, and learned/zoo policies once registered) on every env
-  it applies to;
+* every registered classical agent on every env it applies to, and the fixed-set evaluation
+  (`evaluate_fixed_set`, as written to the zoo's eval.json) of every learned zoo agent;
 
 and a different seed gives a different trajectory (so the hash does see the seed). One probe
 subprocess computes all hashes (tests/_determinism_probe.py); two run concurrently.
@@ -19,9 +19,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import gymnasium as gym
 import pytest
 
-from _reliability import VARIANTS, make_raw, variant_id
+from _reliability import VARIANTS, agent_signature, variant_id
 from nonholonomic_envs.envs.registry import ENVS
 
 PROBE = Path(__file__).with_name("_determinism_probe.py")
@@ -32,15 +33,24 @@ STEPS = 40
 def _agent_jobs() -> list[dict]:
     from baselines.agents import agents_for, constants_of
 
-    jobs = []
+    jobs, seen = [], set()
     for env_id, kw in VARIANTS:
-        if kw.get("clock"):
-            continue  # the clock features do not change what an agent does
-        for e in agents_for(constants_of(make_raw(env_id, **kw))):
+        env = gym.make(env_id, **kw)  # the spec carries the env ID some agents key on
+        for e in agents_for(constants_of(env)):
+            key = f"{e.name}@{variant_id((env_id, kw))}"
+            sig = agent_signature(env, e.name) + ((env_id, tuple(sorted(kw))) if e.kind == "learned" else ())
+            if sig in seen:
+                continue
+            seen.add(sig)
+            if e.kind == "learned":  # zoo models: their fixed-set evaluation (one episode each;
+                # the sampling agents once, their seeded generator is the same code for all)
+                if e.name.endswith("-stochastic") and any(j["agent"].endswith("-stochastic") for j in jobs if j["kind"] == "zoo"):
+                    continue
+                jobs.append({"key": f"zoo:{key}", "kind": "zoo", "id": env_id, "kwargs": kw, "agent": e.name, "episodes": 1})
+                continue
             if e.kind == "builtin" and (e.name != "random" or env_id != VARIANTS[0][0]):
                 continue  # the built-in agents once (they are env-independent)
-            jobs.append({"key": f"agent:{e.name}@{variant_id((env_id, kw))}", "kind": "agent", "id": env_id, "kwargs": kw,
-                         "agent": e.name, "seed": 5, "steps": STEPS})
+            jobs.append({"key": f"agent:{key}", "kind": "agent", "id": env_id, "kwargs": kw, "agent": e.name, "seed": 5, "steps": STEPS})
     return jobs
 
 

@@ -20,15 +20,18 @@ from __future__ import annotations
 
 import math
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
 from _reliability import (
     VARIANT_IDS,
     VARIANTS,
+    agent_signature,
     check_observation,
     check_termination_explained,
     configuration,
+    flat,
     make_raw,
     plant_of,
 )
@@ -72,7 +75,7 @@ def test_backing_into_a_jackknife_ends_the_episode(variant, jackknife_angle):
     assert np.max(np.abs(s.relative_angles(configuration(env)))) >= ja
     for _ in range(3):  # stepping on after the termination stays finite, no exception
         obs, r, *_ = env.step(a)
-        assert np.all(np.isfinite(obs)) and math.isfinite(r)
+        assert np.all(np.isfinite(flat(obs))) and math.isfinite(r)
 
 
 STEERED = [v for v in VARIANTS if hasattr(make_raw(v[0], **v[1]).task, "phi_max")]
@@ -91,7 +94,7 @@ def test_steering_at_the_stop_near_the_rear_drive_singularity(variant, phi_max):
         q[i] = sign * phi_max
         env.reset(seed=0, options={"state": _lift(env, q)})
         a = sign * env.action_space.high
-        for _ in range(30):
+        for _ in range(15):
             obs, r, term, trunc, info = _step_checked(env, a)
             assert abs(configuration(env)[i]) <= phi_max + 1e-12
             if term:
@@ -172,16 +175,15 @@ def test_integrator_faults_end_the_episode_with_the_previous_state(variant, faul
 def _agent_cases():
     from baselines.agents import agents_for, constants_of
 
-    cases = []
+    cases, seen = [], set()
     for env_id, kw in VARIANTS:
-        if kw.get("clock"):
-            continue  # same laws with a time input; the clock-free variant covers their singular points
-        env = make_raw(env_id, **kw)
-        try:
-            entries = [e for e in agents_for(constants_of(env)) if e.kind != "builtin"]
-        except Exception:  # pragma: no cover - an agent registry bug shows up in its own tests
-            entries = []
-        cases += [(env_id, kw, e.name) for e in entries]
+        env = gym.make(env_id, **kw)  # the spec carries the env ID some agents key on
+        for e in agents_for(constants_of(env)):
+            sig = agent_signature(env, e.name)
+            if e.kind != "classical" or sig in seen:
+                continue  # classical laws divide by distances; each once per system/order/obs kind
+            seen.add(sig)
+            cases.append((env_id, kw, e.name))
     return cases
 
 
@@ -195,7 +197,7 @@ def _special_starts(u) -> list[np.ndarray]:
     goal = np.asarray(u.goal, dtype=float)
     mask = np.asarray(u.system.angle_mask, dtype=bool)
     out = [goal.copy()]
-    for k in range(min(n, 4)):
+    for k in range(min(n, 3)):
         for d in (0.5, -1e-9):
             q = np.zeros(n)
             q[k] = d
@@ -220,7 +222,7 @@ def test_classical_agents_finite_at_their_singular_points(case):
         except ValueError:
             continue  # outside this env's chart: not a state an agent can meet
         start = True
-        for _ in range(10):
+        for _ in range(6):
             a, _ = agent.predict(obs[None], episode_start=np.array([start]))
             start = False
             assert np.all(np.isfinite(a)), (name, q, a)

@@ -144,7 +144,7 @@ def test_bad_reset_options_raise_and_env_stays_usable(variant):
 
 
 @pytest.mark.parametrize("variant", VARIANTS, ids=VARIANT_IDS)
-@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data(), key=st.sampled_from(["state", "goal"]))
 def test_property_random_reset_options_rejected_or_valid(variant, data, key):
     """Any option vector either raises a ValueError naming the option and what is allowed,

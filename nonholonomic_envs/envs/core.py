@@ -161,6 +161,9 @@ class NonholonomicEnv(gym.Env):
         #: None, or the goal-conditioned mode (Dict observation + compute_reward), `envs.goal`
         self.goal_mode: GoalMode | None = GoalMode.from_options(goal_kw)
         if self.goal_mode is not None:
+            if 1 not in type(self).orders:
+                raise ValueError(f"goal_conditioned=True supports order=1 only (the goal is a configuration); {type(self).__name__} "
+                                 f"has orders {list(type(self).orders)}, so only goal_conditioned=False is allowed here")
             self.orders = (1,)  # the goal is a configuration (see below)
         self.order: int = self._parse_order(env_kw.get("order", self.env_defaults.get("order", self.orders[0])))
         if self.order == 1:

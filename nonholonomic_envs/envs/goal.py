@@ -99,7 +99,7 @@ class GoalMode:
         if not isinstance(on, (bool, np.bool_)):
             raise ValueError(f"goal_conditioned must be True or False, got {on!r}")
         if "reward_type" in goal_kw and not on:
-            raise ValueError("reward_type applies only with goal_conditioned=True")
+            raise ValueError(f"reward_type applies only with goal_conditioned=True (then one of {list(REWARD_TYPES)}); it is not allowed otherwise")
         return cls(goal_kw.get("reward_type", "dense")) if on else None
 
     # ----- defaults ----------------------------------------------------------------------

@@ -62,6 +62,7 @@ from gymnasium import spaces
 
 from nonholonomic_envs.envs.goal import GOAL_OPTIONS, GoalMode, split_goal_options
 from nonholonomic_envs.envs.tasks import ORDER2_TASK_FIELDS, PointStabilization, TaskConfig
+from nonholonomic_envs.scalar import twin_is_current
 from nonholonomic_envs.systems.base import System, check_positive, check_range
 
 #: Largest accepted control period dt [s].
@@ -87,6 +88,8 @@ class Transition(NamedTuple):
     out_of_bounds: np.ndarray
     singular: np.ndarray
     fault: np.ndarray
+    #: the configuration error task.error(q, goal), reused by `observe_error`
+    e: np.ndarray | None = None
 
 ENV_OPTIONS = (
     "dt",
@@ -161,9 +164,9 @@ class NonholonomicEnv(gym.Env):
         #: None, or the goal-conditioned mode (Dict observation + compute_reward), `envs.goal`
         self.goal_mode: GoalMode | None = GoalMode.from_options(goal_kw)
         if self.goal_mode is not None:
-            if 1 not in type(self).orders:
-                raise ValueError(f"goal_conditioned=True supports order=1 only (the goal is a configuration); {type(self).__name__} "
-                                 f"has orders {list(type(self).orders)}, so only goal_conditioned=False is allowed here")
+            if 1 not in self.orders:
+                raise ValueError(f"goal_conditioned=True is not allowed for {type(self).__name__} (order {list(self.orders)} only): "
+                                 "goal-conditioned mode supports order=1 envs only; allowed: goal_conditioned=False")
             self.orders = (1,)  # the goal is a configuration (see below)
         self.order: int = self._parse_order(env_kw.get("order", self.env_defaults.get("order", self.orders[0])))
         if self.order == 1:
@@ -230,6 +233,7 @@ class NonholonomicEnv(gym.Env):
         self._canvas = None
         self._window = None
         self._clock_obj = None
+        self._init_scalar_path()
 
     # ----- construction hooks ----------------------------------------------------------
     @classmethod
@@ -350,6 +354,16 @@ class NonholonomicEnv(gym.Env):
             obs = np.concatenate([obs, self.clock_features(np.broadcast_to(t, obs.shape[:-1]))], axis=-1)
         return np.clip(obs, *self._obs_clip).astype(np.float32)
 
+    def observe_error(self, e: np.ndarray, t: np.ndarray | float) -> np.ndarray:
+        """`observe` at order 1 given the error e = task.error(q, goal) already computed (as by
+        `transition`); used by the vector env when `observe` is not overridden."""
+        if self.order != 1:
+            raise ValueError("observe_error needs the velocities at order 2; use observe(state, goal, t)")
+        obs = self.task.observe_error(e)
+        if self.clock:
+            obs = np.concatenate([obs, self.clock_features(np.broadcast_to(t, obs.shape[:-1]))], axis=-1)
+        return np.clip(obs, *self._obs_clip).astype(np.float32)
+
     def clock_features(self, t: float | np.ndarray) -> np.ndarray:
         """[sin(w t), cos(w t)] for each clock frequency w, shape (..., 2k)."""
         t = np.asarray(t, dtype=float)[..., None]
@@ -389,12 +403,140 @@ class NonholonomicEnv(gym.Env):
             terminated = terminated | success
         return Transition(
             state=state_new, t=t_new, reward=reward, terminated=terminated, error=error,
-            success=success, out_of_bounds=oob, singular=singular, fault=fault,
+            success=success, out_of_bounds=oob, singular=singular, fault=fault, e=e,
         )
 
     def clip_action(self, a: np.ndarray) -> np.ndarray:
         """Clip validated actions to the action bounds (documented behaviour)."""
-        return np.clip(a, -self.u_max, self.u_max)
+        a = np.asarray(a, dtype=float)
+        if a.ndim < 2:
+            return np.clip(a, -self.u_max, self.u_max)
+        # column by column with scalar bounds: the same values as np.clip(a, -u_max, u_max),
+        # without numpy iterating an inner loop of length m per row
+        out = np.empty_like(a)
+        for i, (lo, hi) in enumerate(zip(self._u_lo, self._u_hi)):
+            np.clip(a[..., i], lo, hi, out=out[..., i])
+        return out
+
+    # ----- scalar twins of transition/observe (the single env's fast path) ----------------
+    #: (object attribute, batched method, scalar twin) pairs the fast path relies on.
+    SCALAR_TWINS: ClassVar[tuple[tuple[str, str, str], ...]] = (
+        ("system", "step", "step_scalar"), ("system", "flow", "step_scalar"),
+        ("system", "relative", "relative_scalar"), ("system", "singular", "singular_scalar"),
+        ("task", "error", "error_scalar"), ("task", "observe", "observe_scalar"),
+        ("task", "observe", "observe_error_scalar"),
+        ("task", "error_norm", "error_norm_scalar"), ("task", "is_success", "is_success_scalar"),
+        ("task", "out_of_bounds", "out_of_bounds_scalar"), ("task", "reward", "reward_scalar"),
+        ("task", "error_norm", "evaluate_scalar"), ("task", "is_success", "evaluate_scalar"),
+        ("task", "out_of_bounds", "evaluate_scalar"), ("task", "reward", "evaluate_scalar"),
+        ("self", "transition", "transition_scalar"), ("self", "observe", "observe_scalar"),
+        ("self", "clip_action", "clip_action_scalar"), ("self", "step", "_step_scalar"),
+    )
+
+    def _init_scalar_path(self) -> None:
+        """Decide once whether `step` may use the scalar twins (see nonholonomic_envs.scalar).
+
+        Only the kinematic model (order 1, the plant is the system) has scalar twins."""
+        objs = {"self": self, "system": self.system, "task": self.task}
+        self._scalar_ok = (
+            self.order == 1 and self.plant is self.system and getattr(self, "goal_mode", None) is None
+            and all(twin_is_current(objs[o], [(b, s)]) for o, b, s in self.SCALAR_TWINS)
+        )
+        # names whose instance-level override (a monkeypatch) must disable the fast path
+        watch: dict[str, list[str]] = {}
+        for o, b, _ in self.SCALAR_TWINS:
+            watch.setdefault(o, []).append(b)
+        self._scalar_watch = tuple((objs[o].__dict__, tuple(names)) for o, names in watch.items())
+        self._scalar_watch_sizes: tuple[int, ...] = ()
+        self._scalar_watch_ok = False
+        self._u_lo = tuple(-float(v) for v in self.u_max)
+        self._u_hi = tuple(float(v) for v in self.u_max)
+        self._clock_w = tuple(self.clock_frequencies)
+        self._obs_lo_t = tuple(float(v) for v in self._obs_clip[0])
+        self._obs_hi_t = tuple(float(v) for v in self._obs_clip[1])
+        self._action_shape = (self.plant.m,)
+
+    def observe_scalar(self, state: list[float], goal: list[float], t: float, e: list[float] | None = None) -> np.ndarray:
+        """Scalar twin of `observe` for one configuration (`e`: its error, if already known)."""
+        obs = self.task.observe_scalar(state, goal) if e is None else self.task.observe_error_scalar(e)
+        if self.clock:
+            obs += [math.sin(w * t) for w in self._clock_w]
+            obs += [math.cos(w * t) for w in self._clock_w]
+        # np.clip(obs, lo, hi) element by element (min(max(x, lo), hi))
+        return np.array([hi if x > hi else (lo if x < lo else x) for x, lo, hi in zip(obs, self._obs_lo_t, self._obs_hi_t)], dtype=np.float32)
+
+    def clip_action_scalar(self, a: list[float]) -> list[float]:
+        """Scalar twin of `clip_action`."""
+        return [hi if x > hi else (lo if x < lo else x) for x, lo, hi in zip(a, self._u_lo, self._u_hi)]
+
+
+    def transition_scalar(self, state: list[float], goal: list[float], t: float, u: list[float]) -> tuple:
+        """Scalar twin of `transition` for one configuration: (state, t, reward, terminated,
+        e, error, success, out_of_bounds, singular, fault), with Python floats/bools."""
+        system = self.system
+        state_new = system.step_scalar(state, u, self.dt)
+        # a sum is finite iff all terms are, unless it overflows: then check each
+        if math.isfinite(sum(state_new)) or all(map(math.isfinite, state_new)):
+            fault = False
+        else:
+            fault = True
+            state_new = list(state)
+        for _ in range(2):
+            e = self.task.error_scalar(state_new, goal)
+            err, success, oob, reward = self.task.evaluate_scalar(state_new, e, u, self._u_hi, self.dt)
+            singular = system.singular_scalar(state_new)
+            # a finite state whose cost overflows is a numerical fault too (as in `transition`)
+            if fault or (math.isfinite(reward) and math.isfinite(err)):
+                break
+            fault = True
+            state_new = list(state)
+        terminated = oob or singular or fault or (self.terminate_on_success and success)
+        return state_new, t + self.dt, reward, terminated, e, err, success, oob, singular, fault
+
+    def _step_scalar(self, action: Any):
+        """`step` through the scalar twins; same results as the batched path (tested)."""
+        if type(action) is np.ndarray and action.shape == self._action_shape and action.dtype.kind in "iuf":
+            a = action.tolist()
+            if not math.isfinite(sum(a)):
+                validate_action(action, self.system.m)  # raises with the standard message if any is NaN/inf
+        else:
+            a = validate_action(action, self.system.m).tolist()
+        u = self.clip_action_scalar(a)
+        # lists from the arrays each step (cheap), so a user's assignment to env.state holds
+        goal = self.goal.tolist()
+        state, t, reward, terminated, e, err, success, oob, singular, fault = self.transition_scalar(
+            self.state.tolist(), goal, float(self.t), u
+        )
+        self.state = np.array(state)
+        self.t = t
+        info = {"error": err, "is_success": success, "t": t, "out_of_bounds": oob}
+        if singular:
+            info[self.system.singular_reason()] = True
+        if fault:
+            info["numerical_fault"] = True
+        if self.render_mode is not None:
+            self._after_step()
+        return self.observe_scalar(state, goal, t, e), reward, terminated, False, info
+
+    def _scalar_usable(self) -> bool:
+        if not self._scalar_ok:
+            return False
+        # re-check for instance-level overrides (monkeypatches) only when an instance dict
+        # changed size, which any new attribute does
+        d_env, d_sys, d_task = self.__dict__, self.system.__dict__, self.task.__dict__
+        sizes = (len(d_env), len(d_sys), len(d_task))
+        if sizes != self._scalar_watch_sizes:
+            self._scalar_watch_sizes = sizes
+            self._scalar_watch_ok = not any(name in d for d, names in self._scalar_watch for name in names)
+        return self._scalar_watch_ok
+
+    def _after_step(self) -> None:
+        if self.drawer is not None and self.render_mode is not None:
+            self._trail.append(self.drawer.trail_point(self.system, self.q))
+            if len(self._trail) > 2000:
+                del self._trail[:1000]
+        if self.render_mode == "human":
+            self.render()
 
     def _is_success(self, state: np.ndarray, e: np.ndarray) -> np.ndarray:
         ok = np.asarray(self.task.is_success(e))
@@ -425,7 +567,10 @@ class NonholonomicEnv(gym.Env):
         """
         if options is not None and not isinstance(options, Mapping):
             raise ValueError(f"options must be a dict with the allowed keys ['goal', 'state'] (or None), got {options!r}")
-        options = dict(options or {})
+        if not options:  # the common case (every autoreset)
+            goal = self.task.sample_goal(rng)
+            return np.asarray(goal, dtype=float), np.asarray(self._lift(self.task.sample_start(rng, goal)), dtype=float)
+        options = dict(options)
         unknown = set(options) - {"state", "goal"}
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: ['goal', 'state']")
@@ -463,6 +608,8 @@ class NonholonomicEnv(gym.Env):
         return self._lift(self.task.validate_state(state, "state"))
 
     def step(self, action: Any):
+        if self._scalar_usable():
+            return self._step_scalar(action)
         u = self.clip_action(validate_action(action, self.plant.m))
         tr = self.transition(self.state, self.goal, self.t, u)
         self.state = tr.state
@@ -472,12 +619,7 @@ class NonholonomicEnv(gym.Env):
             info[self.plant.singular_reason()] = True
         if tr.fault:
             info["numerical_fault"] = True
-        if self.drawer is not None:
-            self._trail.append(self.drawer.trail_point(self.system, self.q))
-            if len(self._trail) > 2000:
-                del self._trail[:1000]
-        if self.render_mode == "human":
-            self.render()
+        self._after_step()
         obs = self.observe(self.state, self.goal, self.t)
         reward = float(tr.reward)
         if self.goal_mode is not None:

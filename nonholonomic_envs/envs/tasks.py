@@ -25,9 +25,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from nonholonomic_envs.batch import sum_last, sum_sq_last
+from nonholonomic_envs.scalar import np_sum
 from nonholonomic_envs.systems.base import System, check_positive
 
-__all__ = ["TaskConfig", "PointStabilization", "encode_angles", "encoded_dim", "ORDER2_TASK_FIELDS"]
+__all__ = ["TaskConfig", "PointStabilization", "encode_angles", "encoded_dim", "uniform", "ORDER2_TASK_FIELDS"]
 
 #: TaskConfig fields that only make sense with velocity states (order 2); giving them to an
 #: order-1 env is a ValueError (nothing is silently ignored).
@@ -40,14 +42,38 @@ def encode_angles(e: np.ndarray, angle_mask: Sequence[bool]) -> np.ndarray:
     The output order is the coordinate order, an angle contributing two entries.
     """
     e = np.asarray(e, dtype=float)
-    parts = []
+    out = np.empty(e.shape[:-1] + (encoded_dim(angle_mask),))
+    j = 0
     for i, is_angle in enumerate(angle_mask):
         if is_angle:
-            parts.append(np.cos(e[..., i : i + 1]))
-            parts.append(np.sin(e[..., i : i + 1]))
+            np.cos(e[..., i], out=out[..., j])
+            np.sin(e[..., i], out=out[..., j + 1])
+            j += 2
         else:
-            parts.append(e[..., i : i + 1])
-    return np.concatenate(parts, axis=-1)
+            out[..., j] = e[..., i]
+            j += 1
+    return out
+
+
+def uniform(rng: np.random.Generator, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """Exactly `rng.uniform(low, high)` for arrays of equal shape, ~10x cheaper.
+
+    numpy's Generator.uniform computes low + (high - low) * next_double() per element, in
+    element order (random_uniform in numpy/random/src/distributions); this is the same
+    arithmetic on the same stream without the argument broadcasting and checks
+    (tests/test_vector.py::test_uniform_is_generator_uniform).
+    """
+    return low + (high - low) * rng.random(np.shape(low))
+
+
+def _sum_sq(v: Sequence[float]) -> float:
+    """Scalar twin of np.sum(np.square(v), axis=-1) (numpy's summation order)."""
+    if len(v) < 8:
+        r = 0.0
+        for x in v:
+            r += x * x
+        return r
+    return np_sum([x * x for x in v])
 
 
 def encoded_dim(angle_mask: Sequence[bool]) -> int:
@@ -170,6 +196,14 @@ class PointStabilization:
             for v, nm in ((self.goal_low, "goal_low"), (self.goal_high, "goal_high")):
                 self._check_goal_in_bounds(v, nm)
         self._check_start_box()
+        # constants of the scalar twins, as Python floats/tuples
+        self._mask_t = tuple(bool(a) for a in mask)
+        self._lin_idx = tuple(i for i, a in enumerate(self._mask_t) if not a)
+        self._ang_idx = tuple(i for i, a in enumerate(self._mask_t) if a)
+        self._lin_arr = np.array(self._lin_idx, dtype=np.intp)
+        self._bound_lin = tuple(float(self.state_bound[i]) for i in self._lin_idx)
+        self._w_t = tuple(float(w) for w in self.error_weights)
+        self._bound_t = tuple(float(b) for b in self.state_bound)
 
     @classmethod
     def defaults_for(cls, system: System) -> dict[str, Any]:
@@ -192,10 +226,10 @@ class PointStabilization:
     def sample_goal(self, rng: np.random.Generator) -> np.ndarray:
         if self.goal_low is None:
             return self.goal.copy()
-        return self.system.wrap(rng.uniform(self.goal_low, self.goal_high))
+        return self.system.wrap(uniform(rng, self.goal_low, self.goal_high))
 
     def sample_start(self, rng: np.random.Generator, goal: np.ndarray) -> np.ndarray:
-        return self.system.wrap(rng.uniform(self.start_low, self.start_high))
+        return self.system.wrap(uniform(rng, self.start_low, self.start_high))
 
     def sample_goal_given_start(self, rng: np.random.Generator, start: np.ndarray) -> np.ndarray:
         """The goal when reset is given a start state but no goal (default: as `sample_goal`)."""
@@ -226,6 +260,10 @@ class PointStabilization:
         """The observation of the configuration error (angles as cos/sin), (..., obs_dim)."""
         return encode_angles(self.error(q, goal), self.angle_mask)
 
+    def observe_error(self, e: np.ndarray) -> np.ndarray:
+        """`observe` given e = error(q, goal) already computed."""
+        return encode_angles(e, self.angle_mask)
+
     def obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Bounds of `observe` (for the Box space): linear errors within twice the arena."""
         hi = []
@@ -235,24 +273,39 @@ class PointStabilization:
         return -hi, hi
 
     def error_norm(self, e: np.ndarray) -> np.ndarray:
-        return np.sqrt(np.sum(np.square(e), axis=-1))
+        return np.sqrt(sum_sq_last(e))
 
     def is_success(self, e: np.ndarray) -> np.ndarray:
-        lin = ~self.angle_mask
-        lin_ok = np.sqrt(np.sum(np.square(e[..., lin]), axis=-1)) < self.pos_tol
-        if self.angle_mask.any():
-            ang_ok = np.max(np.abs(e[..., self.angle_mask]), axis=-1) < self.ang_tol
-        else:
-            ang_ok = np.ones_like(lin_ok)
-        return lin_ok & ang_ok
+        # column-wise (see nonholonomic_envs.batch): same values as reducing over the last axis
+        e = np.asarray(e)
+        lin_ok = np.sqrt(sum_sq_last(e[..., self._lin_arr])) < self.pos_tol
+        for i in self._ang_idx:  # max_i |e_i| < tol  <=>  every |e_i| < tol
+            lin_ok &= np.abs(e[..., i]) < self.ang_tol
+        return lin_ok
 
     def out_of_bounds(self, q: np.ndarray) -> np.ndarray:
-        lin = ~self.angle_mask
-        return np.any(np.abs(q[..., lin]) > self.state_bound[lin], axis=-1)
+        q = np.asarray(q)
+        oob = np.zeros(q.shape[:-1], dtype=bool)
+        for i, b in zip(self._lin_idx, self._bound_lin):
+            oob |= np.abs(q[..., i]) > b
+        return oob
 
     def reward(self, e: np.ndarray, u: np.ndarray, u_max: np.ndarray, dt: float, out_of_bounds: np.ndarray) -> np.ndarray:
-        cost = np.sum(self.error_weights * np.square(e), axis=-1)
-        cost = cost + self.config.input_weight * np.sum(np.square(np.asarray(u) / u_max), axis=-1)
+        e, u = np.asarray(e), np.asarray(u)
+        if e.ndim >= 2 and e.shape[-1] < 8 and u.shape[-1] < 8:
+            # column by column (numpy's left-to-right order below 8 terms): the same values
+            # as sum(W * e^2, -1) without numpy's per-row inner loop of length n
+            cost = self._w_t[0] * np.square(e[..., 0])
+            for i in range(1, e.shape[-1]):
+                cost += self._w_t[i] * np.square(e[..., i])
+            u_max = np.broadcast_to(u_max, u.shape[-1:])
+            uc = np.square(u[..., 0] / u_max[0])
+            for i in range(1, u.shape[-1]):
+                uc += np.square(u[..., i] / u_max[i])
+        else:
+            cost = sum_last(self.error_weights * np.square(e))
+            uc = sum_sq_last(u / u_max)
+        cost = cost + self.config.input_weight * uc
         return -dt * cost - self.config.out_of_bounds_penalty * np.asarray(out_of_bounds, dtype=float)
 
     # ----- velocity terms (order 2: the env's state carries the reduced velocities v) -----
@@ -263,3 +316,86 @@ class PointStabilization:
     def velocity_settled(self, v: np.ndarray) -> np.ndarray:
         """True where max_i |v_i| < vel_tol (the system is at rest), shape (...,)."""
         return np.max(np.abs(v), axis=-1) < self.vel_tol
+
+    # ----- scalar twins (single-env fast path; same arithmetic, see nonholonomic_envs.scalar)
+    def error_scalar(self, q: Sequence[float], goal: Sequence[float]) -> list[float]:
+        return self.system.relative_scalar(q, goal)
+
+    def encode_scalar(self, e: Sequence[float]) -> list[float]:
+        """Scalar twin of `encode_angles(e, angle_mask)`."""
+        out: list[float] = []
+        for x, is_angle in zip(e, self._mask_t):
+            if is_angle:
+                out.append(math.cos(x))
+                out.append(math.sin(x))
+            else:
+                out.append(x)
+        return out
+
+    def observe_scalar(self, q: Sequence[float], goal: Sequence[float]) -> list[float]:
+        return self.encode_scalar(self.error_scalar(q, goal))
+
+    def observe_error_scalar(self, e: Sequence[float]) -> list[float]:
+        """`observe_scalar` given the error e = error_scalar(q, goal) already computed."""
+        return self.encode_scalar(e)
+
+    def error_norm_scalar(self, e: Sequence[float]) -> float:
+        return math.sqrt(_sum_sq(e))
+
+    def is_success_scalar(self, e: Sequence[float]) -> bool:
+        if not math.sqrt(_sum_sq([e[i] for i in self._lin_idx])) < self.pos_tol:
+            return False
+        for i in self._ang_idx:
+            if not abs(e[i]) < self.ang_tol:
+                return False
+        return True
+
+    def out_of_bounds_scalar(self, q: Sequence[float]) -> bool:
+        for i, b in zip(self._lin_idx, self._bound_lin):
+            if abs(q[i]) > b:
+                return True
+        return False
+
+    def reward_scalar(self, e: Sequence[float], u: Sequence[float], u_max: Sequence[float], dt: float, out_of_bounds: bool) -> float:
+        if len(e) < 8:  # numpy sums fewer than 8 terms left to right
+            cost = 0.0
+            for w, x in zip(self._w_t, e):
+                cost += w * (x * x)
+        else:
+            cost = np_sum([w * (x * x) for w, x in zip(self._w_t, e)])
+        cost = cost + self.config.input_weight * _sum_sq([a / b for a, b in zip(u, u_max)])
+        return -dt * cost - self.config.out_of_bounds_penalty * (1.0 if out_of_bounds else 0.0)
+
+    def evaluate_scalar(
+        self, q: Sequence[float], e: Sequence[float], u: Sequence[float], u_max: Sequence[float], dt: float
+    ) -> tuple[float, bool, bool, float]:
+        """(error_norm, is_success, out_of_bounds, reward) of one step, fused in one pass.
+
+        The same sums as the four scalar twins, each still accumulated left to right (numpy's
+        order below 8 terms); longer states use the separate twins.
+        """
+        if len(e) >= 8:
+            oob = self.out_of_bounds_scalar(q)
+            return self.error_norm_scalar(e), self.is_success_scalar(e), oob, self.reward_scalar(e, u, u_max, dt, oob)
+        sq = lin = cost = 0.0
+        ang_ok = True
+        oob = False
+        ang_tol = self.ang_tol
+        for x, w, is_angle, qi, b in zip(e, self._w_t, self._mask_t, q, self._bound_t):
+            x2 = x * x
+            sq += x2
+            cost += w * x2
+            if is_angle:
+                if not abs(x) < ang_tol:
+                    ang_ok = False
+            else:
+                lin += x2
+                if abs(qi) > b:
+                    oob = True
+        ucost = 0.0
+        for a, b in zip(u, u_max):
+            y = a / b
+            ucost += y * y
+        cost = cost + self.config.input_weight * ucost
+        reward = -dt * cost - self.config.out_of_bounds_penalty * (1.0 if oob else 0.0)
+        return math.sqrt(sq), ang_ok and math.sqrt(lin) < self.pos_tol, oob, reward

@@ -92,7 +92,7 @@ def test_same_spaces_and_an_agent_runs_unchanged_on_both():
     envs = [gym.make("SpaceRobotDynamic-v0"), gym.make("SpaceRobotPhysics-v0")]
     assert envs[0].observation_space == envs[1].observation_space
     assert envs[0].action_space == envs[1].action_space
-    assert envs[0].observation_space.shape == (8,) and envs[0].action_space.shape == (2,)
+    assert envs[0].observation_space.shape == (12,) and envs[0].action_space.shape == (2,)  # e (cos, sin) x3, absolute phi (cos, sin) x2, v x2
     finals = []
     for env in envs:
         obs, _ = env.reset(seed=2)
@@ -130,6 +130,6 @@ def test_tau_max_argument_and_order_constant():
     with pytest.raises(ValueError, match=r"d\[1\]"):
         gym.make("SpaceRobotPhysics-v0", d=(0.5, 2.0, 0.5))
     e4 = gym.make("SpaceRobotPhysics-v0", n_bodies=4)
-    assert e4.observation_space.shape == (11,) and e4.action_space.shape == (3,)
+    assert e4.observation_space.shape == (17,) and e4.action_space.shape == (3,)
     e4.reset(seed=0)
     e4.step(e4.action_space.sample())

@@ -72,7 +72,17 @@ class PPRReconfiguration(PointStabilization):
         return self.system.wrap(self.system.with_end_effector(self.system.end_effector(q), q[2] + gamma))
 
     def sample_start(self, rng: np.random.Generator, goal: np.ndarray) -> np.ndarray:
-        return self.reconfigured(np.asarray(goal, dtype=float), -self._gamma(rng))
+        goal = np.asarray(goal, dtype=float)
+        gamma = self._gamma(rng)
+        start = self.reconfigured(goal, -gamma)
+        if np.any(self.out_of_bounds(start)):  # a goal near the arena's edge: try the other sense
+            start = self.reconfigured(goal, gamma)
+        if np.any(self.out_of_bounds(start)):
+            raise ValueError(
+                f"goal={goal.tolist()}: the start derived from it (k(q_0) = k(q_f)) lies outside state_bound={self.state_bound.tolist()}; "
+                f"give a goal with |q_1|, |q_2| <= state_bound - {self.reach:g}, or give the state too"
+            )
+        return start
 
     def sample_goal_given_start(self, rng: np.random.Generator, start: np.ndarray) -> np.ndarray:
         goal = self.reconfigured(np.asarray(start, dtype=float), self._gamma(rng))

@@ -38,8 +38,10 @@ the prototype's `render_size`.
 
 Registration: every row of the registry gets `vector_entry_point =
 "nonholonomic_envs.envs.vector:<ID>"` (this module resolves any registered ID to a factory),
-so `gym.make_vec(ID, num_envs=N)` returns this class. An env class that cannot be batched (the
-pymunk twin `SpaceRobotPhysics-v0`) declares `native_vector = False`; its factory then returns
+so `gym.make_vec(ID, num_envs=N)` returns this class. The pymunk twin `SpaceRobotPhysics-v0`
+batches too (its plant keeps one pymunk simulation per row and continues it while the row's
+state is the one it returned; tests/test_vector.py checks it against single envs). An env
+class that cannot be batched may declare `native_vector = False`: its factory then returns
 gymnasium's `SyncVectorEnv` over `gym.make` copies with the same autoreset mode.
 """
 

@@ -54,11 +54,16 @@ def _agent_jobs() -> list[dict]:
     return jobs
 
 
+def _has_vector(env_id: str) -> bool:
+    """The registered spec has a vector entry point (the native batched env)."""
+    return gym.spec(env_id).vector_entry_point is not None
+
+
 def jobs() -> list[dict]:
     out = [{"key": f"env:{variant_id(v)}:11", "kind": "env", "id": v[0], "kwargs": v[1], "seed": 11, "steps": STEPS} for v in VARIANTS]
     out += [{"key": f"env:{e.id}:12", "kind": "env", "id": e.id, "kwargs": {}, "seed": 12, "steps": STEPS} for e in ENVS]
     for e in ENVS:
-        if e.vector_entry_point is None:
+        if not _has_vector(e.id):
             continue
         for seed in (11, 12):
             out.append({"key": f"vec:{e.id}:{seed}", "kind": "vec", "id": e.id, "kwargs": {}, "num_envs": 3, "seed": seed, "steps": STEPS})
@@ -103,5 +108,5 @@ def test_different_seeds_give_different_trajectories(hashes):
     _, (a, _) = hashes
     for e in ENVS:
         assert a[f"env:{e.id}:11"] != a[f"env:{e.id}:12"], e.id
-        if e.vector_entry_point is not None:
+        if _has_vector(e.id):
             assert a[f"vec:{e.id}:11"] != a[f"vec:{e.id}:12"], e.id

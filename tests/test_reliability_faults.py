@@ -229,3 +229,30 @@ def test_classical_agents_finite_at_their_singular_points(case):
             obs, r, term, trunc, info = _step_checked(env, a[0])
             if term or trunc:
                 break
+
+
+VECTOR_IDS = sorted({v[0] for v in VARIANTS if gym.spec(v[0]).vector_entry_point is not None})
+
+
+@pytest.mark.parametrize("env_id", VECTOR_IDS)
+def test_vector_env_runaway_steps_stay_finite_and_flagged(env_id):
+    """The batched path under the largest action bounds: every row finite and in the single
+    observation space, rewards finite, terminations flagged per row."""
+    probe = make_raw(env_id)
+    name = getattr(plant_of(probe), "action_bound_name", "u_max")
+    N = 4
+    env = gym.make_vec(env_id, num_envs=N, dt=1.0, **{name: float(np.finfo(np.float32).max) / 4})
+    obs, _ = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    reason = plant_of(probe).singular_reason()
+    for _ in range(6):
+        a = rng.choice([-1.0, -1e-3, 0.0, 1e-6, 1.0], size=env.action_space.shape) * env.action_space.high
+        obs, r, term, trunc, info = env.step(a.astype(np.float32))
+        assert np.all(np.isfinite(flat(obs))) and np.all(np.isfinite(r))
+        assert env.observation_space.contains(obs)
+        explained = np.zeros(N, dtype=bool)
+        for k in ("is_success", "out_of_bounds", "numerical_fault", reason):
+            if k in info:
+                explained |= np.asarray(info[k], dtype=bool) & np.asarray(info.get("_" + k, np.ones(N, dtype=bool)), dtype=bool)
+        assert np.all(explained[np.asarray(term)]), (term, info)
+    env.close()

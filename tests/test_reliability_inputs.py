@@ -385,3 +385,28 @@ def test_env_options_and_task_fields_validated(env_id):
                 _works(env_id, {name: bad})
             except ValueError as exc:
                 assert_names(exc, name)
+
+
+# ----- vector envs ------------------------------------------------------------------------------------------
+VECTOR_IDS = [e for e in ENV_IDS if gym.spec(e).vector_entry_point is not None]
+
+
+@pytest.mark.parametrize("env_id", VECTOR_IDS)
+def test_vector_env_bad_actions_raise_and_leave_it_untouched(env_id):
+    """gym.make_vec (the native batched env, or its SyncVectorEnv fallback): bad action
+    batches raise ValueError naming the action; the batch state is untouched."""
+    N = 3
+    env = gym.make_vec(env_id, num_envs=N)
+    env.reset(seed=0)
+    m = env.single_action_space.shape[0]
+    base = env.unwrapped
+    for bad in (np.full((N, m), np.nan), np.r_[np.zeros((N - 1, m)), np.full((1, m), np.inf)], np.zeros((N + 1, m)),
+                np.zeros((N, m + 1)), np.zeros(N * m + 1), "go", np.zeros((N, m), dtype=complex)):
+        before = np.array(getattr(base, "state", np.zeros(0)), copy=True)
+        with pytest.raises(ValueError) as exc:
+            env.step(bad)
+        assert "action" in str(exc.value), exc.value
+        assert np.array_equal(before, np.array(getattr(base, "state", np.zeros(0)))), "a rejected action batch changed the env"
+    obs, r, term, trunc, info = env.step(np.zeros((N, m), dtype=np.float32))
+    assert np.all(np.isfinite(flat(obs))) and np.all(np.isfinite(r))
+    env.close()

@@ -109,7 +109,18 @@ def make_vector_env(
     def make_one() -> gym.Env:
         return gym.make(env_id, max_episode_steps=max_episode_steps, render_mode=render_mode, **kw)
 
-    return gym.vector.SyncVectorEnv([make_one] * _check_num_envs(num_envs), autoreset_mode=AutoresetMode(autoreset_mode))
+    return CheckedSyncVectorEnv([make_one] * _check_num_envs(num_envs), autoreset_mode=AutoresetMode(autoreset_mode))
+
+
+class CheckedSyncVectorEnv(gym.vector.SyncVectorEnv):
+    """gymnasium's SyncVectorEnv, validating the action batch first: a wrongly shaped batch
+    raises the suite's ValueError naming the action (SyncVectorEnv's own zip would fail with
+    an unrelated message, or silently drop extra rows), before any sub-env moves."""
+
+    def step(self, actions: Any):
+        m = int(np.prod(self.single_action_space.shape))
+        validate_action(actions, m, (self.num_envs,))
+        return super().step(actions)
 
 
 def _is_batched(env_cls: Any) -> bool:

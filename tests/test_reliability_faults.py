@@ -192,7 +192,9 @@ AGENT_CASES = _agent_cases()
 
 def _special_starts(u) -> list[np.ndarray]:
     """Configurations where feedback laws divide by zero: the goal itself, zero distance with a
-    heading error, pure lateral offsets, and z_1 = 0 (first coordinate zero)."""
+    heading error, pure lateral offsets, z_1 = 0 (first coordinate zero), and every angle at
+    the chart limits +-pi/2 of the chained-form transformations and near the wrap point;
+    episodes start at rest (v = 0), the singular point of dynamic feedback linearization."""
     n = u.system.n
     goal = np.asarray(u.goal, dtype=float)
     mask = np.asarray(u.system.angle_mask, dtype=bool)
@@ -202,10 +204,13 @@ def _special_starts(u) -> list[np.ndarray]:
             q = np.zeros(n)
             q[k] = d
             out.append(u.system.compose(goal, q))
-    if mask.any():
-        q = np.zeros(n)
-        q[mask] = np.pi / 2
-        out.append(u.system.compose(goal, q))
+    # each angle alone at the chart limits of the chained-form transformations (heading
+    # +-pi/2: tan/sec blow up) and at the wrap point
+    for k in np.flatnonzero(mask):
+        for a in (np.pi / 2, -np.pi / 2 + 1e-9, np.pi - 1e-9):
+            q = np.zeros(n)
+            q[k] = a
+            out.append(u.system.compose(goal, q))
     return out
 
 

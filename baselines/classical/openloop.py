@@ -70,9 +70,17 @@ class OpenLoopAgent(ClassicalAgent):
         for i in np.flatnonzero(mask):
             self.plans[i] = None
 
+    #: Longest plan (in control periods) the agent executes. Near a chart limit of the chained
+    #: transformation (heading +-pi/2 for the car) z0 is huge and the time-scaled plan would
+    #: last ~1e16 s; such a start gets no plan (u = 0, as after a plan) instead of an error.
+    max_plan_steps: int = 100_000
+
     def make_plan(self, e0: np.ndarray) -> tuple[np.ndarray, float]:
         """Per-step inputs (K, m) steering e0 to the goal within u_max, and the time scale used."""
+        none = np.zeros((0, self.constants.m))
         z0 = self.chart.to_z(e0[None])[0]
+        if not np.all(np.isfinite(z0)):
+            return none, 1.0
         zf = self.chart.goal_z()
         p = plan(self.method, z0, zf, **self.timing)
         s = 1.0
@@ -82,7 +90,11 @@ class OpenLoopAgent(ClassicalAgent):
             if ratio <= 1.0:
                 break
             s *= ratio * 1.02
+            if not p.scaled(s).duration / self.dt <= self.max_plan_steps:
+                return none, s
             u = sampled_inputs(p.scaled(s), z0, self.chart, self.dt)
+        if not np.all(np.isfinite(u)):
+            return none, s
         return u, s
 
     def update(self, e, t):

@@ -38,9 +38,9 @@ import numpy as np
 
 from baselines.agents import EnvConstants
 from baselines.classical.base import decode_error, wrap
-from baselines.classical.chained import ChainedChart
 from baselines.classical.chained_feedback import ChainedSamsonAgent
 from baselines.classical.openloop import OpenLoopAgent
+from baselines.classical.trailer import TrailerChart
 
 __all__ = ["CarChart", "car_decode", "CarSamsonAgent", "CarOpenLoopAgent", "is_kinematic_rear_car"]
 
@@ -59,40 +59,23 @@ def car_decode(obs: np.ndarray, angle_mask) -> np.ndarray:
     return np.concatenate([e, phi[:, None]], axis=-1)
 
 
-class CarChart(ChainedChart):
+class CarChart(TrailerChart):
     """Chained chart of the rear-drive car (section 7.8.1) on the goal-frame error.
 
-    `to_z` takes (x_e, y_e, theta_e, phi_e, phi) (B, 5) (or (B, 4), then phi = phi_e, i.e. a
-    goal with phi_f = 0); `inputs(z, v)` returns the car's (u1, u2) from z alone, using
-    cos(theta) = 1 / sqrt(1 + z3^2) and tan(phi) = l z2 cos^3(theta) (valid for |theta| < pi/2).
+    The N = 0 case of the N-trailer's flat-output chart (`trailer.TrailerChart`: z1 = x,
+    z2 = tan(phi) / (l cos^3 theta), z3 = tan(theta), z4 = y), with the car's coordinate
+    order. `to_z` takes (x_e, y_e, theta_e, phi_e, phi) (B, 5) (or (B, 4), then phi = phi_e,
+    i.e. a goal with phi_f = 0); `inputs(z, v)` returns the car's (u1, u2) from z alone
+    (valid for |theta| < pi/2, |phi| < pi/2).
     """
 
-    n = 4
-
     def __init__(self, l: float) -> None:
-        self.l = float(l)
+        super().__init__(l, ())
 
     def to_z(self, e):
-        e = np.asarray(e, dtype=float)
-        th = wrap(e[..., 2])
+        e = np.atleast_2d(np.asarray(e, dtype=float))
         phi = e[..., 4] if e.shape[-1] >= 5 else e[..., 3]
-        c = np.cos(th)
-        return np.stack([e[..., 0], np.tan(phi) / (self.l * c ** 3), np.tan(th), e[..., 1]], axis=-1)
-
-    def goal_z(self) -> np.ndarray:
-        return np.zeros(4)
-
-    def inputs(self, z, v):
-        z = np.asarray(z, dtype=float)
-        v = np.asarray(v, dtype=float)
-        c = 1.0 / np.sqrt(1.0 + z[..., 2] ** 2)  # cos(theta), |theta| < pi/2
-        s = z[..., 2] * c
-        tphi = self.l * z[..., 1] * c ** 3
-        s2 = tphi ** 2 / (1.0 + tphi ** 2)  # sin^2(phi)
-        c2 = 1.0 / (1.0 + tphi ** 2)  # cos^2(phi)
-        u1 = v[..., 0] / c
-        u2 = -3.0 * s * s2 / (self.l * c ** 2) * v[..., 0] + self.l * c ** 3 * c2 * v[..., 1]
-        return np.stack([u1, u2], axis=-1)
+        return super().to_z(np.stack([e[..., 0], e[..., 1], phi, wrap(e[..., 2])], axis=-1))
 
     def default_timing(self, method: str) -> dict:
         # the planned z2 (steering) excursion grows like |dz4| / |dz1|^2: unless x_e must move

@@ -159,3 +159,64 @@ def test_space_robot_random_starts_to_the_default_goal(seed):
     if True:
         info = _run(env, agent, {"seed": seed}, 900)
         assert info["error"] < 1e-4 and agent.stage[0] == 3, (seed, info)
+
+
+# ----- holonomy+lift: the same method at the torque level -----------------------------------------
+def _run_lift(env_id, options, goal=None, max_steps=2000):
+    env = gym.make(env_id, terminate_on_success=False, max_episode_steps=10**6)
+    obs, _ = env.reset(**options)
+    agent = make_agent("holonomy+lift", env, **({} if goal is None else {"goal": goal}))
+    for k in range(max_steps):
+        a, _ = agent.predict(obs, episode_start=np.array([k == 0]))
+        obs, _, _, _, info = env.step(a)
+        if agent.stage[0] == 3 and info["error"] < 1e-3 and np.max(np.abs(env.unwrapped.state[3:])) < 1e-3:
+            break
+    return agent, info, env, k
+
+
+@pytest.mark.parametrize("env_id", ["SpaceRobotDynamic-v0", "SpaceRobotPhysics-v0"])
+def test_holonomy_lift_case_study(env_id):
+    """(30, -30, 30) deg -> (90, 30, -30) deg with torques: |e| < 1e-3 rad at rest (measured 5.6e-4 / 6.2e-4)."""
+    d = math.pi / 180
+    q0, qf = np.array([30, -30, 30]) * d, np.array([90, 30, -30]) * d
+    agent, info, env, k = _run_lift(env_id, {"options": {"state": q0, "goal": qf}}, goal=qf)
+    assert agent.stage[0] == 3 and info["error"] < 1e-3, info
+    # the same square as the kinematic method (side from the same holonomy equation)
+    assert math.degrees(agent.deltas[0][0]) == pytest.approx(-146.13, abs=0.05)
+    assert abs(math.degrees(agent.theta1_t1[0]) - 1.134) < 0.05  # phase 1 tracked closely
+    assert np.all(np.abs(env.unwrapped.state[3:]) < 1e-3)
+
+
+@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
+def test_holonomy_lift_random_starts(seed):
+    agent, info, env, k = _run_lift("SpaceRobotDynamic-v0", {"seed": seed})
+    assert agent.stage[0] == 3 and info["error"] < 1e-3, (seed, info)
+
+
+def test_holonomy_lift_batched_equals_single_and_evaluate_policy():
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    envs = [gym.make("SpaceRobotDynamic-v0") for _ in range(2)]
+    agent = make_agent("holonomy+lift", envs[0])
+    obs = np.stack([e.reset(seed=3 + i)[0] for i, e in enumerate(envs)])
+    start = np.ones(2, dtype=bool)
+    log = []
+    for k in range(40):
+        if k == 20:
+            obs[1] = envs[1].reset(seed=9)[0]
+            start[1] = True
+        a, _ = agent.predict(obs, episode_start=start)
+        log.append((obs.copy(), start.copy(), a.copy()))
+        start[:] = False
+        for i, e in enumerate(envs):
+            obs[i] = e.step(a[i])[0]
+    for i in range(2):
+        single = make_agent("holonomy+lift", envs[0])
+        for o, s, a in log:
+            assert np.allclose(single.predict(o[i][None], episode_start=s[i][None])[0][0], a[i], atol=1e-6)
+    venv = DummyVecEnv([lambda: Monitor(gym.make("SpaceRobotDynamic-v0", max_episode_steps=60)) for _ in range(2)])
+    venv.seed(0)
+    rewards, _ = evaluate_policy(make_agent("holonomy+lift", venv.envs[0]), venv, n_eval_episodes=2, return_episode_rewards=True)
+    assert np.all(np.isfinite(rewards))

@@ -164,3 +164,82 @@ def test_decode_reads_the_goal_frame_configuration():
     d = q[:2] - goal[:2]
     expected = np.concatenate([[c * d[0] + s * d[1], -s * d[0] + c * d[1], q[2]], q[3:] - 0.4])
     assert np.allclose(qg, expected, atol=1e-6)
+
+
+# ----- agents ---------------------------------------------------------------------------------
+TRAILER_AGENTS = ("samson", "sinusoidal", "piecewise", "polynomial")
+
+
+def _narrow_env(N, dt=0.05, steps=800, **kw):
+    """Starts inside the chart, well away from its border: headings and phi in +-0.3, +-0.2 rad."""
+    h = 0.3
+    return gym.make("NTrailer-v0", n_trailers=N, dt=dt, terminate_on_success=False, max_episode_steps=steps,
+                    start_low=[-2, -2, -0.2] + [-h] * (N + 1), start_high=[2, 2, 0.2] + [h] * (N + 1), **kw)
+
+
+def test_trailer_agents_are_registered():
+    for N in (0, 1, 3):
+        names = {a.name for a in agents_for(constants_of(gym.make("NTrailer-v0", n_trailers=N)))}
+        assert set(TRAILER_AGENTS) <= names
+        assert ("exponential" in names) == (N == 0)  # n = N + 4 <= 4 (see SigmaExponentialAgent)
+    assert not {"samson", "polynomial"} & {a.name for a in agents_for(constants_of(gym.make("NTrailer-v0", order=2)))}
+
+
+def _final_error(env, name, seed, steps, **kw):
+    obs, _ = env.reset(seed=seed)
+    agent = make_agent(name, env, **kw)
+    for k in range(steps):
+        a, _ = agent.predict(obs[None], episode_start=np.array([k == 0]))
+        obs, _, term, _, info = env.step(a[0])
+        assert not term, (name, seed, k, info)
+    s = env.unwrapped.state
+    return float(np.max(np.abs(np.concatenate([s[:2], (s[2:] + np.pi) % (2 * np.pi) - np.pi]))))
+
+
+@pytest.mark.parametrize("seed", [2, pytest.param(0, marks=pytest.mark.slow)])
+def test_sinusoidal_parks_one_trailer_at_fine_dt(seed):
+    """Open loop, N = 1, dt = 0.01, 40 s: max |q - q_f| < 1e-2 (measured 2.2e-3 from seed 0)."""
+    env = _narrow_env(1, dt=0.01, steps=10**6)
+    assert _final_error(env, "sinusoidal", seed, 4000) < 1e-2
+
+
+@pytest.mark.parametrize("seed", [2, pytest.param(0, marks=pytest.mark.slow)])
+def test_samson_one_trailer_converges_slowly(seed):
+    """Time-varying feedback, N = 1: max |q - q_f| < 0.35 after 60 s (measured 0.29 / 0.30)."""
+    env = _narrow_env(1, steps=10**6)
+    assert _final_error(env, "samson", seed, 1200) < 0.35
+
+
+@pytest.mark.parametrize("name", ["samson", "sinusoidal"])
+def test_trailer_batched_predict_equals_per_env_predict(name):
+    envs = [_narrow_env(1, steps=10**6) for _ in range(3)]
+    agent = make_agent(name, envs[0])
+    obs = np.stack([e.reset(seed=i)[0] for i, e in enumerate(envs)])
+    start = np.ones(3, dtype=bool)
+    log = []
+    for k in range(30):
+        if k == 12:
+            obs[1] = envs[1].reset(seed=7)[0]
+            start[1] = True
+        a, _ = agent.predict(obs, episode_start=start)
+        log.append((obs.copy(), start.copy(), a.copy()))
+        start[:] = False
+        for i, e in enumerate(envs):
+            obs[i] = e.step(a[i])[0]
+    for i in range(3):
+        single = make_agent(name, envs[0])
+        for o, s, a in log:
+            b, _ = single.predict(o[i][None], episode_start=s[i][None])
+            assert np.allclose(b[0], a[i], atol=1e-6)
+
+
+def test_trailer_agent_with_evaluate_policy():
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    venv = DummyVecEnv([lambda: Monitor(_narrow_env(1, steps=100)) for _ in range(2)])
+    venv.seed(0)
+    agent = make_agent("polynomial", venv.envs[0])
+    rewards, lengths = evaluate_policy(agent, venv, n_eval_episodes=2, return_episode_rewards=True)
+    assert len(rewards) == 2 and np.all(np.isfinite(rewards)) and min(rewards) > -1000.0

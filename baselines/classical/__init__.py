@@ -19,14 +19,16 @@ Rear-wheel-drive car (CarLike-v0, drive="rear"), through the local chained chart
   samson (time-varying); sinusoidal, piecewise, polynomial (open loop). See `car`.
 Second-order / torque-level unicycle (Unicycle-v0 with order=2, UnicycleDynamic-v0):
   dfl (dynamic feedback linearization, position stabilizer; singular at v1 = 0, guarded).
-N-trailer (NTrailer-v0): nothing registered. N = 0 is the car; for N >= 1 a chained chart
-exists only through the general (Goursat) construction of refs. [41, 56] (s. 7.8.1): the
-sufficient condition of s. 7.8.1 fails from N = 2 (`tests/test_analysis_systems.py::
-test_ntrailer_sufficient_condition_fails_from_two_trailers`; Murray's test holds at generic
-points), and no
-chart is implemented and verified here.
+N-trailer (NTrailer-v0, any N; n = N + 4), through the flat-output chained chart of the
+general (Goursat) construction [41, 56] (`trailer.TrailerChart`; the car's chart is its N = 0
+case; valid for |theta_N| < pi/2, |theta_i - theta_{i-1}| < pi/2, |phi| < pi/2):
+  samson, sinusoidal, piecewise, polynomial (and exponential for N = 0, n = 4). Registered but
+  measured NOT to park in the 40 s episode from N = 1 (slow, the steering stop, open-loop
+  instability of backing trailers); the numbers are in the agents' docstrings in `trailer`.
 PPR robot under the weighted pseudoinverse (PPR-v0): holonomy (square cycle of section 7.8.2).
-Three-body space robot (SpaceRobot-v0, n_bodies = 3): holonomy (two-phase feedback of 7.8.4).
+Three-body space robot (SpaceRobot-v0, n_bodies = 3): holonomy (two-phase feedback of 7.8.4);
+at order 2 / torque level (SpaceRobotDynamic-v0, SpaceRobotPhysics-v0, SpaceRobot-v0 order=2):
+holonomy+lift (computed-torque tracking of the same joint path, corrected per cycle).
 Second-order / dynamic unicycle (Unicycle-v0 order=2, UnicycleDynamic-v0):
 hybrid+lift, polar+lift, canudas+lift (backstepping / computed torque, section 7.6).
 """
@@ -41,7 +43,7 @@ from baselines.classical.car import CarOpenLoopAgent, CarSamsonAgent, is_kinemat
 from baselines.classical.chained import IdentityChart
 from baselines.classical.chained_feedback import ChainedSamsonAgent, SigmaExponentialAgent
 from baselines.classical.dfl import DFLAgent, is_second_order_unicycle
-from baselines.classical.holonomy import HolonomyPPRAgent, HolonomySpaceRobotAgent
+from baselines.classical.holonomy import HolonomyLiftAgent, HolonomyPPRAgent, HolonomySpaceRobotAgent, is_three_body_space_robot_order2
 from baselines.classical.openloop import OpenLoopAgent, UnicycleChart
 from baselines.classical.unicycle import CanudasAgent, HybridAgent, PolarAgent, RTRAgent, SamsonAgent
 
@@ -108,6 +110,14 @@ for _m in ("sinusoidal", "piecewise", "polynomial"):
     add_variant(_m, is_kinematic_rear_car, (lambda m: (lambda c, **kw: CarOpenLoopAgent(c, m, **kw)))(_m), "")
 
 
+from baselines.classical.trailer import TrailerExponentialAgent, TrailerOpenLoopAgent, TrailerSamsonAgent, is_kinematic_trailer  # noqa: E402
+
+add_variant("samson", is_kinematic_trailer, TrailerSamsonAgent, "")
+add_variant("exponential", lambda c: is_kinematic_trailer(c) and c.n <= 4, TrailerExponentialAgent, "")
+for _m in ("sinusoidal", "piecewise", "polynomial"):
+    add_variant(_m, is_kinematic_trailer, (lambda m: (lambda c, **kw: TrailerOpenLoopAgent(c, m, **kw)))(_m), "")
+
+
 add_variant("dfl", is_second_order_unicycle, DFLAgent, "dynamic feedback linearization of the unicycle, position stabilizer (s. 7.6; De Luca-Oriolo-Vendittelli)")
 
 
@@ -125,6 +135,8 @@ def is_three_body_space_robot(c: EnvConstants) -> bool:
 
 
 add_variant("holonomy", is_three_body_space_robot, HolonomySpaceRobotAgent, "")
+add_variant("holonomy+lift", is_three_body_space_robot_order2, HolonomyLiftAgent,
+            "holonomy method of s. 7.8.4 at the torque level: computed-torque tracking of the shape move and square cycle, corrected per cycle (s. 7.6)")
 
 
 from baselines.classical.lift import LiftAgent, is_unicycle_order2  # noqa: E402

@@ -42,7 +42,7 @@ from scipy.integrate import solve_ivp
 
 __all__ = [
     "Segment", "Plan", "ChainedChart", "IdentityChart",
-    "plan_sinusoidal", "plan_piecewise", "plan_polynomial", "plan", "simulate_plan", "sampled_inputs",
+    "plan_sinusoidal", "plan_piecewise", "plan_polynomial", "plan", "simulate_plan", "sampled_inputs", "input_sampler",
     "sinusoidal_change",
 ]
 
@@ -299,18 +299,62 @@ def sampled_inputs(p: Plan, z0, chart: ChainedChart, dt: float) -> np.ndarray:
     z1 = theta is then exact at every step); the remaining zero-order-hold error is O(dt^2)
     per step in the coupled coordinates.
     """
-    sols = simulate_plan(p, z0, chart, dense=True)
-    n = np.asarray(z0).shape[0]
+    return input_sampler(p, z0, chart)(dt, 1.0)
+
+
+def input_sampler(p: Plan, z0, chart: ChainedChart, nodes: int = 12) -> Callable[[float, float], np.ndarray]:
+    """sample(dt, s): the per-period averaged inputs (K, m) of p time-scaled by s (`Plan.scaled`).
+
+    The chained-form trajectory is integrated once (solve_ivp, rtol 1e-12, dense). The system
+    is driftless and the chart's input map linear in v, so the scaled plan's physical inputs are
+    u_s(t) = u(t / s) / s and their average over [k dt, (k+1) dt) is
+    (U(t_{k+1} / s) - U(t_k / s)) / dt with U the integral of u = chart.inputs(z, v). Each
+    period is split at the segment ends (where v may jump) and integrated by `nodes`-point
+    Gauss-Legendre quadrature, with one batched chart.inputs call for all nodes.
+    """
+    z0 = np.asarray(z0, dtype=float)
+    n = z0.shape[0]
+    sols, t0 = [], 0.0
+    z = z0
+    for seg in p.segments:
+        def rhs(t, zz, seg=seg):
+            v1, v2 = seg.v(t)
+            dz = np.empty(n)
+            dz[0] = v1
+            dz[1] = v2
+            dz[2:] = zz[1:-1] * v1
+            return dz
+
+        sol = solve_ivp(rhs, (0.0, seg.duration), z, method="DOP853", rtol=1e-12, atol=1e-13, dense_output=True)
+        sols.append((t0, seg, sol.sol))
+        z = sol.y[:, -1]
+        t0 += seg.duration
     total = p.duration
-    K = int(math.ceil(total / dt - 1e-9))
-    grid = np.minimum(np.arange(K + 1) * dt, total)
+    ends = np.array([t + seg.duration for t, seg, _ in sols])
+    xg, wg = _gauss(nodes)
 
-    def U(t: float) -> np.ndarray:
-        for t0, d, s in sols:
-            if t <= t0 + d + 1e-12:
-                return s(min(max(t - t0, 0.0), d))[n:]
-        t0, d, s = sols[-1]
-        return s(d)[n:]
+    def sample(dt: float, s: float = 1.0) -> np.ndarray:
+        K = int(math.ceil(total * s / dt - 1e-9))
+        grid = np.minimum(np.arange(K + 1) * dt / s, total)
+        cuts = np.union1d(grid, np.concatenate([[0.0], ends]))
+        lo, hi = cuts[:-1], cuts[1:]
+        keep = hi - lo > 1e-15
+        lo, hi = lo[keep], hi[keep]
+        period = np.clip(np.searchsorted(grid, 0.5 * (lo + hi)) - 1, 0, K - 1)
+        which = np.minimum(np.searchsorted(ends, 0.5 * (lo + hi)), len(sols) - 1)
+        tq = lo[:, None] + (hi - lo)[:, None] * xg[None, :]  # (P, nodes)
+        wq = (hi - lo)[:, None] * wg[None, :]
+        zq = np.empty(tq.shape + (n,))
+        vq = np.empty(tq.shape + (2,))
+        for j, (ts, seg, sol) in enumerate(sols):
+            rows = which == j
+            if rows.any():
+                local = np.clip(tq[rows] - ts, 0.0, seg.duration)
+                zq[rows] = np.moveaxis(sol(local.ravel()), 0, -1).reshape(local.shape + (n,))
+                vq[rows] = np.array([seg.v(float(t)) for t in local.ravel()], dtype=float).reshape(local.shape + (2,))
+        u = np.asarray(chart.inputs(zq.reshape(-1, n), vq.reshape(-1, 2)), dtype=float).reshape(tq.shape + (-1,))
+        out = np.zeros((K, u.shape[-1]))
+        np.add.at(out, period, np.sum(wq[..., None] * u, axis=1))
+        return out / dt
 
-    Us = np.stack([U(float(t)) for t in grid])
-    return np.diff(Us, axis=0) / dt
+    return sample

@@ -22,7 +22,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from baselines.agents import EnvConstants
-from baselines.classical.base import ClassicalAgent, wrap
+from baselines.classical.base import ClassicalAgent, encoded_dim, wrap
 
 __all__ = ["ppr_alpha", "ppr_square_q3", "ppr_holonomy", "ppr_side", "HolonomyPPRAgent"]
 
@@ -332,3 +332,169 @@ class HolonomySpaceRobotAgent(ClassicalAgent):
                 j = int(np.argmax(np.abs(err)))  # one joint at a time (a side of the square)
                 u[i, j] = np.clip(err[j] / self.dt, -self.k_theta, self.k_theta)
         return u
+
+
+# ----- the same method at the torque level (section 7.6 / 7.7) ----------------------------------
+def is_three_body_space_robot_order2(c: EnvConstants) -> bool:
+    """SpaceRobotDynamic-v0 / SpaceRobotPhysics-v0 (torques) and SpaceRobot-v0 order=2 (accelerations), n_bodies = 3."""
+    return c.system == "space_robot" and c.order == 2 and c.n == 3 and c.m == 2
+
+
+def _quintic(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rest-to-rest profile p(s) = 10 s^3 - 15 s^4 + 6 s^5 on [0, 1] and its first two derivatives."""
+    s = np.clip(s, 0.0, 1.0)
+    return 10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4, 60 * s - 180 * s**2 + 120 * s**3
+
+
+class HolonomyLiftAgent(ClassicalAgent):
+    """`holonomy+lift`: the two-phase holonomy method of section 7.8.4 at the dynamic level.
+
+    theta_1 changes along a joint path by the line integral of s(phi) (7.52), whatever the
+    speed, so the kinematic method only needs the joint *path*: it is lifted by making the
+    joints track rest-to-rest motions along the same path with computed torque (7.42):
+
+        a = phi_r'' + K_d (phi_r' - v) + K_p (phi_r - phi),   tau = M(phi) a + m(phi, v),
+
+    (SpaceRobotDynamic-v0 / SpaceRobotPhysics-v0; SpaceRobot-v0 with order=2 takes a itself),
+    with M, m from the agent's own model built from the documented body parameters.
+    1. shape first: a straight joint-space move phi0 -> phi_f (quintic time law), then
+       theta_1(t1) is read from the observation at rest;
+    2. the square of side Delta for gamma = theta_1f - theta_1(t1) (`space_side`, as the
+       kinematic agent), traced one side at a time (phi_1 += Delta, phi_2 += Delta, back);
+    3. tracking errors bend the path a little, so after each cycle the residual theta_1 error
+       is measured at rest and, if above `theta_tol`, corrected by another cycle (at most
+       `max_corrections`); finally phi_f is held (PD + computed torque).
+    Each move lasts T = max(t_min, sqrt(5.78 |dphi| / a_lim)) (the quintic's peak
+    acceleration is 5.77 |dphi| / T^2), a_lim = `accel_fraction` of what tau_max gives through
+    the largest M(phi) row on the move. A move ends when its time is over and the joints are
+    settled (|phi_r - phi| and |v| < `settle`) or `settle_timeout` s later. Saturation: the
+    torque is clipped to tau_max (rarely active with these move times).
+    """
+
+    name = "holonomy+lift"
+
+    def __init__(self, constants: EnvConstants, goal=None, k_p: float = 25.0, k_d: float = 10.0, t_min: float = 1.0, accel_fraction: float = 0.5,
+                 theta_tol: float = 1e-3, max_corrections: int = 3, settle: float = 1e-3, settle_timeout: float = 2.0, delta_max: float = math.pi) -> None:
+        super().__init__(constants)
+        from nonholonomic_envs.systems.space_robot import SpaceRobot
+        from nonholonomic_envs.systems.space_robot_dynamics import SpaceRobotDynamic
+
+        if constants.n != 3:
+            raise ValueError(f"the square cycle of section 7.8.4 is for the three-body robot (n = 3), got n = {constants.n}")
+        self.model = SpaceRobot(constants.params)
+        self.plant = SpaceRobotDynamic(system=self.model)
+        self.torque = constants.env_id in ("SpaceRobotDynamic-v0", "SpaceRobotPhysics-v0")
+        self.goal = np.zeros(3) if goal is None else np.asarray(goal, dtype=float)
+        self.k_p, self.k_d, self.t_min, self.accel_fraction = float(k_p), float(k_d), float(t_min), float(accel_fraction)
+        self.theta_tol, self.max_corrections, self.settle, self.settle_timeout = float(theta_tol), int(max_corrections), float(settle), float(settle_timeout)
+        self.delta_max = float(delta_max)
+        self.moves: list[list[tuple[np.ndarray, np.ndarray, float]]] = []
+        self.move_start = np.zeros(0)
+        self.stage = np.zeros(0, dtype=np.int64)
+        self.cycles_done = np.zeros(0, dtype=np.int64)
+        self.t1 = np.zeros(0)
+        self.theta1_t1 = np.zeros(0)
+        self.deltas: list[list[float]] = []
+
+    def allocate(self, n_envs: int) -> None:
+        super().allocate(n_envs)
+        self.moves = [[] for _ in range(n_envs)]
+        self.move_start = np.zeros(n_envs)
+        self.stage = np.zeros(n_envs, dtype=np.int64)
+        self.cycles_done = np.zeros(n_envs, dtype=np.int64)
+        self.t1 = np.full(n_envs, np.nan)
+        self.theta1_t1 = np.full(n_envs, np.nan)
+        self.deltas = [[] for _ in range(n_envs)]
+
+    def reset_envs(self, mask):
+        super().reset_envs(mask)
+        for i in np.flatnonzero(mask):
+            self.moves[i] = []
+            self.stage[i] = 0
+            self.cycles_done[i] = 0
+            self.t1[i] = np.nan
+            self.deltas[i] = []
+
+    def decode(self, obs):
+        """(e, v) (B, 5): the goal-frame error, then v read after the absolute joint angles."""
+        obs = np.asarray(obs, dtype=float)
+        e = super().decode(obs)
+        k = encoded_dim(self.constants.angle_mask) + 4  # e, then (cos, sin) of phi_1, phi_2
+        return np.concatenate([e, obs[:, k : k + 2]], axis=-1)
+
+    def _duration(self, a: np.ndarray, b: np.ndarray) -> float:
+        d = float(np.max(np.abs(b - a)))
+        if d == 0.0:
+            return self.t_min
+        Ms = [self.plant.dynamics.M(np.concatenate([[0.0], p])[None])[0] for p in (a, b, 0.5 * (a + b))]
+        a_lim = self.accel_fraction * float(np.min(self.constants.u_max)) / max(float(np.max(np.sum(np.abs(M), axis=-1))) for M in Ms)
+        if not self.torque:
+            a_lim = self.accel_fraction * float(np.min(self.constants.u_max))
+        return max(self.t_min, math.sqrt(5.78 * d / a_lim))
+
+    def _square(self, i: int, phi: np.ndarray, gamma: float) -> None:
+        delta, cycles = space_side(self.model, self.goal[1:], gamma, self.delta_max)
+        self.deltas[i].append(delta)
+        f = self.goal[1:]
+        corners = [f + [delta, 0.0], f + [delta, delta], f + [0.0, delta], f.copy()] * cycles
+        pts = [phi, *corners]
+        self.moves[i] = [(pts[j], pts[j + 1], self._duration(pts[j], pts[j + 1])) for j in range(len(corners))]
+
+    def _reference(self, i: int, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        a, b, T = self.moves[i][0]
+        s = (t - self.move_start[i]) / T
+        p, dp, ddp = _quintic(np.asarray(s))
+        return a + (b - a) * p, (b - a) * dp / T, (b - a) * ddp / T**2, bool(s >= 1.0)
+
+    def update(self, e, t):
+        for i in range(e.shape[0]):
+            phi, v = e[i, 1:3] + self.goal[1:], e[i, 3:5]
+            if self.stage[i] == 0:  # plan phase 1
+                self.moves[i] = [(phi.copy(), self.goal[1:].copy(), self._duration(phi, self.goal[1:]))]
+                self.move_start[i] = t[i]
+                self.stage[i] = 1
+                continue
+            if self.stage[i] == 3 or not self.moves[i]:
+                continue
+            r, _, _, over = self._reference(i, t[i])
+            b = self.moves[i][0][1]
+            late = t[i] - self.move_start[i] - self.moves[i][0][2]
+            if over and ((np.all(np.abs(b - phi) < self.settle) and np.all(np.abs(v) < self.settle)) or late > self.settle_timeout):
+                self.moves[i].pop(0)
+                self.move_start[i] = t[i]
+                if self.moves[i]:
+                    a0, b0, _ = self.moves[i][0]
+                    self.moves[i][0] = (phi.copy(), b0, self._duration(phi, b0))  # start from where we are
+                    continue
+                gamma = float(wrap(-e[i, 0]))
+                if self.stage[i] == 1:
+                    self.t1[i], self.theta1_t1[i] = t[i], float(e[i, 0] + self.goal[0])
+                elif self.stage[i] == 2:
+                    self.cycles_done[i] += 1
+                if abs(gamma) < self.theta_tol or (self.stage[i] == 2 and self.cycles_done[i] > self.max_corrections):
+                    self.stage[i] = 3
+                    continue
+                self.stage[i] = 2
+                self._square(i, phi, gamma)
+
+    def control(self, e, t):
+        B = e.shape[0]
+        acc = np.zeros((B, 2))
+        for i in range(B):
+            phi, v = e[i, 1:3] + self.goal[1:], e[i, 3:5]
+            if self.stage[i] in (1, 2) and self.moves[i]:
+                r, dr, ddr, _ = self._reference(i, t[i])
+            else:
+                r, dr, ddr = self.goal[1:], np.zeros(2), np.zeros(2)
+            acc[i] = ddr + self.k_d * (dr - v) + self.k_p * (r - phi)
+        if not self.torque:
+            return acc
+        x = np.concatenate([e[:, :3] + self.goal, e[:, 3:5]], axis=-1)
+        return self.plant.computed_torque(x, acc)
+
+    def act(self, obs):
+        e = self.decode(obs)
+        self.update(e, self.t)
+        u = self.control(e, self.t)
+        self.steps += 1
+        return u  # clipped to tau_max (a_max) by predict

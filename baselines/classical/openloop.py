@@ -24,7 +24,7 @@ import numpy as np
 
 from baselines.agents import EnvConstants
 from baselines.classical.base import ClassicalAgent, wrap
-from baselines.classical.chained import ChainedChart, plan, sampled_inputs
+from baselines.classical.chained import ChainedChart, input_sampler, plan
 from baselines.classical.unicycle import from_chained_inputs, to_chained
 
 __all__ = ["UnicycleChart", "OpenLoopAgent"]
@@ -84,15 +84,16 @@ class OpenLoopAgent(ClassicalAgent):
         zf = self.chart.goal_z()
         p = plan(self.method, z0, zf, **self.timing)
         s = 1.0
-        u = sampled_inputs(p, z0, self.chart, self.dt)
+        sample = input_sampler(p, z0, self.chart)
+        u = sample(self.dt, s)
         for _ in range(6):
             ratio = float(np.max(np.abs(u) / self.constants.u_max)) if u.size else 0.0
             if ratio <= 1.0:
                 break
             s *= ratio * 1.02
-            if not p.scaled(s).duration / self.dt <= self.max_plan_steps:
+            if not p.duration * s / self.dt <= self.max_plan_steps:
                 return none, s
-            u = sampled_inputs(p.scaled(s), z0, self.chart, self.dt)
+            u = sample(self.dt, s)
         if not np.all(np.isfinite(u)):
             return none, s
         return u, s

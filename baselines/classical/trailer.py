@@ -53,8 +53,10 @@ from baselines.agents import EnvConstants
 from baselines.classical import jets
 from baselines.classical.base import decode_error, encoded_dim, wrap
 from baselines.classical.chained import ChainedChart
+from baselines.classical.chained_feedback import ChainedSamsonAgent, SigmaExponentialAgent
+from baselines.classical.openloop import OpenLoopAgent
 
-__all__ = ["TrailerChart", "trailer_decode", "is_kinematic_trailer"]
+__all__ = ["TrailerChart", "trailer_decode", "is_kinematic_trailer", "trailer_chart", "TrailerSamsonAgent", "TrailerExponentialAgent", "TrailerOpenLoopAgent"]
 
 
 def is_kinematic_trailer(c: EnvConstants) -> bool:
@@ -92,6 +94,22 @@ class TrailerChart(ChainedChart):
         self.N = int(self.lengths.shape[0])
         self.n = self.N + 4
         self.body = np.concatenate([[self.l], self.lengths])  # l_0 = l, l_1..l_N
+
+    def default_timing(self, method: str) -> dict:
+        """Planner defaults: how far z1 = x_N must move before the plan goes straight there.
+
+        The planned z2 (steering) excursion grows like |dz_n| / |dz1|^(n-2): unless x_N must move
+        by >= min_dz1 anyway, the linear plans go through an intermediate point z1_detour aside
+        (section 7.8.1). N = 0 (the car): 2 / 2.5 m (polynomial), 2.5 / 3 m (piecewise), which
+        keep |phi| inside the default stop pi/4 from the car tests' starts; N >= 1: 3 / 3.5 m
+        and 3.5 / 4 m (not tuned further; see the agents' measured results in `TrailerOpenLoopAgent`).
+        """
+        far = self.N >= 1
+        if method == "polynomial":
+            return {"T": 10.0, "min_dz1": 3.0 if far else 2.0, "z1_detour": 3.5 if far else 2.5}
+        if method == "piecewise":  # piecewise-constant v2 makes larger z2 excursions
+            return {"T": 12.0, "min_dz1": 3.5 if far else 2.5, "z1_detour": 4.0 if far else 3.0}
+        return {"t1": 2.0, "T": 6.0}
 
     # ----- coordinates --------------------------------------------------------------------
     def shape_coords(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -257,3 +275,46 @@ def trailer_chart(c: EnvConstants) -> TrailerChart:
 class _TrailerDecode:
     def decode(self, obs):
         return trailer_decode(obs, self.constants.angle_mask)
+
+
+class TrailerSamsonAgent(_TrailerDecode, ChainedSamsonAgent):
+    """`ChainedSamsonAgent` (n = N + 4) on the N-trailer's flat-output chart.
+
+    Too slow for the 40 s episode (algebraic convergence, and the law does not know the
+    steering stop, which it reaches from some starts). Measured max |q - q_f| after 60 s, dt =
+    0.05, starts x, y in [-2, 2], phi in [-0.2, 0.2], headings in [-0.3, 0.3] (seeds 0-3):
+    N = 1: 0.30, 0.78, 0.29, 0.29; N = 2: 0.80, 1.83, 0.81, 0.79; N = 3: 1.21, 2.04, 0.73, 0.64.
+    """
+
+    def __init__(self, constants: EnvConstants, **kwargs) -> None:
+        super().__init__(constants, trailer_chart(constants), **kwargs)
+
+
+class TrailerExponentialAgent(_TrailerDecode, SigmaExponentialAgent):
+    """`SigmaExponentialAgent` (n = N + 4) on the N-trailer's flat-output chart."""
+
+    def __init__(self, constants: EnvConstants, **kwargs) -> None:
+        super().__init__(constants, trailer_chart(constants), **kwargs)
+
+
+class TrailerOpenLoopAgent(_TrailerDecode, OpenLoopAgent):
+    """Open-loop chained-form steering (section 7.8.1) of the N-trailer.
+
+    A plan in z never leaves the chart (its inverse maps all of R^n into the domain, so it
+    never jackknifes), but two things break it in the env: (1) backing a trailer is unstable,
+    so the O(dt^2) zero-order-hold error of the replayed inputs grows along backward legs;
+    (2) the steering stop |phi| <= phi_max = pi/4 is not in the chained model: where a plan
+    asks for more steering the stop holds phi, the train leaves the plan and may jackknife.
+    Measured max |q - q_f| (starts as in `TrailerSamsonAgent`, seeds 0-2, 40 s unless said):
+      dt = 0.05 (default): sinusoidal N = 1: 0.054, 3.9, 0.038; N = 2: 3.3, 3.3, 1.2; N = 3:
+        0.88, 1.8, 0.95 (plans time-scaled x21-x595 to respect u_max: unfinished);
+        polynomial N = 1: 0.96, 0.78, 0.084; N = 2: jackknife after the steering stop (every
+        seed); N = 3: jackknife, jackknife, 2.05; piecewise N = 1: 0.70, 0.39, 0.066; N = 2: jackknife, jackknife, 0.62;
+        N = 3: jackknife, jackknife, 2.5.
+      dt = 0.01: sinusoidal N = 1: 2.2e-3 (seed 0, 40 s), 9.2e-3 (seed 1, 200 s).
+    So only sinusoidal steering with one trailer and a fine control period parks the train
+    (`tests/test_classical_trailer.py::test_sinusoidal_parks_one_trailer_at_fine_dt`).
+    """
+
+    def __init__(self, constants: EnvConstants, method: str, **timing) -> None:
+        super().__init__(constants, trailer_chart(constants), method, **timing)

@@ -77,16 +77,6 @@ class CarChart(TrailerChart):
         phi = e[..., 4] if e.shape[-1] >= 5 else e[..., 3]
         return super().to_z(np.stack([e[..., 0], e[..., 1], phi, wrap(e[..., 2])], axis=-1))
 
-    def default_timing(self, method: str) -> dict:
-        # the planned z2 (steering) excursion grows like |dz4| / |dz1|^2: unless x_e must move
-        # by >= 2 m (2.5 m) anyway, the plans go through an intermediate point 2.5 m (3 m)
-        # aside, which keeps |phi| inside the default stop pi/4 from the tested starts
-        if method == "polynomial":
-            return {"T": 10.0, "min_dz1": 2.0, "z1_detour": 2.5}
-        if method == "piecewise":  # piecewise-constant v2 makes larger z2 excursions
-            return {"T": 12.0, "min_dz1": 2.5, "z1_detour": 3.0}
-        return {"t1": 2.0, "T": 6.0}
-
 
 class _CarDecode:
     def decode(self, obs):

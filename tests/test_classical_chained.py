@@ -129,6 +129,30 @@ def test_sigma_gains_place_the_poles(n):
     assert np.allclose(eig, np.sort(poles), atol=1e-8)
 
 
+@pytest.mark.parametrize("n", [5, 6])
+def test_sigma_closed_loop_peak_prediction_matches_solve_ivp(n):
+    """The exact LTI peak prediction used to pick the pre-phase target equals a solve_ivp closed loop."""
+    from scipy.integrate import solve_ivp
+
+    from baselines.agents import constants_of
+    from baselines.classical.chained import IdentityChart
+    from baselines.classical.chained_feedback import SigmaExponentialAgent, sigma_exponential_law
+
+    agent = SigmaExponentialAgent(constants_of(gym.make("ChainedForm-v0", n=n)), IdentityChart(n))
+    rng = np.random.default_rng(n)
+    for _ in range(3):
+        z = np.concatenate([[rng.choice([-1, 1]) * rng.uniform(1.0, 3.0)], rng.uniform(-0.5, 0.5, n - 1)])
+        xi = np.array([z[1]] + [z[i] / z[0] ** (i - 1) for i in range(2, n)])
+
+        def rhs(t, zz):
+            v = sigma_exponential_law(zz[None], agent.k, agent.K)[0]
+            return np.concatenate([v, zz[1:-1] * v[0]])
+
+        sol = solve_ivp(rhs, (0.0, 12.0), z, rtol=1e-10, atol=1e-12, max_step=0.01)
+        true_peak = np.max(np.abs(sol.y[1:]))  # z2..zn (|z1| only decreases)
+        assert agent._closed_loop_peak(np.array([z[0]]), xi[None])[0] == pytest.approx(true_peak, rel=5e-3)
+
+
 def test_sigma_gains_documented_example():
     from baselines.classical.chained_feedback import sigma_gains
 
@@ -156,6 +180,8 @@ CHAINED_TOL = {
     ("samson", 4): (40.0, 0.4),
     ("exponential", 3): (20.0, 1e-4),
     ("exponential", 4): (20.0, 1e-3),
+    ("exponential", 5): (40.0, 1e-3),
+    ("exponential", 6): (60.0, 1e-3),
     ("sinusoidal", 3): (None, 1e-2),
     ("sinusoidal", 5): (None, 1e-2),
     ("piecewise", 4): (None, 1e-2),

@@ -12,7 +12,8 @@ Unicycle (any goal, through the goal-frame error of the observation):
   samson, hybrid, rtr, polar, canudas (feedback); sinusoidal, piecewise, polynomial
   (open-loop steering in chained form, planned from the first observation).
 Chained form of any n (ChainedForm-v0, whose observation is the chained error in the goal's
-frame, itself a chained-form state): samson (time-varying), exponential (sigma-process),
+frame, itself a chained-form state): samson (time-varying), exponential (sigma-process;
+n <= 6: for n = 7 two of 16 seeded starts leave the arena, see SigmaExponentialAgent),
 sinusoidal, piecewise, polynomial.
 Rear-wheel-drive car (CarLike-v0, drive="rear"), through the local chained chart of s. 7.8.1
 (valid for |theta_e| < pi/2 from the goal heading, |phi| < phi_max; parks with phi = 0):
@@ -100,7 +101,7 @@ add_variant("polynomial", is_kinematic_unicycle, _open_loop("polynomial", lambda
 
 _chained = lambda c: IdentityChart(c.n)  # noqa: E731
 add_variant("samson", is_kinematic_chained, lambda c, **kw: ChainedSamsonAgent(c, _chained(c), **kw), "")
-add_variant("exponential", lambda c: is_kinematic_chained(c) and c.n <= 4, lambda c, **kw: SigmaExponentialAgent(c, _chained(c), **kw), "exponential nonsmooth feedback of the chained form, sigma-process (Astolfi 1996; cf. ref. [74])")
+add_variant("exponential", lambda c: is_kinematic_chained(c) and c.n <= 6, lambda c, **kw: SigmaExponentialAgent(c, _chained(c), **kw), "exponential nonsmooth feedback of the chained form, sigma-process (Astolfi 1996; cf. ref. [74])")
 for _m in ("sinusoidal", "piecewise", "polynomial"):
     add_variant(_m, is_kinematic_chained, _open_loop(_m, _chained), "")
 

@@ -107,19 +107,25 @@ class SigmaExponentialAgent(ClassicalAgent):
     xi-chain at -2, -2.5, -3, ... (n = 3: v2 = -(5.5 z2 - 10.5 z3/z1)); a stand-in for the
     exponential law of chapter ref. [74], not its exact form. Discontinuous at z1 = 0.
     The open-loop xi-chain has the unstable modes 0, k, ..., (n-2) k, so a large initial
-    xi makes huge transients; hence each episode first moves z1 (v2 = 0, an exactly
-    predictable free motion) to the nearest |z1*| >= z1_min = 0.3 from which every xi_i
-    starts below xi_max (1 for n <= 4, 0.25 for n >= 5), then applies the law for good. Exponential, with
-    large inputs; saturation scales the inputs down together, i.e. slows the motion along
-    the same path. Registered for ChainedForm-v0 with n <= 4: there (u_max = (2, 2),
-    dt = 0.05, starts in [-1, 1]^n) |e| < 1e-3 after 20 s. For n = 5 the xi-transients
-    (z2 up to ~10) leave the default arena from 5 of 16 seeded starts, for n >= 6 they do
-    not settle within 60 s: the law is not registered there.
+    xi makes huge transients; hence each episode first (a) brings z2 to 0 with v1 = 0 (nothing
+    else moves; dead-beat), then (b) moves z1 (v2 = 0, an exactly predictable free motion) to
+    the nearest |z1*| >= z1_min = 0.3 from which every xi_i starts below xi_max (1 for n <= 4,
+    0.25 for n >= 5) and the closed loop, predicted exactly (linear xi-chain), keeps
+    max_i |z_i| below peak_max = 8 (the default arena is |z_i| <= 10), then applies the law for
+    good. Without (a) the z2 the start comes with feeds the unstable chain: for n = 5 the
+    transient reached |z2| ~ 26 and 4 (earlier 5) of 16 seeded starts left the arena.
+    Exponential, with large inputs; saturation scales the inputs down together, i.e. slows
+    the motion along the same path. Measured on ChainedForm-v0 (u_max = (2, 2), dt = 0.05,
+    starts in [-1, 1]^n, seeds 100-115): n = 5: 16/16 with |e| < 1e-3 after 40 s (peak
+    |z| 8.1); n = 6: 16/16 after 60 s (peak 8.0); n = 7: 14/16, two leave the arena (peak
+    10.2: no target meets peak_max; other pole sets tried, incl. LQR, do not fix it). So the
+    law is registered for n <= 6; n = 3, 4: |e| < 1e-3 after 20 s as before.
     """
 
     name = "exponential"
 
-    def __init__(self, constants: EnvConstants, chart: ChainedChart, k: float = 1.0, poles: tuple[float, ...] | None = None, z1_min: float = 0.3, xi_max: float | None = None) -> None:
+    def __init__(self, constants: EnvConstants, chart: ChainedChart, k: float = 1.0, poles: tuple[float, ...] | None = None, z1_min: float = 0.3, xi_max: float | None = None,
+                 peak_max: float = 8.0) -> None:
         super().__init__(constants)
         self.chart = chart
         n = chart.n
@@ -130,13 +136,27 @@ class SigmaExponentialAgent(ClassicalAgent):
         self.K = sigma_gains(n, self.k, self.poles)
         self.z1_min = float(z1_min)
         self.xi_max = float(xi_max) if xi_max is not None else (1.0 if n <= 4 else 0.25)
-        self.mode = np.zeros(0, dtype=np.int64)  # 0: new episode, 1: moving z1 away from 0, 2: exponential
+        self.peak_max = float(peak_max)
+        # closed-loop xi-chain A - B K, for the exact peak prediction of `_pre_target`
+        m = n - 1
+        A = np.zeros((m, m))
+        for r in range(1, m):
+            A[r, r - 1], A[r, r] = -self.k, self.k * r
+        from scipy.linalg import expm
+
+        self._pred_h = 0.02 / self.k
+        self._pred_steps = int(12.0 / (self.k * self._pred_h))
+        self._phi_step = expm((A - np.eye(m)[:, :1] @ self.K[None]) * self._pred_h)
+        self.mode = np.zeros(0, dtype=np.int64)  # 0: new episode, 3: z2 -> 0, 1: moving z1 to the target, 2: exponential
         self.target = np.zeros(0)
+        self.direction = np.zeros(0)
+        self.z2_tol = 1e-6
 
     def allocate(self, n_envs: int) -> None:
         super().allocate(n_envs)
         self.mode = np.zeros(n_envs, dtype=np.int64)
         self.target = np.zeros(n_envs)
+        self.direction = np.zeros(n_envs)
 
     def reset_envs(self, mask):
         super().reset_envs(mask)
@@ -145,41 +165,74 @@ class SigmaExponentialAgent(ClassicalAgent):
     def update(self, e, t):
         z = self.chart.to_z(e)
         z1 = z[:, 0]
-        new = self.mode == 0
+        self.mode[(self.mode == 0) & (np.abs(z[:, 1]) >= self.z2_tol)] = 3
+        new = (self.mode == 0) | ((self.mode == 3) & (np.abs(z[:, 1]) < self.z2_tol))
         if new.any():
             self.target[new] = self._pre_target(z[new])
+            self.direction[new] = np.sign(self.target[new] - z1[new])
             self.mode[new] = np.where(np.abs(z1[new] - self.target[new]) < 1e-12, 2, 1)
-        self.mode = np.where((self.mode == 1) & (np.sign(self.target) * (z1 - self.target) >= 0), 2, self.mode)
+        self.mode = np.where((self.mode == 1) & (self.direction * (z1 - self.target) >= 0), 2, self.mode)
 
     def _pre_target(self, z: np.ndarray) -> np.ndarray:
         """Where to move z1 (with v2 = 0) before the law starts, per row of z (B, n).
 
         Moving z1 by d with v2 = 0 is exact: z_i -> sum_{j=2..i} z_j d^(i-j)/(i-j)! (the free
-        orbit of (7.45)). Among candidate targets |z1*| in [z1_min, 6] the first one (closest
-        to z1) with every xi_i = z_i(d)/z1*^(i-2) below xi_max is taken, else the smallest
-        max |xi|. Staying put is allowed if |z1| >= z1_min and xi is already small.
+        orbit of (7.45)). From z1* on, the closed loop is predictable too: z1 = z1* e^(-k t),
+        xi(t) = exp((A - B K) t) xi(0) and z_i = xi_i z1^(i-2). Among candidate targets
+        |z1*| in [z1_min, 6] the first one (closest to z1) is taken with every xi_i(0) below
+        xi_max and the predicted peak of max_i |z_i| over the free orbit and the closed loop
+        below `peak_max`; else the candidate with the smallest predicted peak. Staying put is
+        allowed if |z1| >= z1_min and both conditions hold.
         """
         n = z.shape[1]
         grid = np.concatenate([np.linspace(self.z1_min, 6.0, 120), -np.linspace(self.z1_min, 6.0, 120)])
         out = np.empty(z.shape[0])
+        frac = np.linspace(0.0, 1.0, 21)
         for r, row in enumerate(z):
             cands = np.concatenate([[row[0]] if abs(row[0]) >= self.z1_min else [], grid])
             d = cands - row[0]
-            worst = np.zeros_like(cands)
-            for i in range(3, n + 1):
-                zi = sum(row[j - 1] * d ** (i - j) / math.factorial(i - j) for j in range(2, i + 1))
-                worst = np.maximum(worst, np.abs(zi) / np.abs(cands) ** (i - 2))
-            ok = worst < self.xi_max
+            zs = np.empty((cands.shape[0], n))
+            zs[:, 0] = cands
+            peak = np.maximum(np.abs(cands), np.abs(row[0]))
+            for i in range(2, n + 1):
+                zs[:, i - 1] = sum(row[j - 1] * d ** (i - j) / math.factorial(i - j) for j in range(2, i + 1))
+                dd = d[:, None] * frac[None, :]  # along the free orbit
+                along = sum(row[j - 1] * dd ** (i - j) / math.factorial(i - j) for j in range(2, i + 1))
+                peak = np.maximum(peak, np.max(np.abs(along), axis=-1))
+            xi = np.stack([zs[:, 1]] + [zs[:, i] / cands ** (i - 1) for i in range(2, n)], axis=-1)
+            worst = np.max(np.abs(xi[:, 1:]), axis=-1) if n > 2 else np.zeros_like(cands)
+            peak = np.maximum(peak, self._closed_loop_peak(cands, xi))
+            ok = (worst < self.xi_max) & (peak < self.peak_max)
             if ok.any():
                 idx = np.flatnonzero(ok)
                 out[r] = cands[idx[np.argmin(np.abs(d[idx]))]]
             else:
-                out[r] = cands[np.argmin(worst)]
+                out[r] = cands[np.argmin(np.maximum(peak / self.peak_max, worst / self.xi_max))]
         return out
+
+    def _closed_loop_peak(self, z1: np.ndarray, xi: np.ndarray) -> np.ndarray:
+        """max over t of max_i |z_i(t)| under the law from (z1, xi) (C,), (C, n-1): exact LTI prediction."""
+        Phi = self._phi_step
+        x = xi.T.copy()  # (n-1, C)
+        n = xi.shape[1] + 1
+        powers = np.arange(0, n - 1)[:, None]
+        peak = np.max(np.abs(x) * np.abs(z1)[None, :] ** powers, axis=0)
+        decay = np.exp(-self.k * self._pred_h)
+        s = z1.copy()
+        for _ in range(self._pred_steps):
+            x = Phi @ x
+            s = s * decay
+            zi = np.abs(x) * np.abs(s)[None, :] ** powers
+            peak = np.maximum(peak, np.max(zi, axis=0))
+        return peak
 
     def control(self, e, t):
         z = self.chart.to_z(e)
         v = sigma_exponential_law(z, self.k, self.K)
+        flat = self.mode == 3
+        if flat.any():  # z2 -> 0 first (dead-beat, v1 = 0: nothing else moves)
+            v[flat, 0] = 0.0
+            v[flat, 1] = np.clip(-z[flat, 1] / self.dt, -2.0 * self.k, 2.0 * self.k)
         pre = self.mode == 1
         if pre.any():
             # move z1 to the target at the rate 2 k (|target| + 1), without overshoot

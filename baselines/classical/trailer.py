@@ -291,7 +291,12 @@ class TrailerSamsonAgent(_TrailerDecode, ChainedSamsonAgent):
 
 
 class TrailerExponentialAgent(_TrailerDecode, SigmaExponentialAgent):
-    """`SigmaExponentialAgent` (n = N + 4) on the N-trailer's flat-output chart."""
+    """`SigmaExponentialAgent` (n = N + 4) on the N-trailer's flat-output chart.
+
+    Registered for N = 0 only: with trailers the law's steering demand hits the stop
+    (measured, starts as in `TrailerSamsonAgent`, 40 s: N = 1 max |q - q_f| 0.59, 0.015,
+    0.79, 0.59 (seeds 0-3); N = 2: 2 of 3 starts leave the arena, the third ends at 0.12).
+    """
 
     def __init__(self, constants: EnvConstants, **kwargs) -> None:
         super().__init__(constants, trailer_chart(constants), **kwargs)

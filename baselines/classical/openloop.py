@@ -74,12 +74,15 @@ class OpenLoopAgent(ClassicalAgent):
     #: transformation (heading +-pi/2 for the car) z0 is huge and the time-scaled plan would
     #: last ~1e16 s; such a start gets no plan (u = 0, as after a plan) instead of an error.
     max_plan_steps: int = 100_000
+    #: Same for a start whose chained image is astronomically far (|z| > this; e.g. the
+    #: N-trailer with theta_N at +-pi/2, where tan gives ~1e16): planning would overflow.
+    max_chart_norm: float = 1e6
 
     def make_plan(self, e0: np.ndarray) -> tuple[np.ndarray, float]:
         """Per-step inputs (K, m) steering e0 to the goal within u_max, and the time scale used."""
         none = np.zeros((0, self.constants.m))
         z0 = self.chart.to_z(e0[None])[0]
-        if not np.all(np.isfinite(z0)):
+        if not np.all(np.isfinite(z0)) or np.max(np.abs(z0)) > self.max_chart_norm:
             return none, 1.0
         zf = self.chart.goal_z()
         p = plan(self.method, z0, zf, **self.timing)

@@ -243,3 +243,12 @@ def test_trailer_agent_with_evaluate_policy():
     agent = make_agent("polynomial", venv.envs[0])
     rewards, lengths = evaluate_policy(agent, venv, n_eval_episodes=2, return_episode_rewards=True)
     assert len(rewards) == 2 and np.all(np.isfinite(rewards)) and min(rewards) > -1000.0
+
+
+def test_sufficient_condition_holds_for_one_trailer():
+    """Erratum (docs/errata.md): the sufficient condition of s. 7.8.1 does hold for N = 1."""
+    from nonholonomic_envs.analysis import special_form, sufficient_test
+
+    sf, _ = special_form(gym.make("NTrailer-v0", n_trailers=1).unwrapped.system)
+    r = sufficient_test(sf)
+    assert r.satisfied and r.Delta1_involutive and r.Delta2_involutive and r.dim_Delta0 == 5

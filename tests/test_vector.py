@@ -131,6 +131,30 @@ def test_subclass_overriding_batched_method_falls_back():
     assert env.state[0] == pytest.approx(0.001)
 
 
+def test_space_robot_uses_fast_path():
+    """SpaceRobot-v0's task appends the absolute shape angles to the observation through
+    `observe_error(e, q)` and its scalar twin, so the single env keeps the fast path."""
+    env = gym.make("SpaceRobot-v0").unwrapped
+    assert env._scalar_ok and env._scalar_usable()
+
+
+@pytest.mark.parametrize("n_bodies", [2, 3, 4, 8, 9, 10])
+def test_space_robot_scalar_step_is_bitwise_step(n_bodies):
+    """The generated RK4 twin equals the batched `step` bitwise (both below and above numpy's
+    8-term pairwise-summation threshold of sum(s * u)), single configurations and batches."""
+    from nonholonomic_envs.systems.space_robot import SpaceRobot
+
+    rng = np.random.default_rng(n_bodies)
+    masses = rng.uniform(1.0, 20.0, n_bodies).tolist()  # asymmetric H, J: no accidental symmetry
+    for system in (SpaceRobot(n_bodies=n_bodies), SpaceRobot(n_bodies=n_bodies, m=masses, d=0.3)):
+        Q = rng.uniform(-4.0, 4.0, (40, n_bodies))
+        U = rng.uniform(-2.0, 2.0, (40, n_bodies - 1))
+        batched = system.step(Q, U, 0.07)
+        for q, u, ref in zip(Q, U, batched):
+            got = system.step_scalar(q.tolist(), u.tolist(), 0.07)
+            assert np.array_equal(got, ref) and np.array_equal(got, system.step(q, u, 0.07))
+
+
 class _Chained(System):
     """Chained form (2, 3) of section 7.4 with the default RK4 integrator (no exact flow):
     exercises the generic sympy-lambdified scalar twin."""

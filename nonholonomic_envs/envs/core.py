@@ -354,12 +354,13 @@ class NonholonomicEnv(gym.Env):
             obs = np.concatenate([obs, self.clock_features(np.broadcast_to(t, obs.shape[:-1]))], axis=-1)
         return np.clip(obs, *self._obs_clip).astype(np.float32)
 
-    def observe_error(self, e: np.ndarray, t: np.ndarray | float) -> np.ndarray:
+    def observe_error(self, e: np.ndarray, t: np.ndarray | float, q: np.ndarray | None = None) -> np.ndarray:
         """`observe` at order 1 given the error e = task.error(q, goal) already computed (as by
-        `transition`); used by the vector env when `observe` is not overridden."""
+        `transition`) and the configuration q; used by the vector env when `observe` is not
+        overridden."""
         if self.order != 1:
             raise ValueError("observe_error needs the velocities at order 2; use observe(state, goal, t)")
-        obs = self.task.observe_error(e)
+        obs = self.task.observe_error(e, q)
         if self.clock:
             obs = np.concatenate([obs, self.clock_features(np.broadcast_to(t, obs.shape[:-1]))], axis=-1)
         return np.clip(obs, *self._obs_clip).astype(np.float32)
@@ -424,7 +425,7 @@ class NonholonomicEnv(gym.Env):
         ("system", "step", "step_scalar"), ("system", "flow", "step_scalar"),
         ("system", "relative", "relative_scalar"), ("system", "singular", "singular_scalar"),
         ("task", "error", "error_scalar"), ("task", "observe", "observe_scalar"),
-        ("task", "observe", "observe_error_scalar"),
+        ("task", "observe_error", "observe_error_scalar"),
         ("task", "error_norm", "error_norm_scalar"), ("task", "is_success", "is_success_scalar"),
         ("task", "out_of_bounds", "out_of_bounds_scalar"), ("task", "reward", "reward_scalar"),
         ("task", "error_norm", "evaluate_scalar"), ("task", "is_success", "evaluate_scalar"),
@@ -458,7 +459,7 @@ class NonholonomicEnv(gym.Env):
 
     def observe_scalar(self, state: list[float], goal: list[float], t: float, e: list[float] | None = None) -> np.ndarray:
         """Scalar twin of `observe` for one configuration (`e`: its error, if already known)."""
-        obs = self.task.observe_scalar(state, goal) if e is None else self.task.observe_error_scalar(e)
+        obs = self.task.observe_scalar(state, goal) if e is None else self.task.observe_error_scalar(e, state)
         if self.clock:
             obs += [math.sin(w * t) for w in self._clock_w]
             obs += [math.cos(w * t) for w in self._clock_w]

@@ -3,7 +3,8 @@
 
 from __future__ import annotations
 
-from typing import Any
+import math
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -44,12 +45,22 @@ class SpaceRobotReconfiguration(PointStabilization):
                 raise ValueError(f"{name} angles must satisfy |angle| <= {self.angle_limit:g} rad (they are wrapped to [-pi, pi)), got {raw.tolist()}")
         return super().validate_state(q, name)
 
-    def observe(self, q: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    def observe_error(self, e: np.ndarray, q: np.ndarray | None = None) -> np.ndarray:
         # The kinematics (7.33) depend on the absolute shape phi (not only on q - q_f), so the
         # absolute joint angles are appended to make the observation Markov.
-        obs = super().observe(q, goal)
+        if q is None:
+            raise ValueError("SpaceRobotReconfiguration.observe_error needs the configuration q (the shape angles are observed)")
+        obs = super().observe_error(e, q)
         phi = np.asarray(q, dtype=float)[..., 1 : self.system.n]
         return np.concatenate([obs, encode_angles(phi, (True,) * phi.shape[-1])], axis=-1)
+
+    def observe_error_scalar(self, e: Sequence[float], q: Sequence[float] | None = None) -> list[float]:
+        """Scalar twin of `observe_error`."""
+        obs = self.encode_scalar(e)
+        for i in range(1, self.system.n):
+            obs.append(math.cos(q[i]))
+            obs.append(math.sin(q[i]))
+        return obs
 
     @property
     def obs_dim(self) -> int:

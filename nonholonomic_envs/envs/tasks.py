@@ -258,10 +258,14 @@ class PointStabilization:
 
     def observe(self, q: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """The observation of the configuration error (angles as cos/sin), (..., obs_dim)."""
-        return encode_angles(self.error(q, goal), self.angle_mask)
+        return self.observe_error(self.error(q, goal), q)
 
-    def observe_error(self, e: np.ndarray) -> np.ndarray:
-        """`observe` given e = error(q, goal) already computed."""
+    def observe_error(self, e: np.ndarray, q: np.ndarray | None = None) -> np.ndarray:
+        """`observe` given e = error(q, goal) already computed.
+
+        q (the configuration itself) is unused here; a task whose observation also carries
+        absolute coordinates (e.g. the space robot's shape angles) overrides this method,
+        so that `observe`, the vector env and the scalar twin share one definition."""
         return encode_angles(e, self.angle_mask)
 
     def obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -333,10 +337,10 @@ class PointStabilization:
         return out
 
     def observe_scalar(self, q: Sequence[float], goal: Sequence[float]) -> list[float]:
-        return self.encode_scalar(self.error_scalar(q, goal))
+        return self.observe_error_scalar(self.error_scalar(q, goal), q)
 
-    def observe_error_scalar(self, e: Sequence[float]) -> list[float]:
-        """`observe_scalar` given the error e = error_scalar(q, goal) already computed."""
+    def observe_error_scalar(self, e: Sequence[float], q: Sequence[float] | None = None) -> list[float]:
+        """Scalar twin of `observe_error` (the error e = error_scalar(q, goal) already computed)."""
         return self.encode_scalar(e)
 
     def error_norm_scalar(self, e: Sequence[float]) -> float:

@@ -58,6 +58,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from nonholonomic_envs.envs.core import validate_action
+from nonholonomic_envs.envs.tasks import PointStabilization
 from nonholonomic_envs.scalar import twin_is_current
 
 __all__ = ["NonholonomicVectorEnv", "make_vector_env", "vector_entry_point"]
@@ -208,6 +209,7 @@ class NonholonomicVectorEnv(VectorEnv):
             task is not None and getattr(self.env, "order", 1) == 1 and getattr(self.env, "goal_mode", None) is None
             and twin_is_current(self.env, [("observe", "observe_error")])
             and twin_is_current(task, [("observe", "observe_error")])
+            and type(task).observe is PointStabilization.observe  # observe = observe_error(error(q, goal), q)
         )
         self._all_seeded = False
 
@@ -339,7 +341,7 @@ class NonholonomicVectorEnv(VectorEnv):
             if not stepped.all():  # rows reset in this call: their new error
                 e = e.copy()
                 e[~stepped] = e_new
-            obs = env.observe_error(e, self.t)
+            obs = env.observe_error(e, self.t, self.state)
         else:
             obs = env.observe(self.state, self.goal, self.t)
         info: dict[str, Any] = {

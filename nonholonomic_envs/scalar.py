@@ -20,9 +20,9 @@ method without its twin therefore silently gets the (always correct) batched pat
 from __future__ import annotations
 
 import math
-from typing import Iterable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
-__all__ = ["np_sum", "wrap_angle_scalar", "twin_is_current", "TWO_PI"]
+__all__ = ["np_sum", "wrap_angle_scalar", "twin_is_current", "compile_function", "TWO_PI"]
 
 TWO_PI = 2.0 * math.pi
 
@@ -30,6 +30,21 @@ TWO_PI = 2.0 * math.pi
 def wrap_angle_scalar(a: float) -> float:
     """Scalar twin of `systems.base.wrap_angle` (Python's float % has numpy's semantics)."""
     return (a + math.pi) % TWO_PI - math.pi
+
+
+def compile_function(src: str, name: str, namespace: dict[str, Any] | None = None) -> Callable[..., Any]:
+    """Define the function `name` from generated source `src` (unrolled scalar kernels).
+
+    The scalar twins of small fixed-size kernels (a 3-vector's encoding, a task's reward
+    loop, an n-body right-hand side) are fastest written out for their size with their
+    constants as literals (`repr` of a float is exact); they are generated once per object.
+    The namespace provides cos, sin, sqrt, PI, TWO_PI, wrap (`wrap_angle_scalar`), np_sum."""
+    ns: dict[str, Any] = {
+        "cos": math.cos, "sin": math.sin, "sqrt": math.sqrt, "PI": math.pi, "TWO_PI": TWO_PI,
+        "wrap": wrap_angle_scalar, "np_sum": np_sum, **(namespace or {}),
+    }
+    exec(compile(src, f"<generated {name}>", "exec"), ns)
+    return ns[name]
 
 
 def np_sum(v: Sequence[float]) -> float:

@@ -62,7 +62,7 @@ from gymnasium import spaces
 
 from nonholonomic_envs.envs.goal import GOAL_OPTIONS, GoalMode, split_goal_options
 from nonholonomic_envs.envs.tasks import ORDER2_TASK_FIELDS, PointStabilization, TaskConfig
-from nonholonomic_envs.scalar import twin_is_current
+from nonholonomic_envs.scalar import compile_function, twin_is_current
 from nonholonomic_envs.systems.base import System, check_positive, check_range
 
 #: Largest accepted control period dt [s].
@@ -126,6 +126,15 @@ def validate_action(action: Any, m: int, batch_shape: tuple[int, ...] = ()) -> n
     if not np.all(np.isfinite(a)):
         raise ValueError(f"action must be finite (no NaN/inf), got {a.tolist()}")
     return a
+
+
+def _nonfinite_rows(x: np.ndarray) -> np.ndarray:
+    """~np.all(np.isfinite(x), axis=-1): one reduction when every entry is finite (a finite
+    sum has finite terms; a sum that overflows falls back to the row test)."""
+    x = np.asarray(x)
+    if math.isfinite(np.add.reduce(x, axis=None)):
+        return np.zeros(x.shape[:-1], dtype=bool)
+    return ~np.all(np.isfinite(x), axis=-1)
 
 
 def _as_bool(name: str, value: Any) -> bool:
@@ -352,7 +361,7 @@ class NonholonomicEnv(gym.Env):
             obs = np.concatenate([obs, self.plant.velocity(state)], axis=-1)
         if self.clock:
             obs = np.concatenate([obs, self.clock_features(np.broadcast_to(t, obs.shape[:-1]))], axis=-1)
-        return np.clip(obs, *self._obs_clip).astype(np.float32)
+        return self._clip_obs(obs)
 
     def observe_error(self, e: np.ndarray, t: np.ndarray | float, q: np.ndarray | None = None) -> np.ndarray:
         """`observe` at order 1 given the error e = task.error(q, goal) already computed (as by
@@ -363,7 +372,7 @@ class NonholonomicEnv(gym.Env):
         obs = self.task.observe_error(e, q)
         if self.clock:
             obs = np.concatenate([obs, self.clock_features(np.broadcast_to(t, obs.shape[:-1]))], axis=-1)
-        return np.clip(obs, *self._obs_clip).astype(np.float32)
+        return self._clip_obs(obs)
 
     def clock_features(self, t: float | np.ndarray) -> np.ndarray:
         """[sin(w t), cos(w t)] for each clock frequency w, shape (..., 2k)."""
@@ -379,9 +388,9 @@ class NonholonomicEnv(gym.Env):
         episode ends, so no NaN/inf ever reaches an observation or a reward.
         """
         state_new = self.plant.step(state, u, self.dt)
-        fault = ~np.all(np.isfinite(state_new), axis=-1)
+        fault = _nonfinite_rows(state_new)
         for _ in range(2):
-            if np.any(fault):
+            if fault.any():
                 state_new = np.where(fault[..., None], state, state_new)
             q_new = self.plant.configuration(state_new)
             e = self.task.error(q_new, goal)
@@ -394,6 +403,8 @@ class NonholonomicEnv(gym.Env):
                 success = success & np.asarray(self.task.velocity_settled(v_new))
                 reward = reward - self.dt * np.asarray(self.task.velocity_cost(v_new), dtype=float)
             error = np.asarray(self.task.error_norm(e))
+            if math.isfinite(np.add.reduce(reward, axis=None) + np.add.reduce(error, axis=None)):
+                break  # a finite sum has finite terms: no overflow anywhere (the common case)
             overflow = ~(np.isfinite(reward) & np.isfinite(error)) & ~fault
             if not np.any(overflow):
                 break
@@ -456,6 +467,61 @@ class NonholonomicEnv(gym.Env):
         self._obs_lo_t = tuple(float(v) for v in self._obs_clip[0])
         self._obs_hi_t = tuple(float(v) for v in self._obs_clip[1])
         self._action_shape = (self.plant.m,)
+        self._obs_trig = self._obs_trig_columns() if self.goal_mode is None else ()
+        self._clip_obs_scalar = self._compile_obs_clip() if self._scalar_ok else None
+        self._clip_action_fn = self._compile_action_clip()
+
+    def _obs_trig_columns(self) -> tuple[bool, ...]:
+        """Per observation entry: a cos/sin value with bounds exactly +-1, whose clip is the
+        identity. From the task's `obs_trig` (if it is current for the task's `observe` and
+        `observe_error`), the order-2 velocities (no) and the clock features (yes)."""
+        task = self.task
+        trig: tuple[bool, ...] = ()
+        if twin_is_current(task, [("observe", "obs_trig"), ("observe_error", "obs_trig")]):
+            trig = tuple(task.obs_trig)
+        if len(trig) != task.obs_dim:
+            trig = (False,) * task.obs_dim
+        if self.order == 2:
+            trig += (False,) * self.system.m
+        if self.clock:
+            trig += (True,) * (2 * len(self.clock_frequencies))
+        lo, hi = self._obs_clip
+        if len(trig) != len(lo):
+            return (False,) * len(lo)
+        return tuple(bool(t and lo[i] == -1.0 and hi[i] == 1.0) for i, t in enumerate(trig))
+
+    def _clip_obs(self, obs: np.ndarray) -> np.ndarray:
+        """np.clip(obs, *self._obs_clip).astype(float32), column by column for a batch: the
+        cos/sin columns are cast only (their clip is the identity), the others clipped as
+        min(max(x, lo), hi) and cast in one pass (the same values)."""
+        if obs.ndim < 2 or obs.shape[-1] != len(self._obs_trig):
+            return np.clip(obs, *self._obs_clip).astype(np.float32)
+        out = np.empty(obs.shape, dtype=np.float32)
+        lo, hi = self._obs_clip
+        for j, trig in enumerate(self._obs_trig):
+            if trig:
+                out[..., j] = obs[..., j]
+            else:
+                np.minimum(np.maximum(obs[..., j], lo[j]), hi[j], out=out[..., j])
+        return out
+
+    def _compile_obs_clip(self):
+        """np.clip(obs, lo, hi) for the scalar observation list, unrolled, in place.
+
+        Entries that are cos/sin values with bounds exactly +-1 (`_obs_trig`) are left out
+        (their clip is the identity); every other entry is clipped as min(max(x, lo), hi)."""
+        lines = ["def clip(o):"]
+        for i, (lo, hi) in enumerate(zip(self._obs_lo_t, self._obs_hi_t)):
+            if self._obs_trig[i]:
+                continue
+            lines += [f"    x = o[{i}]", f"    if x > {hi!r}:", f"        o[{i}] = {hi!r}", f"    elif x < {lo!r}:", f"        o[{i}] = {lo!r}"]
+        lines.append("    return o")
+        return compile_function("\n".join(lines) + "\n", "clip")
+
+    def _compile_action_clip(self):
+        """`clip_action_scalar`, unrolled with the bounds as literals: a list of m floats."""
+        items = [f"({hi!r} if a[{i}] > {hi!r} else ({lo!r} if a[{i}] < {lo!r} else a[{i}]))" for i, (lo, hi) in enumerate(zip(self._u_lo, self._u_hi))]
+        return compile_function(f"def clip(a):\n    return [{', '.join(items)}]\n", "clip")
 
     def observe_scalar(self, state: list[float], goal: list[float], t: float, e: list[float] | None = None) -> np.ndarray:
         """Scalar twin of `observe` for one configuration (`e`: its error, if already known)."""
@@ -464,11 +530,13 @@ class NonholonomicEnv(gym.Env):
             obs += [math.sin(w * t) for w in self._clock_w]
             obs += [math.cos(w * t) for w in self._clock_w]
         # np.clip(obs, lo, hi) element by element (min(max(x, lo), hi))
-        return np.array([hi if x > hi else (lo if x < lo else x) for x, lo, hi in zip(obs, self._obs_lo_t, self._obs_hi_t)], dtype=np.float32)
+        if len(obs) != len(self._obs_lo_t):
+            raise ValueError(f"the scalar observation has {len(obs)} entries, the observation space {len(self._obs_lo_t)}")
+        return np.array(self._clip_obs_scalar(obs), dtype=np.float32)
 
     def clip_action_scalar(self, a: list[float]) -> list[float]:
-        """Scalar twin of `clip_action`."""
-        return [hi if x > hi else (lo if x < lo else x) for x, lo, hi in zip(a, self._u_lo, self._u_hi)]
+        """Scalar twin of `clip_action` (min(max(a_i, -u_max_i), u_max_i))."""
+        return self._clip_action_fn(a)
 
 
     def transition_scalar(self, state: list[float], goal: list[float], t: float, u: list[float]) -> tuple:

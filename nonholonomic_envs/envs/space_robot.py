@@ -3,14 +3,14 @@
 
 from __future__ import annotations
 
-import math
+from functools import cached_property
 from typing import Any, Sequence
 
 import numpy as np
 
 from nonholonomic_envs.envs.core import NonholonomicEnv
 from nonholonomic_envs.envs.rendering import space_robot as space_robot_drawer
-from nonholonomic_envs.envs.tasks import PointStabilization, encode_angles
+from nonholonomic_envs.envs.tasks import PointStabilization, _compile, encode_angles
 from nonholonomic_envs.systems.base import System
 from nonholonomic_envs.systems.space_robot import SpaceRobot
 
@@ -56,11 +56,17 @@ class SpaceRobotReconfiguration(PointStabilization):
 
     def observe_error_scalar(self, e: Sequence[float], q: Sequence[float] | None = None) -> list[float]:
         """Scalar twin of `observe_error`."""
-        obs = self.encode_scalar(e)
-        for i in range(1, self.system.n):
-            obs.append(math.cos(q[i]))
-            obs.append(math.sin(q[i]))
-        return obs
+        return self._encode_fn(e) + self._shape_encode_fn(q)
+
+    @property
+    def obs_trig(self) -> tuple[bool, ...]:
+        return super().obs_trig + (True,) * (2 * (self.system.n - 1))
+
+    @cached_property
+    def _shape_encode_fn(self):
+        # encode_angles of the shape phi = q[1:n], unrolled
+        items = ", ".join(f"cos(q[{i}]), sin(q[{i}])" for i in range(1, self.system.n))
+        return _compile(f"def shape(q):\n    return [{items}]\n", "shape")
 
     @property
     def obs_dim(self) -> int:

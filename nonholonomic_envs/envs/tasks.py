@@ -26,7 +26,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from nonholonomic_envs.batch import sum_last, sum_sq_last
-from nonholonomic_envs.scalar import np_sum
+from nonholonomic_envs.scalar import compile_function, np_sum
 from nonholonomic_envs.systems.base import System, check_positive
 
 __all__ = ["TaskConfig", "PointStabilization", "encode_angles", "encoded_dim", "uniform", "ORDER2_TASK_FIELDS"]
@@ -204,6 +204,8 @@ class PointStabilization:
         self._bound_lin = tuple(float(self.state_bound[i]) for i in self._lin_idx)
         self._w_t = tuple(float(w) for w in self.error_weights)
         self._bound_t = tuple(float(b) for b in self.state_bound)
+        self._encode_fn = _compile_encoder(self._mask_t)
+        self._evaluate_fn = _compile_evaluate(self) if n < 8 else None
 
     @classmethod
     def defaults_for(cls, system: System) -> dict[str, Any]:
@@ -326,15 +328,19 @@ class PointStabilization:
         return self.system.relative_scalar(q, goal)
 
     def encode_scalar(self, e: Sequence[float]) -> list[float]:
-        """Scalar twin of `encode_angles(e, angle_mask)`."""
-        out: list[float] = []
-        for x, is_angle in zip(e, self._mask_t):
-            if is_angle:
-                out.append(math.cos(x))
-                out.append(math.sin(x))
-            else:
-                out.append(x)
-        return out
+        """Scalar twin of `encode_angles(e, angle_mask)` (unrolled for this mask)."""
+        return self._encode_fn(e)
+
+    @property
+    def obs_trig(self) -> tuple[bool, ...]:
+        """Which entries of the observation (`observe`, `observe_error` and their scalar twins)
+        are cos/sin values, so within [-1, 1]: clipping them to bounds of +-1 is the identity,
+        and the env skips it. A task that overrides `observe`/`observe_error` overrides this
+        too, else the env clips every entry (`NonholonomicEnv._obs_columns`)."""
+        out: list[bool] = []
+        for is_angle in self._mask_t:
+            out.extend((True, True) if is_angle else (False,))
+        return tuple(out)
 
     def observe_scalar(self, q: Sequence[float], goal: Sequence[float]) -> list[float]:
         return self.observe_error_scalar(self.error_scalar(q, goal), q)
@@ -378,6 +384,8 @@ class PointStabilization:
         The same sums as the four scalar twins, each still accumulated left to right (numpy's
         order below 8 terms); longer states use the separate twins.
         """
+        if self._evaluate_fn is not None:  # the loop below, unrolled for this task
+            return self._evaluate_fn(q, e, u, u_max, dt)
         if len(e) >= 8:
             oob = self.out_of_bounds_scalar(q)
             return self.error_norm_scalar(e), self.is_success_scalar(e), oob, self.reward_scalar(e, u, u_max, dt, oob)
@@ -403,3 +411,57 @@ class PointStabilization:
         cost = cost + self.config.input_weight * ucost
         reward = -dt * cost - self.config.out_of_bounds_penalty * (1.0 if oob else 0.0)
         return math.sqrt(sq), ang_ok and math.sqrt(lin) < self.pos_tol, oob, reward
+
+
+# ----- unrolled scalar kernels (generated once per task; same operations as the loops) ----------
+_compile = compile_function
+
+
+def _compile_encoder(mask: Sequence[bool]) -> Any:
+    """`encode_scalar` for one angle mask: [e0, e1, cos(e2), sin(e2)] written out."""
+    items = []
+    for i, is_angle in enumerate(mask):
+        items.extend([f"cos(e[{i}])", f"sin(e[{i}])"] if is_angle else [f"e[{i}]"])
+    return _compile(f"def encode(e):\n    return [{', '.join(items)}]\n", "encode")
+
+
+def _compile_evaluate(task: "PointStabilization") -> Any:
+    """`evaluate_scalar`'s loop for n < 8 coordinates, unrolled with the task's constants.
+
+    Same operations in the same order (each sum accumulated left to right from 0.0; 0.0 + x
+    is x for the non-negative squares, so the first term is assigned), so the results are
+    bitwise those of the loop and of the batched kernels (tests/test_vector.py)."""
+    f = repr
+    n = len(task._mask_t)
+    L = ["def evaluate(q, e, u, u_max, dt):"]
+    a = L.append
+    a(f"    {', '.join(f'e{i}' for i in range(n))}, = e")
+    first = {"sq": True, "cost": True, "lin": True}
+
+    def acc(name: str, expr: str) -> None:
+        a(f"    {name} = {expr}" if first[name] else f"    {name} += {expr}")
+        first[name] = False
+
+    ang = []
+    oob = []
+    for i, (w, is_angle, b) in enumerate(zip(task._w_t, task._mask_t, task._bound_t)):
+        a(f"    x{i} = e{i} * e{i}")
+        acc("sq", f"x{i}")
+        acc("cost", f"{f(w)} * x{i}")
+        if is_angle:
+            ang.append(f"abs(e{i}) < {f(task.ang_tol)}")
+        else:
+            acc("lin", f"x{i}")
+            oob.append(f"abs(q[{i}]) > {f(b)}")
+    if first["lin"]:
+        a("    lin = 0.0")
+    a(f"    oob = {' or '.join(oob) if oob else 'False'}")
+    a("    ucost = 0.0")
+    a("    for x, b in zip(u, u_max):")
+    a("        y = x / b")
+    a("        ucost += y * y")
+    a(f"    cost = cost + {f(float(task.config.input_weight))} * ucost")
+    a(f"    reward = -dt * cost - {f(float(task.config.out_of_bounds_penalty))} * (1.0 if oob else 0.0)")
+    ok = " and ".join(ang + [f"sqrt(lin) < {f(task.pos_tol)}"])
+    a(f"    return sqrt(sq), {ok}, oob, reward")
+    return _compile("\n".join(L) + "\n", "evaluate")

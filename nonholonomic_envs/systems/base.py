@@ -32,7 +32,7 @@ import numpy as np
 import sympy as sp
 
 from nonholonomic_envs.integrators import rk4_step
-from nonholonomic_envs.scalar import wrap_angle_scalar
+from nonholonomic_envs.scalar import compile_function, wrap_angle_scalar
 
 __all__ = ["Params", "param", "SymbolicModel", "System", "wrap_angle", "check_positive", "check_range"]
 
@@ -399,7 +399,13 @@ class System(ABC):
 
     def relative_scalar(self, q: Sequence[float], goal: Sequence[float]) -> list[float]:
         """Scalar twin of the default `relative` (q - goal, angles wrapped)."""
-        return [wrap_angle_scalar(a - b) if m else a - b for a, b, m in zip(q, goal, self.angle_mask)]
+        return self._relative_scalar_fn(q, goal)
+
+    @cached_property
+    def _relative_scalar_fn(self) -> Callable[[Sequence[float], Sequence[float]], list[float]]:
+        # [wrap_angle_scalar(q_i - g_i) if angle else q_i - g_i], unrolled for this mask
+        items = [f"((q[{i}] - g[{i}]) + PI) % TWO_PI - PI" if a else f"q[{i}] - g[{i}]" for i, a in enumerate(self.angle_mask)]
+        return compile_function(f"def relative(q, g):\n    return [{', '.join(items)}]\n", "relative")
 
     def singular_scalar(self, q: Sequence[float]) -> bool:
         """Scalar twin of the default `singular` (no singularity)."""

@@ -52,7 +52,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import sympy as sp
 
-from nonholonomic_envs.scalar import np_sum, wrap_angle_scalar
+from nonholonomic_envs.scalar import compile_function
 from nonholonomic_envs.systems.base import Params, SymbolicModel, System, param
 
 __all__ = [
@@ -337,8 +337,14 @@ class SpaceRobot(System):
         return self.H * np.cos(diff) + np.diag(self.inertias)
 
     def _momentum_row(self, q: np.ndarray) -> np.ndarray:
-        """w = 1^T B(theta(q)), shape (..., n): the angular momentum is w . thetadot."""
-        return np.sum(self.inertia_matrix(self.theta(q)), axis=-2)
+        """w = 1^T B(theta(q)), shape (..., n): the angular momentum is w . thetadot.
+
+        B depends on the relative angles theta_i - theta_j only (theta_1 is cyclic), so it is
+        evaluated at theta(0, phi): the same matrix, without theta_1's rounding in every
+        difference, and exactly independent of theta_1 (the scalar twin relies on it)."""
+        rel = np.array(q, dtype=float, copy=True)
+        rel[..., 0] = 0.0
+        return np.sum(self.inertia_matrix(self.theta(rel)), axis=-2)
 
     def s(self, q: np.ndarray) -> np.ndarray:
         """s(phi) of (7.33), shape (..., n-1): theta_1dot = s . u."""
@@ -377,9 +383,7 @@ class SpaceRobot(System):
     # ----- scalar twin (single-env fast path, see nonholonomic_envs.scalar) -------------------
     @cached_property
     def _step_scalar_fn(self) -> Callable[[Sequence[float], Sequence[float], float], list[float]]:
-        namespace: dict[str, Any] = {"cos": math.cos, "np_sum": np_sum, "wrap": wrap_angle_scalar}
-        exec(compile(_scalar_step_source(self.n_bodies, self.H, self.inertias, self.substeps), f"<{type(self).__name__}.step_scalar>", "exec"), namespace)
-        return namespace["step_scalar"]
+        return compile_function(_scalar_step_source(self.n_bodies, self.H, self.inertias, self.substeps), "step_scalar")
 
     def step_scalar(self, q: Sequence[float], u: Sequence[float], dt: float) -> list[float]:
         """Scalar twin of `step` (RK4 of `qdot`, angles wrapped), bitwise equal to it.
@@ -422,7 +426,7 @@ def _scalar_step_source(n: int, H: np.ndarray, J: np.ndarray, substeps: int) -> 
     """Python source of `step_scalar` for an n-body chain: `System.flow`'s RK4 (`rk4_step`)
     of `SpaceRobot.qdot`, unrolled, on Python floats, then `wrap` of every angle.
 
-    The operations are those of the batched kernels in the same order: theta = cumsum(q);
+    The operations are those of the batched kernels in the same order: theta = cumsum(0, phi);
     w_j = sum_i B_ij (i ascending, as numpy reduces axis -2) with B_ij = H_ij cos(theta_i -
     theta_j) and B_jj = H_jj cos(0) + J_j; tail = reversed cumsum of w; s = -tail[1:] / tail[0];
     theta_1dot = sum(s * u) (left to right below 8 terms, numpy's pairwise order above:
@@ -446,13 +450,14 @@ def _scalar_step_source(n: int, H: np.ndarray, J: np.ndarray, substeps: int) -> 
         a(f"    inc{i} = c * (((u{i} + 2.0 * u{i}) + 2.0 * u{i}) + u{i})")
 
     def rhs(prefix: str, xs: list[str]) -> None:
-        # k = theta_1dot at the stage configuration xs (expressions of the stage's q)
-        a(f"        t0 = {xs[0]}")
+        # k = theta_1dot at the stage's joint angles xs (phi_1..phi_{n-1}); B is evaluated at
+        # theta(0, phi) (`_momentum_row`): t0 = 0.0, t_i = t_{i-1} + phi_i, and
+        # t_i - t0 = t_i exactly, 0.0 + phi_1 = phi_1 up to the sign of a zero (cos is even)
         for i in range(1, n):
-            a(f"        t{i} = t{i - 1} + ({xs[i]})")
+            a(f"        t{i} = {'' if i == 1 else f't{i - 1} + '}({xs[i - 1]})")
         for i in range(n):
             for j in range(i):
-                a(f"        c{i}_{j} = cos(t{i} - t{j})")
+                a(f"        c{i}_{j} = cos(t{i}{'' if j == 0 else f' - t{j}'})")
         for j in range(n):
             terms = []
             for i in range(n):
@@ -472,11 +477,12 @@ def _scalar_step_source(n: int, H: np.ndarray, J: np.ndarray, substeps: int) -> 
             a(f"        {prefix} = np_sum([{', '.join(prods)}])")
 
     a(f"    for _ in range({substeps}):")
-    joints = [f"x{i}" for i in range(1, n)]
-    rhs("k1", ["x0"] + joints)
-    rhs("k2", ["x0 + ha * k1"] + [f"x{i} + au{i - 1}" for i in range(1, n)])
-    rhs("k3", ["x0 + ha * k2"] + [f"x{i} + au{i - 1}" for i in range(1, n)])
-    rhs("k4", ["x0 + h * k3"] + [f"x{i} + hu{i - 1}" for i in range(1, n)])
+    rhs("k1", [f"x{i}" for i in range(1, n)])
+    rhs("k2", [f"x{i} + au{i - 1}" for i in range(1, n)])
+    # k3 = rhs(x + (0.5 h) k2) has the joint angles of the k2 stage, and the right-hand side
+    # does not depend on theta_1: k3 == k2 exactly (in the batched RK4 too)
+    a("        k3 = k2")
+    rhs("k4", [f"x{i} + hu{i - 1}" for i in range(1, n)])
     a("        x0 = x0 + c * (((k1 + 2.0 * k2) + 2.0 * k3) + k4)")
     for i in range(1, n):
         a(f"        x{i} = x{i} + inc{i - 1}")

@@ -10,6 +10,7 @@ Pfaffian constraint (7.25): [sin(theta), -cos(theta), 0] qdot = 0 (no lateral sl
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,9 +19,9 @@ import sympy as sp
 from typing import Sequence
 
 from nonholonomic_envs.integrators import unicycle_flow, unicycle_flow_scalar
-from nonholonomic_envs.scalar import wrap_angle_scalar
+from nonholonomic_envs.scalar import TWO_PI, wrap_angle_scalar
 from nonholonomic_envs.systems.base import Params, SymbolicModel, System, wrap_angle
-from nonholonomic_envs.systems.se2 import se2_compose, se2_relative, se2_relative_scalar
+from nonholonomic_envs.systems.se2 import se2_compose, se2_relative
 
 __all__ = ["Unicycle", "UnicycleParams"]
 
@@ -99,4 +100,10 @@ class Unicycle(System):
         return x
 
     def relative_scalar(self, q: Sequence[float], goal: Sequence[float]) -> list[float]:
-        return se2_relative_scalar(q, goal)
+        # se2_relative_scalar(q, goal) written out for n = 3 (the same operations)
+        g2 = goal[2]
+        c = math.cos(g2)
+        s = math.sin(g2)
+        dx = q[0] - goal[0]
+        dy = q[1] - goal[1]
+        return [c * dx + s * dy, -s * dx + c * dy, (q[2] - g2 + math.pi) % TWO_PI - math.pi]

@@ -326,6 +326,23 @@ def test_vector_env_equals_single_envs(variant, mode):
     assert ended >= 4  # episode ends (and autoresets) were exercised
 
 
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP], ids=["next", "same"])
+@pytest.mark.parametrize(
+    "variant",
+    [
+        ("Unicycle-v0", {"goal_low": [-1.0, -1.0, -np.pi], "goal_high": [1.0, 1.0, np.pi]}),
+        ("SpaceRobot-v0", {"goal_low": [-3.0, -1.0, -1.0], "goal_high": [3.0, 1.0, 1.0], "start_low": [-4.0, -4.0, -4.0], "start_high": [4.0, 4.0, 4.0]}),
+    ],
+    ids=["unicycle-goal-box", "space-robot-goal-box-wrapped-starts"],
+)
+def test_vector_env_equals_single_envs_random_goals(variant, mode):
+    """The batched autoreset sampling (goal box then start box, per-row generators, wrapped
+    starts beyond [-pi, pi)) reproduces the single envs' `sample_reset`."""
+    env_id, kw = variant
+    assert gym.make_vec(env_id, num_envs=2, **kw)._batched_reset
+    test_vector_env_equals_single_envs(variant, mode)
+
+
 def test_next_step_autoreset_semantics():
     venv = gym.make_vec("Unicycle-v0", num_envs=2, max_episode_steps=3)
     venv.reset(seed=0)

@@ -123,7 +123,8 @@ def validate_action(action: Any, m: int, batch_shape: tuple[int, ...] = ()) -> n
             a = a[..., None]
         else:
             raise ValueError(f"action must have shape {expected}, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
+    # a finite sum has finite terms (one reduction); otherwise test every entry
+    if not math.isfinite(np.add.reduce(a, axis=None)) and not np.all(np.isfinite(a)):
         raise ValueError(f"action must be finite (no NaN/inf), got {a.tolist()}")
     return a
 
@@ -427,7 +428,8 @@ class NonholonomicEnv(gym.Env):
         # without numpy iterating an inner loop of length m per row
         out = np.empty_like(a)
         for i, (lo, hi) in enumerate(zip(self._u_lo, self._u_hi)):
-            np.clip(a[..., i], lo, hi, out=out[..., i])
+            # = np.clip(a_i, lo, hi) for the finite validated actions, without np.clip's overhead
+            np.minimum(np.maximum(a[..., i], lo), hi, out=out[..., i])
         return out
 
     # ----- scalar twins of transition/observe (the single env's fast path) ----------------

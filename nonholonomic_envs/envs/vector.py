@@ -57,7 +57,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from nonholonomic_envs.envs.core import validate_action
+from nonholonomic_envs.envs.core import NonholonomicEnv, validate_action
 from nonholonomic_envs.envs.tasks import PointStabilization
 from nonholonomic_envs.scalar import twin_is_current
 
@@ -212,6 +212,17 @@ class NonholonomicVectorEnv(VectorEnv):
             and type(task).observe is PointStabilization.observe  # observe = observe_error(error(q, goal), q)
         )
         self._all_seeded = False
+        # resets sampled for all rows at once when the env and task use the base distributions
+        env_cls, task_cls = type(self.env), type(task) if task is not None else None
+        self._batched_reset = (
+            task is not None and getattr(self.env, "order", 1) == 1 and getattr(self.env, "goal_mode", None) is None
+            and env_cls.sample_reset is NonholonomicEnv.sample_reset and env_cls._lift is NonholonomicEnv._lift
+            and task_cls.sample_goal is PointStabilization.sample_goal and task_cls.sample_start is PointStabilization.sample_start
+            and not {"sample_reset", "_lift"} & set(vars(self.env)) and not {"sample_goal", "sample_start"} & set(vars(task))
+        )
+        # read-only all-True mask shared by the info entries every sub-env has
+        self._all_true = np.ones(N, dtype=bool)
+        self._all_true.flags.writeable = False
 
     # ----- random generators ---------------------------------------------------------------
     @property
@@ -269,6 +280,36 @@ class NonholonomicVectorEnv(VectorEnv):
                     raise ValueError(f"reset option {k!r} must have shape (n,) or ({self.num_envs}, n), got {np.shape(v)}")
                 per_env[k] = np.asarray(v)
         rngs = self.np_randoms
+        if not options and self.state is not None and self._batched_reset:
+            self._sample_rows(idx, rngs)
+        else:
+            self._sample_rows_one_by_one(idx, rngs, options, per_env)
+        self.t[idx] = 0.0
+        self.steps[idx] = 0
+        self._autoreset[idx] = False
+        if self.render_mode is not None and 0 in idx:
+            self._trail = [self._trail_point()]
+
+    def _sample_rows(self, idx: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        """`sample_reset(rng_i, None)` of the base env and task for the rows idx, batched.
+
+        Each row draws from its own generator exactly as the single env does (goal box
+        first, if any, then the start box: `uniform` = lo + (hi - lo) * rng.random(n)); the
+        affine map and the wrap are elementwise, so doing them on the stacked draws gives the
+        same values (tests/test_vector.py compares with single envs)."""
+        task = self.env.task
+        n = task.start_low.shape[0]
+        if task.goal_low is None:
+            self.goal[idx] = task.goal
+            draws = np.stack([rngs[i].random(n) for i in idx])
+        else:
+            both = [(rngs[i].random(n), rngs[i].random(n)) for i in idx]
+            g = np.stack([b[0] for b in both])
+            self.goal[idx] = task.system.wrap(task.goal_low + (task.goal_high - task.goal_low) * g)
+            draws = np.stack([b[1] for b in both])
+        self.state[idx] = task.system.wrap(task.start_low + (task.start_high - task.start_low) * draws)
+
+    def _sample_rows_one_by_one(self, idx: np.ndarray, rngs: list, options: dict[str, Any], per_env: dict[str, Any]) -> None:
         sample = self.env.sample_reset
         for i in idx:
             opts = options if not per_env else {**options, **{k: v[i] for k, v in per_env.items()}}
@@ -278,11 +319,6 @@ class NonholonomicVectorEnv(VectorEnv):
                 self.goal = np.zeros((self.num_envs,) + np.shape(goal))
             self.state[i] = q0
             self.goal[i] = goal
-        self.t[idx] = 0.0
-        self.steps[idx] = 0
-        self._autoreset[idx] = False
-        if self.render_mode is not None and 0 in idx:
-            self._trail = [self._trail_point()]
 
     def _config(self, state: np.ndarray) -> np.ndarray:
         """The configurations q of plant states x (x itself at order 1)."""
@@ -314,41 +350,43 @@ class NonholonomicVectorEnv(VectorEnv):
         self.state = tr.state
         self.t = tr.t
         self.steps += 1
-        terminated = np.array(tr.terminated, dtype=bool)
+        # transition returns fresh arrays: no copies needed before the autoreset rows change them
+        terminated = np.asarray(tr.terminated, dtype=bool)
         if self.max_episode_steps is not None:
             truncated = self.steps >= self.max_episode_steps
         else:
             truncated = np.zeros(N, dtype=bool)
-        reward = np.array(tr.reward, dtype=np.float64)
-        error = np.array(tr.error, dtype=float)
-        success = np.array(tr.success, dtype=bool)
-        stepped = np.ones(N, dtype=bool)
-
-        if self.autoreset_mode is AutoresetMode.NEXT_STEP and self._autoreset.any():
+        reward = np.asarray(tr.reward, dtype=np.float64)
+        error = np.asarray(tr.error, dtype=float)
+        success = np.asarray(tr.success, dtype=bool)
+        stepped = self._all_true
+        any_reset = self.autoreset_mode is AutoresetMode.NEXT_STEP and self._autoreset.any()
+        if any_reset:
+            stepped = ~self._autoreset
             # sub-envs whose episode ended at the previous step start a new one instead
             idx = np.flatnonzero(self._autoreset)
             self._reset_rows(idx, {})
             reward[idx] = 0.0
             terminated[idx] = False
             truncated[idx] = False
-            stepped[idx] = False
             e_new = env.task.error(self._config(self.state[idx]), self.goal[idx])
             error[idx] = env.task.error_norm(e_new)
             success[idx] = self._success(self.state[idx], e_new)
 
         if self._obs_from_error and tr.e is not None:
             e = tr.e
-            if not stepped.all():  # rows reset in this call: their new error
-                e = e.copy()
-                e[~stepped] = e_new
+            if any_reset:  # rows reset in this call: their new error (tr.e is ours to change)
+                e[idx] = e_new
             obs = env.observe_error(e, self.t, self.state)
         else:
             obs = env.observe(self.state, self.goal, self.t)
+        all_true = self._all_true
+        oob = np.asarray(tr.out_of_bounds, dtype=bool)
         info: dict[str, Any] = {
-            "error": error, "_error": np.ones(N, dtype=bool),
-            "is_success": success, "_is_success": np.ones(N, dtype=bool),
-            "t": self.t.copy(), "_t": np.ones(N, dtype=bool),
-            "out_of_bounds": np.asarray(tr.out_of_bounds, dtype=bool) & stepped, "_out_of_bounds": stepped,
+            "error": error, "_error": all_true,
+            "is_success": success, "_is_success": all_true,
+            "t": self.t.copy(), "_t": all_true,
+            "out_of_bounds": oob & stepped if any_reset else oob, "_out_of_bounds": stepped,
         }
         if getattr(env, "goal_mode", None) is not None:
             # goal-conditioned envs: the reward is compute_reward of the observation, as in the
@@ -356,12 +394,16 @@ class NonholonomicVectorEnv(VectorEnv):
             r = np.asarray(env.compute_reward(obs["achieved_goal"], obs["desired_goal"], {"u": u}), dtype=float)
             reward = np.where(stepped, r, 0.0)
             info["u"], info["_u"] = u, stepped.copy()
-        singular = np.asarray(tr.singular, dtype=bool) & stepped
+        singular = np.asarray(tr.singular, dtype=bool)
         if singular.any():
-            info[self._singular_key], info["_" + self._singular_key] = singular, singular.copy()
-        fault = np.asarray(tr.fault, dtype=bool) & stepped
+            singular = singular & stepped
+            if singular.any():
+                info[self._singular_key], info["_" + self._singular_key] = singular, singular.copy()
+        fault = np.asarray(tr.fault, dtype=bool)
         if fault.any():
-            info["numerical_fault"], info["_numerical_fault"] = fault, fault.copy()
+            fault = fault & stepped
+            if fault.any():
+                info["numerical_fault"], info["_numerical_fault"] = fault, fault.copy()
 
         done = terminated | truncated
         if self.autoreset_mode is AutoresetMode.NEXT_STEP:

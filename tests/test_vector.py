@@ -326,6 +326,29 @@ def test_vector_env_equals_single_envs(variant, mode):
     assert ended >= 4  # episode ends (and autoresets) were exercised
 
 
+SCALAR_VARIANTS = [v for v in NATIVE_VARIANTS if gym.make(v[0], **v[1]).unwrapped._scalar_ok]
+
+
+@pytest.mark.parametrize("variant", SCALAR_VARIANTS, ids=[variant_id(v) for v in SCALAR_VARIANTS])
+def test_vector_env_numpy_kernels_equal_single_envs(variant, monkeypatch):
+    """With few sub-envs an env with scalar twins steps row by row with them
+    (`SCALAR_ROWS_MAX`); forcing the batched numpy kernels gives the same results."""
+    monkeypatch.setattr(NonholonomicVectorEnv, "SCALAR_ROWS_MAX", 0)
+    test_vector_env_equals_single_envs(variant, AutoresetMode.NEXT_STEP)
+
+
+def test_vector_env_rows_and_numpy_kernels_agree():
+    """The row-by-row scalar transition and the batched one, on the same batch."""
+    for env_id in ("Unicycle-v0", "SpaceRobot-v0"):
+        venv = gym.make_vec(env_id, num_envs=8)
+        venv.reset(seed=5)
+        u = venv.env.clip_action(np.random.default_rng(0).uniform(-2, 2, (8, venv.single_action_space.shape[0])))
+        rows = venv._transition_rows(u)
+        ref = venv.env.transition(venv.state, venv.goal, venv.t, u)
+        for name in ref._fields:
+            assert np.array_equal(getattr(rows, name), getattr(ref, name)), name
+
+
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP], ids=["next", "same"])
 @pytest.mark.parametrize(
     "variant",

@@ -111,19 +111,24 @@ class NativeVecEnv(VecEnv):
     def _split_infos(info: dict[str, Any], idx: Iterable[int]) -> list[dict[str, Any]]:
         """One dict per sub-env in idx from gymnasium's dict of arrays with `_key` masks."""
         idx = list(idx)
-        cols = []
+        full_keys, full_vals = [], []  # 1-D entries every sub-env in idx has: one tolist each
+        partial = []
         for k, v in info.items():
             if k.startswith("_") or k in ("final_obs", "final_info") or isinstance(v, dict):
                 continue
             mask = info.get("_" + k)
-            cols.append((k, np.asarray(v), None if mask is None else np.asarray(mask)))
-        out: list[dict[str, Any]] = []
-        for i in idx:
-            d = {}
-            for k, v, mask in cols:
+            v = np.asarray(v)
+            mask = None if mask is None else np.asarray(mask)
+            if v.ndim == 1 and v.dtype != object and (mask is None or mask[idx].all()):
+                full_keys.append(k)
+                full_vals.append(v[idx].tolist())  # Python scalars, as v[i].item()
+            else:
+                partial.append((k, v, mask))
+        out = [dict(zip(full_keys, vals)) for vals in zip(*full_vals)] if full_keys else [{} for _ in idx]
+        for k, v, mask in partial:
+            for d, i in zip(out, idx):
                 if mask is None or mask[i]:
                     d[k] = v[i].item() if v.ndim == 1 and v.dtype != object else (np.array(v[i]) if v.dtype != object else v[i])
-            out.append(d)
         return out
 
     # ----- attributes, methods -------------------------------------------------------------

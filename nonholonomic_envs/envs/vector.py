@@ -48,7 +48,7 @@ fallback serves goal-conditioned envs (`goal_conditioned=True`, `*Goal-v0`: Dict
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any, ClassVar, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -57,7 +57,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from nonholonomic_envs.envs.core import NonholonomicEnv, validate_action
+from nonholonomic_envs.envs.core import NonholonomicEnv, Transition, validate_action
 from nonholonomic_envs.envs.tasks import PointStabilization
 from nonholonomic_envs.scalar import twin_is_current
 
@@ -153,6 +153,13 @@ def _set_rows(obs: Any, mask: np.ndarray, value: Any) -> None:
 
 class NonholonomicVectorEnv(VectorEnv):
     """N sub-envs of one registered env in numpy arrays; see the module docstring."""
+
+    #: Up to this many sub-envs, an env with scalar twins (`NonholonomicEnv._scalar_ok`)
+    #: computes the transition row by row with them (`transition_scalar`, the single env's
+    #: step): a numpy call costs ~1 us whatever its size, so ~100 of them lose to N
+    #: scalar steps for small N (benchmarks/RESULTS.md). The twins equal the batched kernels
+    #: (bitwise where `_exact_twins`, tests/test_vector.py), so this changes no result.
+    SCALAR_ROWS_MAX: ClassVar[int] = 32
 
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"], "render_fps": 20}
 
@@ -346,7 +353,10 @@ class NonholonomicVectorEnv(VectorEnv):
         env = self.env
         a = validate_action(actions, self._m, (N,))
         u = env.clip_action(a)
-        tr = env.transition(self.state, self.goal, self.t, u)
+        if N <= self.SCALAR_ROWS_MAX and env._scalar_ok and env._scalar_usable():
+            tr = self._transition_rows(u)
+        else:
+            tr = env.transition(self.state, self.goal, self.t, u)
         self.state = tr.state
         self.t = tr.t
         self.steps += 1
@@ -428,6 +438,17 @@ class NonholonomicVectorEnv(VectorEnv):
             if len(self._trail) > 2000:
                 del self._trail[:1000]
         return obs, reward, terminated, truncated, info
+
+    def _transition_rows(self, u: np.ndarray) -> Transition:
+        """`transition(state, goal, t, u)` computed row by row with the scalar twins."""
+        env = self.env
+        rows = list(map(env.transition_scalar, self.state.tolist(), self.goal.tolist(), self.t.tolist(), u.tolist()))
+        state, t, reward, terminated, e, error, success, oob, singular, fault = zip(*rows)
+        return Transition(
+            state=np.array(state), t=np.array(t), reward=np.array(reward), terminated=np.array(terminated, dtype=bool),
+            error=np.array(error), success=np.array(success, dtype=bool), out_of_bounds=np.array(oob, dtype=bool),
+            singular=np.array(singular, dtype=bool), fault=np.array(fault, dtype=bool), e=np.array(e),
+        )
 
     def _reset_info_rows(self, idx: np.ndarray, mask: np.ndarray, info: dict[str, Any]) -> dict[str, Any]:
         """The info entries of the sub-envs reset in this step (SAME_STEP): reset values."""

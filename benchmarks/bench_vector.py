@@ -32,6 +32,30 @@ def stepper(venv, steps: int):
     return run
 
 
+def trig_floor(n: int, steps: int):
+    """Only the transcendental calls one Unicycle-v0 vector step needs, as a rate: sin of the
+    small half-angle (sinc of the exact flow), cos/sin of the mean heading, cos/sin of the
+    heading error (observation), on n float64 values. No implementation of the env that
+    computes these (numpy's float64 sin/cos are libm's, bitwise `math.sin`) can be faster."""
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    heading = rng.uniform(-np.pi, np.pi, n)
+    half = rng.uniform(-0.025, 0.025, n)
+    out = np.empty(n)
+
+    def run() -> int:
+        for _ in range(steps):
+            np.sin(half, out=out)
+            np.cos(heading, out=out)
+            np.sin(heading, out=out)
+            np.cos(heading, out=out)
+            np.sin(heading, out=out)
+        return steps * n
+
+    return run
+
+
 def main(argv=None) -> dict:
     import gymnasium as gym
 
@@ -43,12 +67,19 @@ def main(argv=None) -> dict:
     p.add_argument("--ids", nargs="+", default=[e.id for e in ENVS])
     p.add_argument("--rounds", type=int, default=7)
     p.add_argument("--min-time", type=float, default=0.4)
+    p.add_argument("--trig-floor", action="store_true", help="also time the 5 trig calls of a Unicycle-v0 step alone")
     args = p.parse_args(argv)
     rows = []
     for n in args.sizes:
         ref = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
         steps = max(1, 20000 // n)
         ref_run = stepper(ref, steps)
+        if args.trig_floor:
+            res = interleaved(trig_floor(n, steps), ref_run, args.rounds, args.min_time)
+            rows.append({"id": "trig-floor(Unicycle-v0)", "num_envs": n, **res})
+            print(f"{'trig floor (Unicycle-v0)':28s} N={n:6d} {'5 x np.sin/np.cos':24s} {res['candidate_per_s']:12.0f} steps/s   "
+                  f"CartPoleVectorEnv {res['reference_per_s']:12.0f} steps/s   ratio {res['ratio']:.2f} "
+                  f"[{res['ratio_min']:.2f}, {res['ratio_max']:.2f}]", flush=True)
         for env_id in args.ids:
             venv = gym.make_vec(env_id, num_envs=n)
             native = type(venv).__name__

@@ -367,10 +367,47 @@ class SpaceRobot(System):
         return tail[..., :, None]
 
     def qdot(self, q: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """(7.33): theta_1dot = s(phi) . u, phidot = u, for a batch (..., n).
+
+        Column by column: the n(n-1)/2 cosines cos(theta_i - theta_j) at theta(0, phi), w_j
+        = sum_i B_ij (i ascending; B_jj = H_jj + J_j), the tail sums and s . u as whole-batch
+        operations (the scalar twin `step_scalar` performs the same operations, bitwise)
+        instead of (..., n, n) matrices; the same s as `s(q)` to rounding (tested)."""
+        q = np.asarray(q, dtype=float)
         u = np.asarray(u, dtype=float)
-        s = self.s(q)
-        th1 = np.sum(s * u, axis=-1)
-        return np.concatenate([th1[..., None], np.broadcast_to(u, s.shape)], axis=-1)
+        n, H = self.n_bodies, self.H
+        diag = self.H.diagonal() * 1.0 + self.inertias
+        t = [None] * n  # theta_i - theta_1 at theta(0, phi)
+        for i in range(1, n):
+            t[i] = q[..., 1] if i == 1 else t[i - 1] + q[..., i]
+        c = {}
+        for i in range(n):
+            for j in range(i):
+                c[i, j] = np.cos(t[i] if j == 0 else t[i] - t[j])
+        w = []
+        for j in range(n):
+            acc = None
+            for i in range(n):
+                term = float(diag[j]) if i == j else float(H[i, j]) * c[max(i, j), min(i, j)]
+                acc = term if acc is None else acc + term
+            w.append(acc)
+        T = [None] * n
+        T[n - 1] = w[n - 1]
+        for i in range(n - 2, -1, -1):
+            T[i] = T[i + 1] + w[i]
+        prods = [((-T[i + 1]) / T[0]) * u[..., i] for i in range(n - 1)]
+        if n - 1 < 8:
+            th1 = prods[0]
+            for p in prods[1:]:
+                th1 = th1 + p
+        else:
+            th1 = np.sum(np.stack(np.broadcast_arrays(*prods), axis=-1), axis=-1)
+        th1 = np.asarray(th1, dtype=float)
+        shape = np.broadcast_shapes(q.shape[:-1], u.shape[:-1], th1.shape)
+        out = np.empty(shape + (n,))
+        out[..., 0] = th1
+        out[..., 1:] = u
+        return out
 
     def angular_momentum(self, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
         """L = 1^T B(theta) thetadot = a(q)^T qdot [kg m^2/s], shape (...,)."""

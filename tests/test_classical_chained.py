@@ -184,3 +184,36 @@ def test_chained_agents_in_the_env(name, n):
             assert not term, (name, n, i, info)
     err = [np.linalg.norm(envs[i].unwrapped.system.relative(envs[i].unwrapped.state, envs[i].unwrapped.goal)) for i in range(N)]
     assert max(err) < tol, (name, n, err)
+
+
+def test_open_loop_plans_are_memoized_per_first_observation_and_model(monkeypatch):
+    """The plan cache returns what an uncached planner computes, integrates each distinct
+    (model, first observation) once, and keys on the chart's parameters (the car's l)."""
+    import baselines.classical.openloop as ol
+    from baselines.classical.car import CarOpenLoopAgent
+
+    calls = []
+    real = ol.sampled_inputs
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(ol, "sampled_inputs", counting)
+    monkeypatch.setattr(ol, "_PLAN_CACHE", ol.OrderedDict())
+    env = gym.make("CarLike-v0")
+    agent = make_agent("polynomial", env)
+    e0 = np.array([0.5, -0.4, 0.2, 0.1])
+    u1, s1 = agent.make_plan(e0)
+    n1 = len(calls)
+    assert n1 >= 1
+    u2, s2 = agent.make_plan(e0.copy())
+    assert len(calls) == n1 and u2 is u1 and s2 == s1 and not u1.flags.writeable
+    fresh, s3 = CarOpenLoopAgent(agent.constants, "polynomial")._make_plan(e0)
+    np.testing.assert_array_equal(fresh, u1)
+    assert s3 == s1
+    from dataclasses import replace
+    other = CarOpenLoopAgent(replace(agent.constants, params=replace(agent.constants.params, l=agent.constants.params.l * 1.1)), "polynomial")
+    u4, _ = other.make_plan(e0)
+    assert len(calls) > n1 and not np.array_equal(u4, u1)
+    env.close()

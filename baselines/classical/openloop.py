@@ -16,9 +16,17 @@ the per-step inputs, `scales[i]` the time scale).
 Accuracy: the replayed inputs are per-step averages, so the zero-order-hold error is O(dt^2):
 measured |e| at the end of the plan < 5e-3 at dt = 0.05 and < 1e-4 at dt = 0.01 (unicycle,
 chapter cases and random starts).
+
+Cost: a plan is a pure function of (chart and its parameters, method, timing, dt, u_max,
+e0), and integrating it at rtol 1e-12 dominates an open-loop agent's CPU time; plans are
+therefore memoized (`_PLAN_CACHE`, least recently used, `PLAN_CACHE_SIZE` entries), so that
+evaluations that start from the same first observation (the leaderboard's nominal, input
+disturbance and perturbed-start suites) integrate each plan once.
 """
 
 from __future__ import annotations
+
+from collections import OrderedDict
 
 import numpy as np
 
@@ -27,7 +35,16 @@ from baselines.classical.base import ClassicalAgent, wrap
 from baselines.classical.chained import ChainedChart, plan, sampled_inputs
 from baselines.classical.unicycle import from_chained_inputs, to_chained
 
-__all__ = ["UnicycleChart", "OpenLoopAgent"]
+__all__ = ["UnicycleChart", "OpenLoopAgent", "PLAN_CACHE_SIZE"]
+
+#: Number of memoized plans (each a (K, m) float array, K <= a few thousand steps).
+PLAN_CACHE_SIZE = 4096
+_PLAN_CACHE: "OrderedDict[tuple, tuple[np.ndarray, float]]" = OrderedDict()
+
+
+def _chart_key(chart: ChainedChart) -> tuple:
+    """The chart's class and its (scalar) parameters, e.g. the car's wheelbase l."""
+    return (type(chart).__module__, type(chart).__qualname__, tuple(sorted((k, repr(v)) for k, v in vars(chart).items())))
 
 
 class UnicycleChart(ChainedChart):
@@ -76,7 +93,25 @@ class OpenLoopAgent(ClassicalAgent):
     max_plan_steps: int = 100_000
 
     def make_plan(self, e0: np.ndarray) -> tuple[np.ndarray, float]:
-        """Per-step inputs (K, m) steering e0 to the goal within u_max, and the time scale used."""
+        """Per-step inputs (K, m) steering e0 to the goal within u_max, and the time scale used.
+
+        Memoized (read-only arrays): see the module docstring.
+        """
+        e0 = np.ascontiguousarray(e0, dtype=float)
+        key = (_chart_key(self.chart), self.method, tuple(sorted((k, repr(v)) for k, v in self.timing.items())),
+               float(self.dt), tuple(np.asarray(self.constants.u_max, dtype=float).ravel()), self.max_plan_steps, e0.tobytes())
+        hit = _PLAN_CACHE.get(key)
+        if hit is not None:
+            _PLAN_CACHE.move_to_end(key)
+            return hit
+        u, s = self._make_plan(e0)
+        u.flags.writeable = False
+        _PLAN_CACHE[key] = (u, s)
+        if len(_PLAN_CACHE) > PLAN_CACHE_SIZE:
+            _PLAN_CACHE.popitem(last=False)
+        return u, s
+
+    def _make_plan(self, e0: np.ndarray) -> tuple[np.ndarray, float]:
         none = np.zeros((0, self.constants.m))
         z0 = self.chart.to_z(e0[None])[0]
         if not np.all(np.isfinite(z0)):

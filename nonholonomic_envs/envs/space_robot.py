@@ -69,7 +69,19 @@ class SpaceRobotReconfiguration(PointStabilization):
         return {"start_low": low, "start_high": [-v for v in low], **cls.defaults}
 
 
-class SpaceRobotEnv(NonholonomicEnv):
+class FitExtentEnv(NonholonomicEnv):
+    """A space-robot env whose default window (render_extent=None) is fitted to the chain."""
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+        fit = kwargs.get("render_extent") is None
+        if fit:
+            kwargs.pop("render_extent", None)
+        super().__init__(render_mode=render_mode, **kwargs)
+        if fit:
+            self.render_extent = fit_extent(self.system)
+
+
+class SpaceRobotEnv(FitExtentEnv):
     r"""
     ## Description
 
@@ -170,13 +182,6 @@ class SpaceRobotEnv(NonholonomicEnv):
     env_defaults = {"dt": 0.05, "u_max": 1.0}
     drawer = space_robot_drawer
 
-    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
-        fit = kwargs.get("render_extent") is None
-        if fit:
-            kwargs.pop("render_extent", None)
-        super().__init__(render_mode=render_mode, **kwargs)
-        if fit:
-            self.render_extent = fit_extent(self.system)
 
 
 def fit_extent(system) -> tuple[float, float, float, float]:

@@ -10,13 +10,8 @@ override is the render window (as `SpaceRobot-v0`).
 
 from __future__ import annotations
 
-from typing import Any
-
-import numpy as np
-
-from nonholonomic_envs.envs.core import NonholonomicEnv
 from nonholonomic_envs.envs.rendering import space_robot as space_robot_drawer
-from nonholonomic_envs.envs.space_robot import SpaceRobotReconfiguration, fit_extent
+from nonholonomic_envs.envs.space_robot import FitExtentEnv, SpaceRobotReconfiguration
 from nonholonomic_envs.physics.space_robot import SpaceRobotPhysics
 from nonholonomic_envs.systems.space_robot import SpaceRobot
 from nonholonomic_envs.systems.space_robot_dynamics import SpaceRobotDynamic
@@ -24,7 +19,7 @@ from nonholonomic_envs.systems.space_robot_dynamics import SpaceRobotDynamic
 __all__ = ["SpaceRobotDynamicEnv", "SpaceRobotPhysicsEnv"]
 
 
-class SpaceRobotDynamicEnv(NonholonomicEnv):
+class SpaceRobotDynamicEnv(FitExtentEnv):
     r"""
     ## Description
 
@@ -111,14 +106,6 @@ class SpaceRobotDynamicEnv(NonholonomicEnv):
     task_cls = SpaceRobotReconfiguration
     env_defaults = {"dt": 0.05, "tau_max": 2.0}
     drawer = space_robot_drawer
-
-    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
-        fit = kwargs.get("render_extent") is None
-        if fit:
-            kwargs.pop("render_extent", None)
-        super().__init__(render_mode=render_mode, **kwargs)
-        if fit:
-            self.render_extent = fit_extent(self.system)
 
 
 class SpaceRobotPhysicsEnv(SpaceRobotDynamicEnv):

@@ -85,6 +85,15 @@ def test_small_suite_end_to_end(tmp_path, capsys):
         assert f"suite `{s}`" in md
     for png in ("plots/Unicycle-v0_error.png", "plots/Unicycle-v0_trajectories.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"]({png})" in md
+    # the README excerpt: one overview row per env naming the best agent of each kind (ranked
+    # here independently from the CSV), then the detail tables of Unicycle-v0
+    ex = (out / "EXCERPT.md").read_text()
+    row = next(line for line in ex.splitlines() if line.startswith("| Unicycle-v0 |")).split("|")
+    nominal = [r for r in rows if r["suite"] == "nominal"]
+    best = min((r for r in nominal if r["kind"] == "classical"), key=lambda r: (-float(r["success_rate"]), float(r["final_error_median"]), r["agent"]))
+    assert f"`{best['agent']}` {100 * float(best['success_rate']):.0f} %" in row[4]
+    assert "`lbt_learned`" in row[5] and "`zero`" not in row[4] + row[5]
+    assert "**Unicycle-v0**, suite `nominal`" in ex and "Robustness on Unicycle-v0" in ex and "](lb/LEADERBOARD.md)" in ex
 
 
 def test_default_selection_excludes_builtins_and_skips_envs_without_agents(tmp_path):

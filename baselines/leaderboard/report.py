@@ -262,18 +262,66 @@ def write_markdown(cells: list[CellResult], specs: dict[tuple[str, str], CellSpe
     return text
 
 
-def readme_excerpt(cells: list[CellResult], suite: str = "nominal", plots_prefix: str = "leaderboard/",
-                   plot_paths: dict[str, list[str]] | None = None, command: str = "nonholonomic-envs leaderboard") -> str:
-    """A short summary for the README (EXCERPT.md): per env, the ranked table of `suite` (main
-    columns), the robustness matrix and links to the plots."""
-    cols = (("success", "success_rate", "pct"), ("final err. median", "final_error_median", "num"),
-            ("time to tol. [s]", "time_to_tol_median", "num"), ("effort", "effort_mean", "num"),
-            ("reversals", "reversals_mean", "num"))
-    lines = []
-    suites = list(dict.fromkeys(c.suite for c in cells))
+#: Envs whose full ranked and robustness tables the README excerpt shows (the others get one
+#: overview row each; LEADERBOARD.md always has everything).
+EXCERPT_DETAIL_ENVS = ("Unicycle-v0",)
+
+
+def _best(cells: list[CellResult], kind: str) -> CellResult | None:
+    ranked = [c for c in rank(cells) if c.ok and c.payload.get("kind") == kind]
+    return ranked[0] if ranked else None
+
+
+def _best_label(c: CellResult | None) -> str:
+    if c is None:
+        return "—"
+    return f"{_agent_label(c)} {100 * c.row['success_rate']:.0f} % / {format_number(c.row['final_error_median'])}"
+
+
+def overview_table(cells: list[CellResult], suite: str = "nominal") -> list[str]:
+    """One row per env: the best classical and the best learned agent on `suite`, and the
+    feedback that keeps most of its success under the robustness suites (mean success rate
+    over every other suite, at the nominal tolerance)."""
+    out = ["| env | episodes × horizon | agents | best classical | best learned | most robust (mean success, other suites) |",
+           "|---|---|---:|---|---|---|"]
     for env_id in dict.fromkeys(c.env_id for c in cells):
         sel = [c for c in cells if c.env_id == env_id and c.suite == suite]
         if not sel:
+            continue
+        others = [c for c in cells if c.env_id == env_id and c.suite != suite and c.ok and c.payload.get("kind") != "builtin"]
+        robust = "—"
+        if others:
+            mean = {}
+            for a in dict.fromkeys(c.agent for c in others):
+                rates = [c.row["success_rate"] for c in others if c.agent == a]
+                mean[a] = sum(rates) / len(rates)
+            a = max(sorted(mean), key=lambda k: mean[k])
+            robust = f"`{a}` {100 * mean[a]:.0f} %"
+        out.append(f"| {env_id} | {sel[0].row.get('episodes', '?')} × {format_number(sel[0].row.get('horizon_s'))} s | "
+                   f"{len({c.agent for c in sel})} | {_best_label(_best(sel, 'classical'))} | {_best_label(_best(sel, 'learned'))} | {robust} |")
+    return out
+
+
+def readme_excerpt(cells: list[CellResult], suite: str = "nominal", plots_prefix: str = "leaderboard/",
+                   plot_paths: dict[str, list[str]] | None = None, command: str = "nonholonomic-envs leaderboard",
+                   detail_envs: Iterable[str] = EXCERPT_DETAIL_ENVS) -> str:
+    """A short summary for the README (EXCERPT.md): an overview row per env (success at the
+    nominal tolerance / median final error of the best classical and learned agents), then
+    for `detail_envs` the ranked table of `suite` (main columns) and the robustness matrix,
+    and links to every env's plots."""
+    cols = (("success", "success_rate", "pct"), ("final err. median", "final_error_median", "num"),
+            ("time to tol. [s]", "time_to_tol_median", "num"), ("effort", "effort_mean", "num"),
+            ("reversals", "reversals_mean", "num"))
+    if not cells:
+        return ""
+    detail_envs = tuple(detail_envs)
+    lines = [f"Suite `{suite}`, success at the nominal tolerance / median final error:", ""]
+    lines += overview_table(cells, suite)
+    lines.append("")
+    suites = list(dict.fromkeys([suite, *(c.suite for c in cells)]))
+    for env_id in dict.fromkeys(c.env_id for c in cells):
+        sel = [c for c in cells if c.env_id == env_id and c.suite == suite]
+        if not sel or env_id not in detail_envs:
             continue
         lines += [f"**{env_id}**, suite `{suite}` ({sel[0].row.get('episodes', '?')} episodes, "
                   f"{format_number(sel[0].row.get('horizon_s'))} s):", "",
@@ -287,12 +335,12 @@ def readme_excerpt(cells: list[CellResult], suite: str = "nominal", plots_prefix
         if len(present) > 1:
             lines += ["", f"Robustness on {env_id} (success at the nominal tolerance / median final error):", ""]
             lines += robustness_table(by_suite, present)
-        links = [f"[{Path(p).stem}]({plots_prefix}{p})" for p in (plot_paths or {}).get(env_id, [])]
-        if links:
-            lines += ["", "Plots: " + ", ".join(links) + "."]
         lines.append("")
-    if lines:
-        lines += [f"Generated by `{command}`; every suite and metric: [{plots_prefix}LEADERBOARD.md]({plots_prefix}LEADERBOARD.md).", ""]
+    links = [f"[{Path(p).stem}]({plots_prefix}{p})" for env_id in dict.fromkeys(c.env_id for c in cells)
+             for p in (plot_paths or {}).get(env_id, [])]
+    if links:
+        lines += ["Plots: " + ", ".join(links) + ".", ""]
+    lines += [f"Generated by `{command}`; every env, suite and metric: [{plots_prefix}LEADERBOARD.md]({plots_prefix}LEADERBOARD.md).", ""]
     return "\n".join(lines)
 
 

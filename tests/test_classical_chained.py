@@ -217,3 +217,36 @@ def test_open_loop_plans_are_memoized_per_first_observation_and_model(monkeypatc
     u4, _ = other.make_plan(e0)
     assert len(calls) > n1 and not np.array_equal(u4, u1)
     env.close()
+
+
+@pytest.mark.parametrize("method", ["sinusoidal", "piecewise", "polynomial"])
+@pytest.mark.parametrize("which", ["car", "unicycle", "chained5"])
+def test_sampled_inputs_equal_the_integral_by_solve_ivp(method, which):
+    """The per-period averages (dense z + Gauss quadrature) against an independent integration:
+    solve_ivp (rtol 1e-12) of the chained form augmented with U(t) = int u dt, U sampled on
+    the control grid (`simulate_plan(dense=True)`); time-scaled plans included."""
+    from baselines.classical.car import CarChart
+    from baselines.classical.chained import simulate_plan
+
+    chart, z0 = {"car": (CarChart(1.2), np.array([0.3, 0.2, -0.3, 1.0])),
+                 "unicycle": (UnicycleChart(), np.array([1.0, -0.5, 2.0])),
+                 "chained5": (IdentityChart(5), np.array([0.5, 0.1, -0.2, 0.3, 0.4]))}[which]
+    dt = 0.05
+    for s in (1.0, 1.37):
+        p = plan(method, z0, chart.goal_z(), **chart.default_timing(method)).scaled(s)
+        sols = simulate_plan(p, z0, chart, dense=True)
+        n = z0.shape[0]
+        K = int(math.ceil(p.duration / dt - 1e-9))
+        grid = np.minimum(np.arange(K + 1) * dt, p.duration)
+
+        def U(t):
+            for t0, d, sol in sols:
+                if t <= t0 + d + 1e-12:
+                    return sol(min(max(t - t0, 0.0), d))[n:]
+            t0, d, sol = sols[-1]
+            return sol(d)[n:]
+
+        expected = np.diff(np.stack([U(float(t)) for t in grid]), axis=0) / dt
+        got = sampled_inputs(p, z0, chart, dt)
+        assert got.shape == expected.shape
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9)

@@ -51,7 +51,9 @@ InputFn = Callable[[float], tuple[float, float]]
 
 @dataclass(frozen=True)
 class Segment:
-    """Inputs (v1(s), v2(s)) for s in [0, duration) (local time)."""
+    """Inputs (v1(s), v2(s)) for s in [0, duration) (local time).
+
+    `v` accepts a float or an array of local times (each component then broadcasts to it)."""
 
     duration: float
     v: InputFn
@@ -167,7 +169,7 @@ def _leg_polynomial(z0: np.ndarray, zf: np.ndarray, T: float) -> list[Segment]:
     basis = [(lambda j: (lambda t: np.asarray(t, dtype=float) ** j))(j) for j in range(n - 1)]
     free, M = _chain_response(a, T, z0[1:], basis, [])
     c = np.linalg.solve(M, zf[1:] - free)
-    return [Segment(T, lambda t, c=c, a=a: (a, float(np.polyval(c[::-1], t))))]
+    return [Segment(T, lambda t, c=c, a=a: (a, np.polyval(c[::-1], t)))]
 
 
 def _leg_piecewise(z0: np.ndarray, zf: np.ndarray, T: float) -> list[Segment]:
@@ -243,7 +245,7 @@ def plan_sinusoidal(z0, zf, t1: float = 2.0, T: float = 4.0) -> Plan:
         # balanced amplitudes |a| = |b|: the smallest peak input for this change
         a = (abs(delta) * math.factorial(k) * (2.0 * w) ** k / T) ** (1.0 / (k + 1))
         b = math.copysign(a, delta) if a > 0 else 0.0
-        seg = Segment(T, lambda t, a=a, b=b, k=k: (a * math.sin(w * t), b * math.cos(k * w * t)))
+        seg = Segment(T, lambda t, a=a, b=b, k=k: (a * np.sin(w * t), b * np.cos(k * w * t)))
         segs.append(seg)
         z = _integrate(z, seg)
     return Plan(tuple(segs), "sinusoidal")
@@ -292,25 +294,73 @@ def simulate_plan(p: Plan, z0, chart: ChainedChart | None = None, dense: bool = 
     return state[:n], state[n:]
 
 
+def _chain_dense(p: Plan, z0) -> list[tuple[float, Segment, Callable[[np.ndarray], np.ndarray]]]:
+    """Dense solutions z(s) of the chained form (7.45) on each segment of p (solve_ivp,
+    DOP853 at rtol 1e-12): a list of (start time, segment, z(local times) -> (n, N))."""
+    z = np.asarray(z0, dtype=float)
+    n = z.shape[0]
+    out, t0 = [], 0.0
+    for seg in p.segments:
+        def rhs(t, zz, seg=seg):
+            v1, v2 = seg.v(t)
+            dz = np.empty(n)
+            dz[0] = v1
+            dz[1] = v2
+            dz[2:] = zz[1:-1] * v1
+            return dz
+
+        sol = solve_ivp(rhs, (0.0, seg.duration), z, method="DOP853", rtol=1e-12, atol=1e-13, dense_output=True)
+        out.append((t0, seg, sol.sol))
+        z = sol.y[:, -1]
+        t0 += seg.duration
+    return out
+
+
+#: Gauss-Legendre nodes per smooth piece of a control period in `sampled_inputs`.
+SAMPLING_NODES = 8
+
+
 def sampled_inputs(p: Plan, z0, chart: ChainedChart, dt: float) -> np.ndarray:
     """The physical inputs averaged over each control period [k dt, (k+1) dt): (K, m).
 
     Averaging keeps every input's integral exact at the sample instants (for the unicycle
     z1 = theta is then exact at every step); the remaining zero-order-hold error is O(dt^2)
     per step in the coupled coordinates.
+
+    The chained trajectory z(t) is integrated once with dense output; each period is split
+    at the plan's segment ends (where the inputs may jump) and the physical input
+    u = chart.inputs(z, v) is integrated on every smooth piece by `SAMPLING_NODES`-point
+    Gauss-Legendre quadrature, in one batched call of the chart (the integrand is smooth on
+    a piece, so the quadrature error is far below the integration tolerance;
+    `tests/test_classical_chained.py` checks the result against solve_ivp of the integral).
+    The last period is averaged over dt with u = 0 after the plan.
     """
-    sols = simulate_plan(p, z0, chart, dense=True)
-    n = np.asarray(z0).shape[0]
+    dense = _chain_dense(p, z0)
     total = p.duration
     K = int(math.ceil(total / dt - 1e-9))
-    grid = np.minimum(np.arange(K + 1) * dt, total)
-
-    def U(t: float) -> np.ndarray:
-        for t0, d, s in sols:
-            if t <= t0 + d + 1e-12:
-                return s(min(max(t - t0, 0.0), d))[n:]
-        t0, d, s = sols[-1]
-        return s(d)[n:]
-
-    Us = np.stack([U(float(t)) for t in grid])
-    return np.diff(Us, axis=0) / dt
+    x, w = np.polynomial.legendre.leggauss(SAMPLING_NODES)
+    ends = [t0 + seg.duration for t0, seg, _ in dense]
+    cuts = np.unique(np.concatenate([np.minimum(np.arange(K + 1) * dt, total), [t0 for t0, _, _ in dense], ends]))
+    lo, hi = cuts[:-1], cuts[1:]
+    keep = hi - lo > 1e-15
+    lo, hi = lo[keep], hi[keep]
+    period = np.minimum(np.floor((0.5 * (lo + hi)) / dt).astype(np.int64), K - 1)
+    which = np.searchsorted(np.asarray(ends), 0.5 * (lo + hi))
+    which = np.minimum(which, len(dense) - 1)
+    t = 0.5 * (lo + hi)[:, None] + 0.5 * (hi - lo)[:, None] * x[None, :]  # (P, nodes)
+    wq = 0.5 * (hi - lo)[:, None] * w[None, :]
+    n = np.asarray(z0).shape[0]
+    Z = np.empty(t.shape + (n,))
+    V = np.empty(t.shape + (2,))
+    for j, (t0, seg, sol) in enumerate(dense):
+        rows = which == j
+        if not np.any(rows):
+            continue
+        local = np.clip(t[rows] - t0, 0.0, seg.duration)
+        Z[rows] = np.moveaxis(sol(local.ravel()), 0, -1).reshape(local.shape + (n,))
+        V[rows] = np.stack(np.broadcast_arrays(*(np.asarray(vi, dtype=float) for vi in seg.v(local))), axis=-1)
+    u = np.asarray(chart.inputs(Z, V), dtype=float)  # (P, nodes, m)
+    pieces = np.einsum("pq,pqm->pm", wq, u)
+    U = np.zeros((K, u.shape[-1]))
+    np.add.at(U, period, pieces)
+    return U / dt

@@ -217,8 +217,8 @@ def sinusoidal_change(a: float, b: float, k: int, w: float) -> float:
     return a ** k * b * T / (math.factorial(k) * (2.0 * w) ** k)
 
 
-def _integrate(z0: np.ndarray, seg: Segment) -> np.ndarray:
-    n = z0.shape[0]
+def _chain_rhs(seg: Segment, n: int) -> Callable[[float, np.ndarray], np.ndarray]:
+    """Right-hand side of the chained form (7.45) under the inputs of one segment."""
 
     def rhs(t, z):
         v1, v2 = seg.v(t)
@@ -228,7 +228,11 @@ def _integrate(z0: np.ndarray, seg: Segment) -> np.ndarray:
         dz[2:] = z[1:-1] * v1
         return dz
 
-    sol = solve_ivp(rhs, (0.0, seg.duration), z0, method="DOP853", rtol=1e-12, atol=1e-13)
+    return rhs
+
+
+def _integrate(z0: np.ndarray, seg: Segment) -> np.ndarray:
+    sol = solve_ivp(_chain_rhs(seg, z0.shape[0]), (0.0, seg.duration), z0, method="DOP853", rtol=1e-12, atol=1e-13)
     return sol.y[:, -1]
 
 
@@ -301,15 +305,7 @@ def _chain_dense(p: Plan, z0) -> list[tuple[float, Segment, Callable[[np.ndarray
     n = z.shape[0]
     out, t0 = [], 0.0
     for seg in p.segments:
-        def rhs(t, zz, seg=seg):
-            v1, v2 = seg.v(t)
-            dz = np.empty(n)
-            dz[0] = v1
-            dz[1] = v2
-            dz[2:] = zz[1:-1] * v1
-            return dz
-
-        sol = solve_ivp(rhs, (0.0, seg.duration), z, method="DOP853", rtol=1e-12, atol=1e-13, dense_output=True)
+        sol = solve_ivp(_chain_rhs(seg, n), (0.0, seg.duration), z, method="DOP853", rtol=1e-12, atol=1e-13, dense_output=True)
         out.append((t0, seg, sol.sol))
         z = sol.y[:, -1]
         t0 += seg.duration

@@ -12,6 +12,14 @@ its HER entries are SAC entries with `replay_buffer_class: HerReplayBuffer`); it
 `configs/sac.yml` and needs a goal-conditioned env (a `...Goal-v0` ID, or any ID with
 goal_conditioned=True, which is then added).
 
+Training env (`--vec`, `make_train_env`): by default the SB3 adapter over the native vector
+env (`baselines.sb3.vec_adapter.NativeVecEnv`: one batched numpy env, one process), with each
+config wrapper replaced by its batched twin (`baselines.sb3.vec_wrappers`); `--vec dummy` is
+SB3's DummyVecEnv over `gym.make` copies with the per-env wrappers, what rl-zoo3 builds. Both
+give the same transitions for the same seeds (tests/test_sb3_vec_wrappers.py). Goal-conditioned
+(Dict-observation) envs always use DummyVecEnv (HER needs per-env `compute_reward`; the native
+batch covers Box observations).
+
 A run directory (`--out`, default `runs/<algo>/<env_id>_s<seed>`) receives
     model.zip, vecnormalize.pkl (if normalize), config.yml (the effective hyperparameters,
     itself a valid rl-zoo3 config), evaluations.npz + eval_curve.png (EvalCallback on the
@@ -49,7 +57,7 @@ import yaml
 
 __all__ = [
     "ALGOS", "ZOO_KEYS", "EVAL_SEED", "CONFIG_DIR", "load_hyperparams", "check_hyperparams", "train",
-    "make_wrapper", "evaluate_fixed_set", "eval_seeds", "TrainResult",
+    "make_wrapper", "make_train_env", "VEC_KINDS", "evaluate_fixed_set", "eval_seeds", "TrainResult",
 ]
 
 ALGOS = ("ppo", "sac", "td3", "her-sac")
@@ -276,6 +284,60 @@ def _stack(obs_list: list[Any]) -> Any:
     return np.stack(obs_list)
 
 
+# ----- the training env ----------------------------------------------------------------------
+VEC_KINDS = ("native", "dummy")
+
+
+def make_train_env(
+    env_id: str, n_envs: int, seed: int | None, env_kwargs: dict[str, Any], wrappers: Sequence[tuple[str, dict[str, Any]]],
+    vec: str = "native",
+):
+    """The training VecEnv: n_envs sub-envs, sub-env i seeded with seed + i, under a monitor.
+
+    * "native": `NativeVecEnv` (one batched native vector env, SB3 semantics) under
+      `VecMonitor`, then the batched twin of each config wrapper in the config's order
+      (`baselines.sb3.vec_wrappers`).
+    * "dummy": SB3's `make_vec_env` = DummyVecEnv over `gym.make` copies, each under
+      `Monitor` and then the per-env wrappers (what rl-zoo3 builds).
+
+    Both give the same transitions for the same seeds and actions (tests/test_sb3_vec_wrappers.py);
+    the monitors record the env's own reward (inside the wrappers) either way. An env the
+    native batch does not cover (goal-conditioned, Dict observations: `make_vector_env`'s
+    documented SyncVectorEnv fallback) is built with "dummy".
+    """
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+
+    if vec not in VEC_KINDS:
+        raise ValueError(f"vec must be one of {list(VEC_KINDS)}, got {vec!r}")
+    if vec == "native" and not _native_batch_covers(env_id, env_kwargs):
+        vec = "dummy"
+    if vec == "dummy":
+        return make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs, wrapper_class=make_wrapper(wrappers),
+                            vec_env_cls=DummyVecEnv, monitor_kwargs={"info_keywords": ("is_success",)})
+    from baselines.sb3.vec_adapter import NativeVecEnv
+    from baselines.sb3.vec_wrappers import batched_wrapper
+
+    twins = [batched_wrapper(_import(name), kw) for name, kw in wrappers]  # refuses a wrapper without a twin
+    venv = NativeVecEnv(env_id, n_envs, **env_kwargs)
+    if seed is not None:
+        venv.seed(seed)
+    venv = VecMonitor(venv, info_keywords=("is_success",))
+    for twin in twins:
+        venv = twin(venv)
+    return venv
+
+
+def _native_batch_covers(env_id: str, env_kwargs: dict[str, Any]) -> bool:
+    from nonholonomic_envs.envs.vector import NonholonomicVectorEnv, make_vector_env
+
+    probe = make_vector_env(env_id, 1, **env_kwargs)
+    try:
+        return isinstance(probe, NonholonomicVectorEnv)
+    finally:
+        probe.close()
+
+
 # ----- the run -------------------------------------------------------------------------------
 @dataclass
 class TrainResult:
@@ -309,19 +371,23 @@ def train(
     progress_bar: bool = True,
     verbose: int = 0,
     command: str | None = None,
+    vec: str = "native",
 ) -> TrainResult:
     """Train `algo` on `env_id`; see the module docstring for what the run directory holds.
 
     eval_freq / checkpoint_freq are in environment steps (default: n_timesteps / 20 and
-    n_timesteps / 10).
+    n_timesteps / 10). vec: "native" (the SB3 adapter over the native vector env, the
+    config's wrappers as their batched twins) or "dummy" (DummyVecEnv over gym.make copies
+    with the per-env wrappers); see `make_train_env`.
     """
+    if vec not in VEC_KINDS:
+        raise ValueError(f"vec must be one of {list(VEC_KINDS)}, got {vec!r}")
     import torch
 
     torch.set_num_threads(1)  # the machine is shared; one core per run
     import nonholonomic_envs  # noqa: F401
     from stable_baselines3 import HerReplayBuffer
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
-    from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
@@ -354,8 +420,7 @@ def train(
         raise ValueError(f"{out} already holds a finished run; pass --resume to continue it or choose another --out")
 
     wrap = make_wrapper(prep.wrappers)
-    venv = make_vec_env(env_id, n_envs=prep.n_envs, seed=seed, env_kwargs=prep.env_kwargs, wrapper_class=wrap,
-                        vec_env_cls=DummyVecEnv, monitor_kwargs={"info_keywords": ("is_success",)})
+    venv = make_train_env(env_id, prep.n_envs, seed, prep.env_kwargs, prep.wrappers, vec=vec)
     # the fixed evaluation set: eval env i plays episodes EVAL_SEED + i + n_eval_envs * j
     n_eval_envs = min(10, n_eval_episodes)
     if n_eval_episodes % n_eval_envs:
@@ -371,7 +436,21 @@ def train(
             return wrap(env) if wrap is not None else env
         return thunk
 
-    eval_env = DummyVecEnv([eval_env_fn(i) for i in range(n_eval_envs)])
+    if isinstance(venv.unwrapped, DummyVecEnv):
+        eval_env = DummyVecEnv([eval_env_fn(i) for i in range(n_eval_envs)])
+    else:
+        # the same wrapper chain as the native training env (VecMonitor, then the batched
+        # twins), which SB3's VecNormalize synchronization walks level by level; the fixed
+        # seeds stay per-env (FixedSeedResets), so the evaluation set is the same either way
+        from stable_baselines3.common.vec_env import VecMonitor
+
+        from baselines.sb3.vec_wrappers import batched_wrapper
+
+        eval_env = VecMonitor(DummyVecEnv([
+            (lambda i=i: FixedSeedResets(gym.make(env_id, **prep.env_kwargs), seeds[i::n_eval_envs])) for i in range(n_eval_envs)
+        ]))
+        for name, kw in prep.wrappers:
+            eval_env = batched_wrapper(_import(name), kw)(eval_env)
 
     ckpt = _latest_checkpoint(ckpt_dir) if resume else None
     if resume and ckpt is None and not (out / "model.zip").exists():
@@ -483,7 +562,7 @@ def train(
         "final_success_rate": final["success_rate"], "final_median_error": final["median_final_error"],
         "final_success_rate_stochastic": None if stoch is None else stoch["success_rate"],
         "final_eval_episodes": n_final_eval_episodes, "eval_seeds": final["eval_seeds"], "env_kwargs": prep.env_kwargs,
-        "config_file": str(cfg_path), "torch_threads": 1,
+        "config_file": str(cfg_path), "torch_threads": 1, "vec_env": type(venv.unwrapped).__name__,
         # the command of every segment (an interrupted run lists its --resume too)
         "command": " ; ".join(dict.fromkeys(g.get("command", "") for g in history["segments"] if g.get("command"))),
         "versions": {"python": platform.python_version(), "stable_baselines3": stable_baselines3.__version__,

@@ -23,7 +23,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.wrappers import RescaleAction
 
-__all__ = ["UnitActions", "ShapedReward", "FixedSeedResets", "unit_to_physical", "INFERENCE_NEUTRAL"]
+__all__ = ["UnitActions", "ShapedReward", "RewardShaping", "FixedSeedResets", "unit_to_physical", "INFERENCE_NEUTRAL"]
 
 
 def unit_to_physical(a: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
@@ -32,8 +32,37 @@ def unit_to_physical(a: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.nda
     return low + (a + 1.0) * 0.5 * (high - low)
 
 
+class RewardShaping:
+    """The shaping of `ShapedReward` as a batched function (r, error, is_success) -> r'.
+
+    One implementation for the per-env wrapper and the batched vector wrapper
+    (`baselines.sb3.vec_wrappers`), so both give the same rewards.
+    """
+
+    def __init__(self, step_penalty: float = 0.0, success_bonus: float = 0.0, log_weight: float = 0.0,
+                 log_scale: float = 0.05) -> None:
+        for name, v in (("step_penalty", step_penalty), ("success_bonus", success_bonus), ("log_weight", log_weight)):
+            if not np.isfinite(v) or v < 0:
+                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+        if not np.isfinite(log_scale) or log_scale <= 0:
+            raise ValueError(f"log_scale must be a finite number > 0, got {log_scale!r}")
+        self.step_penalty = float(step_penalty)
+        self.success_bonus = float(success_bonus)
+        self.log_weight = float(log_weight)
+        self.log_scale = float(log_scale)
+
+    def __call__(self, r: np.ndarray, error: np.ndarray, is_success: np.ndarray) -> np.ndarray:
+        r = np.asarray(r, dtype=np.float64) - self.step_penalty
+        if self.log_weight:
+            r = r - self.log_weight * np.log1p(np.asarray(error, dtype=np.float64) / self.log_scale)
+        return r + self.success_bonus * np.asarray(is_success, dtype=np.float64)
+
+
 class UnitActions(RescaleAction):
     """Action space [-1, 1]^m, rescaled affinely to the env's bounds."""
+
+    #: batched twin in baselines.sb3.vec_wrappers (for the native vector env)
+    vec_wrapper = "VecUnitActions"
 
     def __init__(self, env: gym.Env) -> None:
         shape = env.action_space.shape
@@ -41,21 +70,27 @@ class UnitActions(RescaleAction):
 
 
 class ShapedReward(gym.Wrapper):
-    """r' = r - step_penalty + success_bonus * info["is_success"] (training only)."""
+    """r' = r - step_penalty - log_weight * log(1 + error / log_scale) + success_bonus * is_success.
 
-    def __init__(self, env: gym.Env, step_penalty: float = 0.0, success_bonus: float = 0.0) -> None:
+    Training only. `error` is the env's `info["error"]` (|e|_2 of the goal-frame error, angles
+    in rad). The log term is sharp near the goal (slope log_weight / log_scale at error 0,
+    where the env's quadratic cost has slope 0), so the last centimetres keep paying.
+    """
+
+    def __init__(self, env: gym.Env, step_penalty: float = 0.0, success_bonus: float = 0.0, log_weight: float = 0.0,
+                 log_scale: float = 0.05) -> None:
         super().__init__(env)
         if hasattr(env.unwrapped, "compute_reward"):
             raise ValueError("ShapedReward cannot wrap a goal-conditioned env: its reward must stay compute_reward(...) for HER")
-        for name, v in (("step_penalty", step_penalty), ("success_bonus", success_bonus)):
-            if not np.isfinite(v) or v < 0:
-                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
-        self.step_penalty = float(step_penalty)
-        self.success_bonus = float(success_bonus)
+        self.shaping = RewardShaping(step_penalty, success_bonus, log_weight, log_scale)
+
+    vec_wrapper = "VecShapedReward"
 
     def step(self, action: Any):
         obs, r, term, trunc, info = self.env.step(action)
-        r = float(r) - self.step_penalty + self.success_bonus * float(bool(info.get("is_success", False)))
+        # from the float32 reward (what SB3 stores anyway), so that VecShapedReward over the
+        # native adapter, which returns float32 rewards, rounds alike
+        r = float(self.shaping(np.float64(np.float32(r)), np.float64(info["error"]), np.bool_(info.get("is_success", False))))
         return obs, r, term, trunc, info
 
 

@@ -33,6 +33,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--eval-episodes", type=int, default=50, help="size of the fixed evaluation set during training (multiple of 10)")
     p.add_argument("--final-eval-episodes", type=int, default=100, help="size of the fixed set for the final evaluation")
     p.add_argument("--checkpoint-freq", type=int, default=None, help="steps between checkpoints (default: n_timesteps/10)")
+    p.add_argument("--vec", choices=("native", "dummy"), default="native",
+                   help="training VecEnv: the SB3 adapter over the native vector env (default; config wrappers as batched "
+                        "twins) or SB3's DummyVecEnv over gym.make copies (per-env wrappers, as rl-zoo3)")
     p.add_argument("--no-progress-bar", action="store_true")
     p.add_argument("--verbose", type=int, default=0)
     return p
@@ -49,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
         env_kwargs=parse_kwargs(args.env_kwargs), out=args.out, resume=args.resume, eval_freq=args.eval_freq,
         n_eval_episodes=args.eval_episodes, n_final_eval_episodes=args.final_eval_episodes,
         checkpoint_freq=args.checkpoint_freq, progress_bar=not args.no_progress_bar, verbose=args.verbose, command=cmd,
+        vec=args.vec,
     )
     s = res.summary
     print(json.dumps({k: s[k] for k in ("env_id", "algo", "seed", "timesteps", "wall_time_s", "final_success_rate", "final_median_error")}))

@@ -1,0 +1,93 @@
+"""Batched twins of the training wrappers of `baselines.sb3.wrappers`, as SB3 `VecEnvWrapper`s.
+
+`nonholonomic-envs train` steps the native vector env through the SB3 adapter
+(`baselines.sb3.vec_adapter.NativeVecEnv`) by default; a native batch has no per-env gymnasium
+wrappers, so each training wrapper named in a config's `env_wrapper` list (rl-zoo3's format)
+declares its batched twin in the class attribute `vec_wrapper`, and `batched_wrapper` builds
+it. The twins reuse the per-env code (`RewardShaping`, gymnasium's `rescale_box`), so the
+two paths give the same transitions for the same seeds (tests/test_sb3_vec_wrappers.py,
+bitwise against DummyVecEnv over the per-env wrappers). rl-zoo3 and `train --vec dummy` keep
+using the per-env wrappers.
+
+* `VecUnitActions`: the policy acts in [-1, 1]^m, mapped affinely to the env's bounds.
+* `VecShapedReward`: r' = r - step_penalty - log_weight log(1 + error / log_scale)
+  + success_bonus is_success, from each sub-env's info of the step (for a sub-env whose
+  episode ended and was reset in the same step, the info of its last step, as SB3's adapter
+  and DummyVecEnv both give it).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.spaces import Box
+from gymnasium.wrappers.utils import rescale_box
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvStepReturn, VecEnvWrapper
+
+from baselines.sb3.wrappers import RewardShaping
+
+__all__ = ["VecUnitActions", "VecShapedReward", "batched_wrapper"]
+
+
+class VecUnitActions(VecEnvWrapper):
+    """Action space [-1, 1]^m, rescaled affinely to the env's bounds (batched `UnitActions`)."""
+
+    def __init__(self, venv: VecEnv) -> None:
+        space = venv.action_space
+        if not isinstance(space, Box):
+            raise ValueError(f"VecUnitActions needs a Box action space, got {space}")
+        # the same bounds and the same affine map as UnitActions (gymnasium's RescaleAction)
+        unit, _, self._to_env = rescale_box(space, np.full(space.shape, -1.0, np.float32), np.full(space.shape, 1.0, np.float32))
+        super().__init__(venv, action_space=unit)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self.venv.step_async(self._to_env(np.asarray(actions)))
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self) -> VecEnvStepReturn:
+        return self.venv.step_wait()
+
+
+class VecShapedReward(VecEnvWrapper):
+    """Batched `ShapedReward`: the same `RewardShaping` on each sub-env's (r, error, is_success)."""
+
+    def __init__(self, venv: VecEnv, step_penalty: float = 0.0, success_bonus: float = 0.0, log_weight: float = 0.0,
+                 log_scale: float = 0.05) -> None:
+        if _has_compute_reward(venv):
+            raise ValueError("ShapedReward cannot wrap a goal-conditioned env: its reward must stay compute_reward(...) for HER")
+        self.shaping = RewardShaping(step_penalty, success_bonus, log_weight, log_scale)
+        super().__init__(venv)
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        error = np.array([info["error"] for info in infos], dtype=np.float64)
+        success = np.array([bool(info.get("is_success", False)) for info in infos])
+        # from the float32 reward, as ShapedReward does, so both paths round alike
+        shaped = self.shaping(np.asarray(rewards, dtype=np.float32).astype(np.float64), error, success)
+        return obs, shaped.astype(np.float32), dones, infos
+
+
+def _has_compute_reward(venv: VecEnv) -> bool:
+    try:
+        return bool(venv.has_attr("compute_reward"))
+    except Exception:  # noqa: BLE001 - a VecEnv without attribute access has no HER reward either
+        return False
+
+
+def batched_wrapper(cls: type, kwargs: dict[str, Any]):
+    """The VecEnv wrapper factory twin of the per-env wrapper `cls` (its `vec_wrapper`)."""
+    twin = getattr(cls, "vec_wrapper", None)
+    if twin is None:
+        raise ValueError(
+            f"env_wrapper {cls.__module__}.{cls.__qualname__} has no batched twin (class attribute `vec_wrapper`), "
+            "so it cannot wrap the native vector env; train with --vec dummy"
+        )
+    if isinstance(twin, str):
+        twin = globals()[twin]
+    return lambda venv: twin(venv, **kwargs)

@@ -1,0 +1,119 @@
+"""The training env both ways: native adapter + batched wrapper twins vs DummyVecEnv + per-env wrappers."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+import nonholonomic_envs  # noqa: E402,F401
+from baselines.sb3 import train as T  # noqa: E402
+from baselines.sb3.vec_adapter import NativeVecEnv  # noqa: E402
+from baselines.sb3.wrappers import ShapedReward  # noqa: E402
+
+SHAPING = {"step_penalty": 0.05, "success_bonus": 2.0, "log_weight": 0.1, "log_scale": 0.05}
+WRAPPERS = [("baselines.sb3.wrappers.UnitActions", {}), ("baselines.sb3.wrappers.ShapedReward", dict(SHAPING))]
+# large tolerances and a small arena: successes, out-of-bounds ends and time limits all happen
+# within a short random rollout, so the shaping's success bonus and the same-step resets are exercised
+CASES = {
+    "Unicycle-v0": {"pos_tol": 1.0, "ang_tol": 2.0, "state_bound": 2.5, "max_episode_steps": 15},
+    "CarLike-v0": {"pos_tol": 1.0, "ang_tol": 2.0, "state_bound": 2.5, "max_episode_steps": 15},
+    "SpaceRobot-v0": {"pos_tol": 0.6, "ang_tol": 0.8, "max_episode_steps": 15},
+}
+
+
+def _info_equal(a: dict, b: dict) -> bool:
+    if set(a) != set(b):
+        return False
+    for k in a:
+        if k == "episode":
+            # Monitor sums float64 rewards and rounds to 6 decimals, VecMonitor sums float32
+            # ones; wall-clock times differ
+            ea, eb = a[k], b[k]
+            if int(ea["l"]) != int(eb["l"]) or abs(float(ea["r"]) - float(eb["r"])) > 1e-5 * max(1.0, abs(float(eb["r"]))):
+                return False
+            if ea.get("is_success") != eb.get("is_success"):
+                return False
+        elif not np.array_equal(np.asarray(a[k]), np.asarray(b[k])):
+            return False
+    return True
+
+
+@pytest.mark.parametrize("env_id", sorted(CASES))
+def test_native_and_dummy_training_envs_give_the_same_transitions(env_id):
+    kw = CASES[env_id]
+    n = 4
+    native = T.make_train_env(env_id, n, 7, kw, WRAPPERS, vec="native")
+    dummy = T.make_train_env(env_id, n, 7, kw, WRAPPERS, vec="dummy")
+    assert isinstance(native.unwrapped, NativeVecEnv) and type(dummy.unwrapped).__name__ == "DummyVecEnv"
+    assert native.action_space == dummy.action_space == gym.spaces.Box(-1.0, 1.0, dummy.action_space.shape, np.float32)
+    # the native sub-envs are exact twins of the single envs for these systems (hand-written
+    # scalar kernels), so everything is compared bitwise
+    assert np.array_equal(native.reset(), dummy.reset())
+    rng = np.random.default_rng(1)
+    m = native.action_space.shape[0]
+    ends = successes = 0
+    for _ in range(120):
+        a = rng.uniform(-1.2, 1.2, (n, m)).astype(np.float32)
+        on, rn, dn, infn = native.step(a)
+        od, rd, dd, infd = dummy.step(a)
+        assert np.array_equal(on, od) and np.array_equal(dn, dd)
+        assert rn.dtype == rd.dtype == np.float32 and np.array_equal(rn, rd), (rn, rd)
+        assert all(_info_equal(x, y) for x, y in zip(infn, infd)), (infn, infd)
+        ends += int(dn.sum())
+        successes += sum(bool(i["is_success"]) for i in infd if "terminal_observation" in i)
+    assert ends > 0 and successes > 0
+    native.close()
+    dummy.close()
+
+
+def test_shaped_reward_matches_its_formula():
+    """r' - r from the wrapper, against the formula evaluated by hand (math.log) on the bare env."""
+    kw = CASES["Unicycle-v0"]
+    bare = gym.make("Unicycle-v0", **kw)
+    shaped = ShapedReward(gym.make("Unicycle-v0", **kw), **SHAPING)
+    bare.reset(seed=3)
+    shaped.reset(seed=3)
+    rng = np.random.default_rng(0)
+    seen_success = False
+    for _ in range(600):
+        a = rng.uniform(-2, 2, 2).astype(np.float32)
+        _, r0, t0, tr0, i0 = bare.step(a)
+        _, r1, t1, tr1, i1 = shaped.step(a)
+        p, b, w, s = (SHAPING[k] for k in ("step_penalty", "success_bonus", "log_weight", "log_scale"))
+        expect = float(np.float32(r0)) - p - w * math.log(1.0 + i0["error"] / s) + b * float(i0["is_success"])
+        assert r1 == pytest.approx(expect, rel=1e-12, abs=1e-12)
+        seen_success |= bool(i0["is_success"])
+        if t0 or tr0:
+            bare.reset()
+            shaped.reset()
+    assert seen_success
+
+
+def test_wrapper_without_batched_twin_is_refused_natively():
+    wrappers = [("gymnasium.wrappers.ClipAction", {})]
+    with pytest.raises(ValueError, match="no batched twin.*--vec dummy"):
+        T.make_train_env("Unicycle-v0", 2, 0, {}, wrappers, vec="native")
+    venv = T.make_train_env("Unicycle-v0", 2, 0, {}, wrappers, vec="dummy")
+    venv.reset()
+    venv.close()
+    with pytest.raises(ValueError, match="vec must be one of"):
+        T.make_train_env("Unicycle-v0", 2, 0, {}, [], vec="subproc")
+
+
+def test_goal_env_falls_back_to_dummy():
+    """Dict-observation envs are outside the native batch (make_vector_env's documented fallback)."""
+    venv = T.make_train_env("UnicycleGoal-v0", 2, 0, {}, WRAPPERS[:1], vec="native")
+    assert type(venv.unwrapped).__name__ == "DummyVecEnv"
+    venv.close()
+
+
+def test_shaping_arguments_validated():
+    with pytest.raises(ValueError, match="log_scale"):
+        ShapedReward(gym.make("Unicycle-v0"), log_scale=0.0)
+    with pytest.raises(ValueError, match="log_weight"):
+        ShapedReward(gym.make("Unicycle-v0"), log_weight=-1.0)

@@ -4,23 +4,26 @@
 # reads them from this file.
 
 Unicycle-v0:
-  n_envs: 1
-  n_timesteps: !!float 1e5
+  # baselines/zoo/Unicycle-v0/sac: 60k steps of this entry (a run stopped at its 60k
+  # checkpoint); 100 % deterministic success on the fixed set
+  n_envs: 4
+  n_timesteps: !!float 6e4
   policy: 'MlpPolicy'
   learning_rate: !!float 1e-3
-  buffer_size: 300000
-  batch_size: 256
-  learning_starts: 2000
-  gamma: 0.99
-  tau: 0.01
+  buffer_size: 400000
+  batch_size: 128
+  learning_starts: 4000
+  gamma: 0.98
+  tau: 0.02
   train_freq: 1
   gradient_steps: 1
-  policy_kwargs: "dict(net_arch=[128, 128])"
+  policy_kwargs: "dict(net_arch=[64, 64])"
   normalize: false
   env_wrapper:
     - baselines.sb3.wrappers.UnitActions
     - baselines.sb3.wrappers.ShapedReward:
         step_penalty: 0.05
+        log_weight: 0.05
 
 UnicycleGoal-v0:
   n_envs: 1

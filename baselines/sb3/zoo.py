@@ -136,10 +136,20 @@ def entries(zoo_dir: Path = ZOO_DIR) -> list[ZooEntry]:
 
 
 def find_entry(algo: str, c: EnvConstants, zoo_dir: Path = ZOO_DIR) -> ZooEntry | None:
-    for e in entries(zoo_dir):
-        if e.algo == algo and e.env_id == c.env_id and e.matches(c, zoo_dir):
-            return e
-    return None
+    """The zoo model of `algo` for the env ID and variant of `c`; when several match, the one
+    with the highest recorded deterministic success rate on the fixed set (its `eval.json`,
+    plain JSON, read before any pickle), ties broken by name."""
+    found = [e for e in entries(zoo_dir) if e.algo == algo and e.env_id == c.env_id and e.matches(c, zoo_dir)]
+    if len(found) <= 1:
+        return found[0] if found else None
+
+    def recorded(e: ZooEntry) -> float:
+        try:
+            return float(json.loads((Path(zoo_dir) / e.dir / "eval.json").read_text())["success_rate"])
+        except (OSError, ValueError, KeyError):
+            return -1.0
+
+    return max(sorted(found, key=lambda e: e.name), key=recorded)
 
 
 def load_agent(entry: ZooEntry, constants: EnvConstants | None = None, zoo_dir: Path = ZOO_DIR):

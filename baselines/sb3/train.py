@@ -595,7 +595,7 @@ def plot_eval_curve(npz: Path, png: Path, title: str) -> None:
     ax1.grid(alpha=0.3)
     ax2 = ax1.twinx()
     ax2.plot(t, np.mean(d["results"], axis=1), "s--", color="tab:blue", ms=3, label="mean return")
-    ax2.set_ylabel("mean return (training reward)", color="tab:blue")
+    ax2.set_ylabel("mean return (env reward)", color="tab:blue")
     ax1.set_title(title)
     fig.tight_layout()
     fig.savefig(png, dpi=100)

@@ -25,19 +25,61 @@ Unicycle-v0:
         step_penalty: 0.05
         log_weight: 0.05
 
+CarLike-v0:
+  # the Unicycle-v0 settings (second session zoo run)
+  n_envs: 4
+  n_timesteps: !!float 1.5e5
+  policy: 'MlpPolicy'
+  learning_rate: !!float 1e-3
+  buffer_size: 400000
+  batch_size: 128
+  learning_starts: 4000
+  gamma: 0.98
+  tau: 0.02
+  train_freq: 1
+  gradient_steps: 1
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  normalize: false
+  env_wrapper:
+    - baselines.sb3.wrappers.UnitActions
+    - baselines.sb3.wrappers.ShapedReward:
+        step_penalty: 0.05
+        log_weight: 0.05
+
+SpaceRobot-v0:
+  # the Unicycle-v0 settings (second session zoo run)
+  n_envs: 4
+  n_timesteps: !!float 1.5e5
+  policy: 'MlpPolicy'
+  learning_rate: !!float 1e-3
+  buffer_size: 400000
+  batch_size: 128
+  learning_starts: 4000
+  gamma: 0.98
+  tau: 0.02
+  train_freq: 1
+  gradient_steps: 1
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  normalize: false
+  env_wrapper:
+    - baselines.sb3.wrappers.UnitActions
+    - baselines.sb3.wrappers.ShapedReward:
+        step_penalty: 0.05
+        log_weight: 0.05
+
 UnicycleGoal-v0:
-  n_envs: 1
+  n_envs: 4
   n_timesteps: !!float 1e5
   policy: 'MultiInputPolicy'
   learning_rate: !!float 1e-3
-  buffer_size: 300000
-  batch_size: 256
-  learning_starts: 2000
+  buffer_size: 400000
+  batch_size: 128
+  learning_starts: 4000
   gamma: 0.98
-  tau: 0.01
+  tau: 0.02
   train_freq: 1
   gradient_steps: 1
-  policy_kwargs: "dict(net_arch=[256, 256])"
+  policy_kwargs: "dict(net_arch=[128, 128])"
   replay_buffer_class: HerReplayBuffer
   replay_buffer_kwargs: "dict(goal_selection_strategy='future', n_sampled_goal=4)"
   normalize: false

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import math
 import json
 import shutil
 
@@ -128,3 +129,34 @@ def test_variant_selection_and_refusal():
         env = gym.make("Unicycle-v0", clock=True)
         agent = make_agent(clock[0].algo, env)
         assert agent.model.observation_space.shape == env.observation_space.shape
+
+
+def test_deterministic_unicycle_target_replays():
+    """The >= 95 % deterministic target of issue 7: the zoo's Unicycle-v0 SAC, run through
+    make_agent on the first 20 fixed episodes, ends each one inside the tolerance, judged
+    from the unicycle's state (not the env's success flag)."""
+    env = gym.make("Unicycle-v0")
+    agent = make_agent("sac", env)
+    for k in range(20):
+        obs, _ = env.reset(seed=1_000_000 + k)
+        for _ in range(400):
+            obs, _, term, trunc, _ = env.step(agent.predict(obs)[0])
+            if term or trunc:
+                break
+        x, y, th = env.unwrapped.state
+        assert math.hypot(x, y) < 0.05 and abs(math.remainder(th, 2 * math.pi)) < 0.1, (k, env.unwrapped.state)
+
+
+def test_best_recorded_model_is_chosen(zoo_copy):
+    from baselines.agents import constants_of
+
+    src = zoo_copy / "Unicycle-v0" / "ppo"
+    shutil.copytree(src, zoo_copy / "Unicycle-v0" / "ppo-b")
+    models = json.loads((zoo_copy / "MANIFEST.json").read_text())["models"]
+    models.append({"env_id": "Unicycle-v0", "name": "ppo-b", "algo": "ppo", "dir": "Unicycle-v0/ppo-b", "env_kwargs": {}})
+    c = constants_of(gym.make("Unicycle-v0"))
+    for rate, expect in ((1.0, "ppo-b"), (0.0, "ppo")):
+        ev = json.loads((src / "eval.json").read_text()) | {"success_rate": rate}
+        (zoo_copy / "Unicycle-v0" / "ppo-b" / "eval.json").write_text(json.dumps(ev))
+        zoo.write_manifest(zoo_copy, models)
+        assert zoo.find_entry("ppo", c, zoo_copy).name == expect

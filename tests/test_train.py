@@ -121,6 +121,15 @@ def test_smoke_training_run(tmp_path, algo):
         assert saved.get("replay_buffer_class") == "HerReplayBuffer"
 
 
+@pytest.mark.parametrize("vec", ["native", "dummy"])
+def test_training_env_kind_recorded(tmp_path, vec):
+    """train builds the native adapter by default and DummyVecEnv with vec="dummy" (PPO with
+    VecNormalize and both training wrappers: the evaluation env mirrors the wrapper chain)."""
+    res = _run(tmp_path, "ppo", vec=vec)
+    assert res.summary["vec_env"] == {"native": "NativeVecEnv", "dummy": "DummyVecEnv"}[vec]
+    assert res.summary["timesteps"] >= SMOKE["ppo"][1]["n_timesteps"]
+
+
 def test_her_requires_goal_env(tmp_path):
     env_id, hp = SMOKE["sac"]
     cfg = _write_config(tmp_path, env_id, hp | {"replay_buffer_class": "HerReplayBuffer"})

@@ -131,6 +131,30 @@ def test_subclass_overriding_batched_method_falls_back():
     assert env.state[0] == pytest.approx(0.001)
 
 
+def test_space_robot_uses_fast_path():
+    """SpaceRobot-v0's task appends the absolute shape angles to the observation through
+    `observe_error(e, q)` and its scalar twin, so the single env keeps the fast path."""
+    env = gym.make("SpaceRobot-v0").unwrapped
+    assert env._scalar_ok and env._scalar_usable()
+
+
+@pytest.mark.parametrize("n_bodies", [2, 3, 4, 8, 9, 10])
+def test_space_robot_scalar_step_is_bitwise_step(n_bodies):
+    """The generated RK4 twin equals the batched `step` bitwise (both below and above numpy's
+    8-term pairwise-summation threshold of sum(s * u)), single configurations and batches."""
+    from nonholonomic_envs.systems.space_robot import SpaceRobot
+
+    rng = np.random.default_rng(n_bodies)
+    masses = rng.uniform(1.0, 20.0, n_bodies).tolist()  # asymmetric H, J: no accidental symmetry
+    for system in (SpaceRobot(n_bodies=n_bodies), SpaceRobot(n_bodies=n_bodies, m=masses, d=0.3)):
+        Q = rng.uniform(-4.0, 4.0, (40, n_bodies))
+        U = rng.uniform(-2.0, 2.0, (40, n_bodies - 1))
+        batched = system.step(Q, U, 0.07)
+        for q, u, ref in zip(Q, U, batched):
+            got = system.step_scalar(q.tolist(), u.tolist(), 0.07)
+            assert np.array_equal(got, ref) and np.array_equal(got, system.step(q, u, 0.07))
+
+
 class _Chained(System):
     """Chained form (2, 3) of section 7.4 with the default RK4 integrator (no exact flow):
     exercises the generic sympy-lambdified scalar twin."""
@@ -300,6 +324,46 @@ def test_vector_env_equals_single_envs(variant, mode):
             assert vinfo["is_success"][i] == inf["is_success"]
             assert bool(vinfo["_out_of_bounds"][i] and vinfo["out_of_bounds"][i]) == inf.get("out_of_bounds", False)
     assert ended >= 4  # episode ends (and autoresets) were exercised
+
+
+SCALAR_VARIANTS = [v for v in NATIVE_VARIANTS if gym.make(v[0], **v[1]).unwrapped._scalar_ok]
+
+
+@pytest.mark.parametrize("variant", SCALAR_VARIANTS, ids=[variant_id(v) for v in SCALAR_VARIANTS])
+def test_vector_env_numpy_kernels_equal_single_envs(variant, monkeypatch):
+    """With few sub-envs an env with scalar twins steps row by row with them
+    (`SCALAR_ROWS_MAX`); forcing the batched numpy kernels gives the same results."""
+    monkeypatch.setattr(NonholonomicVectorEnv, "SCALAR_ROWS_MAX", 0)
+    test_vector_env_equals_single_envs(variant, AutoresetMode.NEXT_STEP)
+
+
+def test_vector_env_rows_and_numpy_kernels_agree():
+    """The row-by-row scalar transition and the batched one, on the same batch."""
+    for env_id in ("Unicycle-v0", "SpaceRobot-v0"):
+        venv = gym.make_vec(env_id, num_envs=8)
+        venv.reset(seed=5)
+        u = venv.env.clip_action(np.random.default_rng(0).uniform(-2, 2, (8, venv.single_action_space.shape[0])))
+        rows = venv._transition_rows(u)
+        ref = venv.env.transition(venv.state, venv.goal, venv.t, u)
+        for name in ref._fields:
+            assert np.array_equal(getattr(rows, name), getattr(ref, name)), name
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP], ids=["next", "same"])
+@pytest.mark.parametrize(
+    "variant",
+    [
+        ("Unicycle-v0", {"goal_low": [-1.0, -1.0, -np.pi], "goal_high": [1.0, 1.0, np.pi]}),
+        ("SpaceRobot-v0", {"goal_low": [-3.0, -1.0, -1.0], "goal_high": [3.0, 1.0, 1.0], "start_low": [-4.0, -4.0, -4.0], "start_high": [4.0, 4.0, 4.0]}),
+    ],
+    ids=["unicycle-goal-box", "space-robot-goal-box-wrapped-starts"],
+)
+def test_vector_env_equals_single_envs_random_goals(variant, mode):
+    """The batched autoreset sampling (goal box then start box, per-row generators, wrapped
+    starts beyond [-pi, pi)) reproduces the single envs' `sample_reset`."""
+    env_id, kw = variant
+    assert gym.make_vec(env_id, num_envs=2, **kw)._batched_reset
+    test_vector_env_equals_single_envs(variant, mode)
 
 
 def test_next_step_autoreset_semantics():

@@ -3,13 +3,14 @@
 
 from __future__ import annotations
 
-from typing import Any
+from functools import cached_property
+from typing import Any, Sequence
 
 import numpy as np
 
 from nonholonomic_envs.envs.core import NonholonomicEnv
 from nonholonomic_envs.envs.rendering import space_robot as space_robot_drawer
-from nonholonomic_envs.envs.tasks import PointStabilization, encode_angles
+from nonholonomic_envs.envs.tasks import PointStabilization, _compile, encode_angles
 from nonholonomic_envs.systems.base import System
 from nonholonomic_envs.systems.space_robot import SpaceRobot
 
@@ -44,12 +45,28 @@ class SpaceRobotReconfiguration(PointStabilization):
                 raise ValueError(f"{name} angles must satisfy |angle| <= {self.angle_limit:g} rad (they are wrapped to [-pi, pi)), got {raw.tolist()}")
         return super().validate_state(q, name)
 
-    def observe(self, q: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    def observe_error(self, e: np.ndarray, q: np.ndarray | None = None) -> np.ndarray:
         # The kinematics (7.33) depend on the absolute shape phi (not only on q - q_f), so the
         # absolute joint angles are appended to make the observation Markov.
-        obs = super().observe(q, goal)
+        if q is None:
+            raise ValueError("SpaceRobotReconfiguration.observe_error needs the configuration q (the shape angles are observed)")
+        obs = super().observe_error(e, q)
         phi = np.asarray(q, dtype=float)[..., 1 : self.system.n]
         return np.concatenate([obs, encode_angles(phi, (True,) * phi.shape[-1])], axis=-1)
+
+    def observe_error_scalar(self, e: Sequence[float], q: Sequence[float] | None = None) -> list[float]:
+        """Scalar twin of `observe_error`."""
+        return self._encode_fn(e) + self._shape_encode_fn(q)
+
+    @property
+    def obs_trig(self) -> tuple[bool, ...]:
+        return super().obs_trig + (True,) * (2 * (self.system.n - 1))
+
+    @cached_property
+    def _shape_encode_fn(self):
+        # encode_angles of the shape phi = q[1:n], unrolled
+        items = ", ".join(f"cos(q[{i}]), sin(q[{i}])" for i in range(1, self.system.n))
+        return _compile(f"def shape(q):\n    return [{items}]\n", "shape")
 
     @property
     def obs_dim(self) -> int:
@@ -69,7 +86,19 @@ class SpaceRobotReconfiguration(PointStabilization):
         return {"start_low": low, "start_high": [-v for v in low], **cls.defaults}
 
 
-class SpaceRobotEnv(NonholonomicEnv):
+class FitExtentEnv(NonholonomicEnv):
+    """A space-robot env whose default window (render_extent=None) is fitted to the chain."""
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
+        fit = kwargs.get("render_extent") is None
+        if fit:
+            kwargs.pop("render_extent", None)
+        super().__init__(render_mode=render_mode, **kwargs)
+        if fit:
+            self.render_extent = fit_extent(self.system)
+
+
+class SpaceRobotEnv(FitExtentEnv):
     r"""
     ## Description
 
@@ -170,13 +199,6 @@ class SpaceRobotEnv(NonholonomicEnv):
     env_defaults = {"dt": 0.05, "u_max": 1.0}
     drawer = space_robot_drawer
 
-    def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
-        fit = kwargs.get("render_extent") is None
-        if fit:
-            kwargs.pop("render_extent", None)
-        super().__init__(render_mode=render_mode, **kwargs)
-        if fit:
-            self.render_extent = fit_extent(self.system)
 
 
 def fit_extent(system) -> tuple[float, float, float, float]:

@@ -115,3 +115,20 @@ envs:
     cases:                # section 7.8.4, Figs. 7.15-7.18: (30, -30, 30) deg -> (90, 30, -30) deg
       - {name: section 7.8.4, state: [pi/6, -pi/6, pi/6], goal: [pi/2, pi/6, -pi/6]}
     mismatch: {params: {m: 1.1}}    # every body's mass 10 % larger in the agent's model
+  SpaceRobotDynamic-v0:
+    # torque level (section 7.7); holonomy+lift tracks the two-phase path with computed
+    # torque and needs about 58 s for the chapter's case, hence the 80 s horizon
+    env_kwargs: {dt: 0.05, tau_max: 2.0}
+    horizon: 1600         # 80 s
+    cases:
+      - {name: section 7.8.4, state: [pi/6, -pi/6, pi/6], goal: [pi/2, pi/6, -pi/6]}
+    mismatch: {params: {m: 1.1}}
+  SpaceRobotPhysics-v0:
+    # the pymunk twin steps each episode as its own rigid-body simulation (50 substeps per
+    # control period): minutes per cell, so only on request (--envs SpaceRobotPhysics-v0)
+    in_default_run: false
+    env_kwargs: {dt: 0.05, tau_max: 2.0}
+    horizon: 1600         # 80 s
+    cases:
+      - {name: section 7.8.4, state: [pi/6, -pi/6, pi/6], goal: [pi/2, pi/6, -pi/6]}
+    mismatch: {params: {m: 1.1}}

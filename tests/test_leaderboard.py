@@ -106,6 +106,26 @@ def test_default_selection_excludes_builtins_and_skips_envs_without_agents(tmp_p
     assert {"zero", "random"} <= {c.agent for c in cells}
 
 
+def test_in_default_run_false_skips_an_env_unless_named(tmp_path):
+    from baselines.leaderboard.runner import plan_cells
+
+    data = yaml.safe_load(small_config(tmp_path).read_text())
+    cfg = load_config(data=data)
+    assert any(c.env_id == "Unicycle-v0" for c in plan_cells(cfg)[0])
+    data["envs"]["Unicycle-v0"]["in_default_run"] = False
+    cfg = load_config(data=data)
+    cells, notes = plan_cells(cfg)
+    assert not any(c.env_id == "Unicycle-v0" for c in cells)
+    assert any(n.startswith("Unicycle-v0: in_default_run is false") for n in notes)
+    assert {c.env_id for c in plan_cells(cfg, env_ids=["Unicycle-v0"])[0]} == {"Unicycle-v0"}
+    data["envs"]["Unicycle-v0"]["in_default_run"] = "no"
+    with pytest.raises(ValueError, match="in_default_run must be true or false"):
+        load_config(data=data)
+    # the shipped config keeps the pymunk twin out of the default run
+    shipped = load_config(None)
+    assert shipped.env_entry("SpaceRobotPhysics-v0")["in_default_run"] is False
+
+
 def _cell_files(out: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in sorted((out / "cells").glob("*.json"))}
 

@@ -575,6 +575,9 @@ def plan_cells(
     cells: list[PlannedCell] = []
     used: set[str] = set()
     for env_id in env_ids:
+        if not explicit_envs and not config.env_entry(env_id).get("in_default_run", True):
+            notes.append(f"{env_id}: in_default_run is false in {config.path}; skipped (name it with --envs to evaluate it)")
+            continue
         try:
             apps = applicable_agents(config, env_id)
         except Exception as exc:  # an env that cannot be built with the suite's kwargs

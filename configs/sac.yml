@@ -79,7 +79,7 @@ UnicycleGoal-v0:
   tau: 0.02
   train_freq: 1
   gradient_steps: 1
-  policy_kwargs: "dict(net_arch=[128, 128])"
+  policy_kwargs: "dict(net_arch=[64, 64])"
   replay_buffer_class: HerReplayBuffer
   replay_buffer_kwargs: "dict(goal_selection_strategy='future', n_sampled_goal=4)"
   normalize: false

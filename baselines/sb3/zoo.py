@@ -110,7 +110,9 @@ class ZooEntry:
     env_kwargs: dict[str, Any]
 
     def matches(self, c: EnvConstants, zoo_dir: Path = ZOO_DIR) -> bool:
-        """Same env ID and the same variant: clock features, dt and u_max."""
+        """Same env ID and the same variant: clock features, dt, u_max, and the same
+        dimensions (n, m, order, goal mode: e.g. a SpaceRobot-v0 model does not apply to
+        n_bodies=4)."""
         if self.env_id != c.env_id:
             return False
         kw = self.env_kwargs
@@ -123,7 +125,14 @@ class ZooEntry:
 
         env = gym.make(self.env_id, **kw)
         try:
+            from baselines.agents import constants_of
+
+            mine = constants_of(env)
+            if (mine.n, mine.m, mine.order, mine.goal_conditioned) != (c.n, c.m, c.order, c.goal_conditioned):
+                return False
             u = env.unwrapped
+            if np.shape(u.u_max) != np.shape(c.u_max):
+                return False
             return bool(np.isclose(u.dt, c.dt) and np.allclose(u.u_max, c.u_max)
                         and (not c.clock or tuple(u.clock_frequencies) == tuple(c.clock_frequencies)))
         finally:

@@ -220,3 +220,18 @@ def test_holonomy_lift_batched_equals_single_and_evaluate_policy():
     venv.seed(0)
     rewards, _ = evaluate_policy(make_agent("holonomy+lift", venv.envs[0]), venv, n_eval_episodes=2, return_episode_rewards=True)
     assert np.all(np.isfinite(rewards))
+
+
+def test_space_square_holonomy_batched_over_sides_equals_one_side_at_a_time():
+    from baselines.classical.holonomy import space_square_holonomy
+    from nonholonomic_envs.systems.space_robot import SpaceRobot
+
+    sysm = SpaceRobot()
+    phi0 = np.array([-0.6, 0.9])
+    sides = np.linspace(-2.5, 2.5, 11)
+    batched = space_square_holonomy(sysm, phi0, sides)
+    assert batched.shape == sides.shape
+    one = np.array([space_square_holonomy(sysm, phi0, float(d)) for d in sides])
+    assert isinstance(space_square_holonomy(sysm, phi0, 0.3), float)
+    np.testing.assert_allclose(batched, one, rtol=0, atol=1e-14)
+    assert space_square_holonomy(sysm, phi0, 0.0) == 0.0

@@ -16,6 +16,7 @@ over counter-clockwise and clockwise squares (the chapter uses the counter-clock
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -202,32 +203,42 @@ class HolonomyPPRAgent(ClassicalAgent):
 
 
 # ----- three-body (n-body) space robot, section 7.8.4 --------------------------------------------
-def space_square_holonomy(system, phi: np.ndarray, delta: float, nodes: int = 24) -> float:
+@functools.lru_cache(maxsize=8)
+def _unit_gauss(nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Legendre nodes and weights on [0, 1] (computed once per node count)."""
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    return 0.5 * (x + 1.0), 0.5 * w
+
+
+def space_square_holonomy(system, phi: np.ndarray, delta, nodes: int = 24):
     """Change of theta_1 over the square cycle of side delta on (phi_1, phi_2) from phi.
 
     theta_1dot = s(phi) . phidot (7.52) with s independent of theta_1, so the change is the
     line integral of s along the closed path, whatever the speed: integrated per side by
     Gauss-Legendre quadrature of the model's s (the `forward integration of (7.52)` of
     section 7.8.4). Sides: phi_1 += delta, phi_2 += delta, phi_1 -= delta, phi_2 -= delta.
+    `delta` may be an array of sides (one batched call of s per side of the square): the
+    result then has its shape, else it is a float.
     """
-    x, wq = np.polynomial.legendre.leggauss(nodes)
-    x, wq = 0.5 * (x + 1.0), 0.5 * wq
-    phi = np.asarray(phi, dtype=float)
-    total, p = 0.0, phi.copy()
+    x, wq = _unit_gauss(nodes)
+    d = np.asarray(delta, dtype=float)
+    D = d.reshape(-1)
+    p = np.repeat(np.asarray(phi, dtype=float)[None], D.size, axis=0)  # (K, 2) current corner
+    total = np.zeros(D.size)
     for j, sign in ((0, 1.0), (1, 1.0), (0, -1.0), (1, -1.0)):
-        step = sign * delta
-        pts = np.repeat(p[None], nodes, axis=0)
-        pts[:, j] += x * step
-        q = np.concatenate([np.zeros((nodes, 1)), pts], axis=-1)
-        total += float(np.sum(wq * system.s(q)[:, j]) * step)
-        p[j] += step
-    return total
+        step = sign * D
+        pts = np.repeat(p[:, None, :], nodes, axis=1)  # (K, nodes, 2)
+        pts[:, :, j] += x[None, :] * step[:, None]
+        q = np.concatenate([np.zeros(pts.shape[:-1] + (1,)), pts], axis=-1)
+        total += np.sum(wq * system.s(q)[..., j], axis=-1) * step
+        p[:, j] += step
+    return float(total[0]) if d.ndim == 0 else total.reshape(d.shape)
 
 
 def space_side(system, phi: np.ndarray, gamma: float, delta_max: float = math.pi, max_cycles: int = 8) -> tuple[float, int]:
     """Smallest number of cycles N and side delta (smallest |delta|) with N h(delta) = gamma."""
     grid = np.linspace(-delta_max, delta_max, 721)
-    h = np.array([space_square_holonomy(system, phi, d) for d in grid])
+    h = space_square_holonomy(system, phi, grid)
     for N in range(1, max_cycles + 1):
         f = N * h - gamma
         best = None

@@ -14,6 +14,7 @@ import pytest
 import sympy as sp
 
 import nonholonomic_envs  # noqa: F401
+from agent_checks import check_batched_equals_single
 from baselines.agents import constants_of, make_agent
 from baselines.classical.car import CarChart
 
@@ -93,24 +94,8 @@ def test_samson_converges_slowly():
 @pytest.mark.parametrize("name", ("samson", "polynomial"))
 def test_batched_predict_equals_per_env_predict(name):
     envs = [gym.make("CarLike-v0", clock=True, terminate_on_success=False, max_episode_steps=10**6) for _ in range(3)]
-    agent = make_agent(name, envs[0])
-    obs = np.stack([e.reset(options={"state": q0})[0] for e, q0 in zip(envs, STARTS)])
-    start = np.ones(3, dtype=bool)
-    log = []
-    for k in range(40):
-        if k == 15:
-            obs[1] = envs[1].reset(options={"state": STARTS[0]})[0]
-            start[1] = True
-        a, _ = agent.predict(obs, episode_start=start)
-        log.append((obs.copy(), start.copy(), a.copy()))
-        start[:] = False
-        for i, e in enumerate(envs):
-            obs[i] = e.step(a[i])[0]
-    for i in range(3):
-        single = make_agent(name, envs[0])
-        for o, s, a in log:
-            b, _ = single.predict(o[i][None], episode_start=s[i][None])
-            assert np.allclose(b[0], a[i], atol=1e-6)
+    check_batched_equals_single(name, envs, [e.reset(options={"state": q0})[0] for e, q0 in zip(envs, STARTS)],
+                                lambda e: e.reset(options={"state": STARTS[0]})[0])
 
 
 def test_car_agents_apply_to_rear_drive_only():

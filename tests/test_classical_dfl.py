@@ -15,6 +15,7 @@ import pytest
 import sympy as sp
 
 import nonholonomic_envs  # noqa: F401
+from agent_checks import check_batched_equals_single
 from baselines.agents import make_agent
 from baselines.classical.dfl import dfl_law
 
@@ -82,21 +83,4 @@ def test_torque_level_uses_the_plant_inertia():
 @pytest.mark.parametrize("env_id, kw", ENVS)
 def test_batched_predict_equals_per_env_predict(env_id, kw):
     envs = [gym.make(env_id, terminate_on_success=False, max_episode_steps=10**6, **kw) for _ in range(3)]
-    agent = make_agent("dfl", envs[0])
-    obs = np.stack([e.reset(seed=20 + i)[0] for i, e in enumerate(envs)])
-    start = np.ones(3, dtype=bool)
-    log = []
-    for k in range(40):
-        if k == 15:
-            obs[1] = envs[1].reset(seed=99)[0]
-            start[1] = True
-        a, _ = agent.predict(obs, episode_start=start)
-        log.append((obs.copy(), start.copy(), a.copy()))
-        start[:] = False
-        for i, e in enumerate(envs):
-            obs[i] = e.step(a[i])[0]
-    for i in range(3):
-        single = make_agent("dfl", envs[0])
-        for o, s, a in log:
-            b, _ = single.predict(o[i][None], episode_start=s[i][None])
-            assert np.allclose(b[0], a[i], atol=1e-6)
+    check_batched_equals_single("dfl", envs, [e.reset(seed=20 + i)[0] for i, e in enumerate(envs)], lambda e: e.reset(seed=99)[0])

@@ -12,6 +12,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import nonholonomic_envs  # noqa: F401
+from agent_checks import check_batched_equals_single
 from baselines.agents import make_agent
 from baselines.classical.holonomy import ppr_alpha, ppr_holonomy, ppr_side
 
@@ -199,23 +200,8 @@ def test_holonomy_lift_batched_equals_single_and_evaluate_policy():
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     envs = [gym.make("SpaceRobotDynamic-v0") for _ in range(2)]
-    agent = make_agent("holonomy+lift", envs[0])
-    obs = np.stack([e.reset(seed=3 + i)[0] for i, e in enumerate(envs)])
-    start = np.ones(2, dtype=bool)
-    log = []
-    for k in range(40):
-        if k == 20:
-            obs[1] = envs[1].reset(seed=9)[0]
-            start[1] = True
-        a, _ = agent.predict(obs, episode_start=start)
-        log.append((obs.copy(), start.copy(), a.copy()))
-        start[:] = False
-        for i, e in enumerate(envs):
-            obs[i] = e.step(a[i])[0]
-    for i in range(2):
-        single = make_agent("holonomy+lift", envs[0])
-        for o, s, a in log:
-            assert np.allclose(single.predict(o[i][None], episode_start=s[i][None])[0][0], a[i], atol=1e-6)
+    check_batched_equals_single("holonomy+lift", envs, [e.reset(seed=3 + i)[0] for i, e in enumerate(envs)],
+                                lambda e: e.reset(seed=9)[0], reset_step=20)
     venv = DummyVecEnv([lambda: Monitor(gym.make("SpaceRobotDynamic-v0", max_episode_steps=60)) for _ in range(2)])
     venv.seed(0)
     rewards, _ = evaluate_policy(make_agent("holonomy+lift", venv.envs[0]), venv, n_eval_episodes=2, return_episode_rewards=True)

@@ -21,6 +21,7 @@ import pytest
 import sympy as sp
 
 import nonholonomic_envs  # noqa: F401
+from agent_checks import check_batched_equals_single
 from baselines.agents import agents_for, constants_of, make_agent
 from baselines.classical.trailer import TrailerChart, trailer_decode
 from nonholonomic_envs.systems.n_trailer import NTrailer
@@ -213,24 +214,8 @@ def test_samson_one_trailer_converges_slowly(seed):
 @pytest.mark.parametrize("name", ["samson", "sinusoidal"])
 def test_trailer_batched_predict_equals_per_env_predict(name):
     envs = [_narrow_env(1, steps=10**6) for _ in range(3)]
-    agent = make_agent(name, envs[0])
-    obs = np.stack([e.reset(seed=i)[0] for i, e in enumerate(envs)])
-    start = np.ones(3, dtype=bool)
-    log = []
-    for k in range(30):
-        if k == 12:
-            obs[1] = envs[1].reset(seed=7)[0]
-            start[1] = True
-        a, _ = agent.predict(obs, episode_start=start)
-        log.append((obs.copy(), start.copy(), a.copy()))
-        start[:] = False
-        for i, e in enumerate(envs):
-            obs[i] = e.step(a[i])[0]
-    for i in range(3):
-        single = make_agent(name, envs[0])
-        for o, s, a in log:
-            b, _ = single.predict(o[i][None], episode_start=s[i][None])
-            assert np.allclose(b[0], a[i], atol=1e-6)
+    check_batched_equals_single(name, envs, [e.reset(seed=i)[0] for i, e in enumerate(envs)], lambda e: e.reset(seed=7)[0],
+                                steps=30, reset_step=12)
 
 
 def test_trailer_agent_with_evaluate_policy():

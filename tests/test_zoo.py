@@ -160,3 +160,16 @@ def test_best_recorded_model_is_chosen(zoo_copy):
         (zoo_copy / "Unicycle-v0" / "ppo-b" / "eval.json").write_text(json.dumps(ev))
         zoo.write_manifest(zoo_copy, models)
         assert zoo.find_entry("ppo", c, zoo_copy).name == expect
+
+
+def test_zoo_model_is_not_offered_for_another_system_option():
+    """The rear-drive CarLike-v0 `sac` has the same dimensions as a front-drive car, but it was
+    not trained on it: the variant match compares the system options too."""
+    import gymnasium as gym
+
+    import nonholonomic_envs  # noqa: F401
+    from baselines.agents import agents_for, constants_of
+
+    names = lambda **kw: {a.name for a in agents_for(constants_of(gym.make("CarLike-v0", **kw)))}  # noqa: E731
+    assert "sac" in names()
+    assert "sac" not in names(drive="front")

@@ -110,9 +110,10 @@ class ZooEntry:
     env_kwargs: dict[str, Any]
 
     def matches(self, c: EnvConstants, zoo_dir: Path = ZOO_DIR) -> bool:
-        """Same env ID and the same variant: clock features, dt, u_max, and the same
+        """Same env ID and the same variant: clock features, dt, u_max, the same
         dimensions (n, m, order, goal mode: e.g. a SpaceRobot-v0 model does not apply to
-        n_bodies=4)."""
+        n_bodies=4) and the same system options (`EnvConstants.extra`, e.g. a rear-drive
+        CarLike-v0 model does not apply to drive="front")."""
         if self.env_id != c.env_id:
             return False
         kw = self.env_kwargs
@@ -129,6 +130,9 @@ class ZooEntry:
 
             mine = constants_of(env)
             if (mine.n, mine.m, mine.order, mine.goal_conditioned) != (c.n, c.m, c.order, c.goal_conditioned):
+                return False
+            # the same model variant: system and its documented options (e.g. the car's drive)
+            if mine.system != c.system or mine.extra != c.extra:
                 return False
             u = env.unwrapped
             if np.shape(u.u_max) != np.shape(c.u_max):

@@ -33,6 +33,7 @@ open-loop agent replays under zero-order hold.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Callable, Sequence
@@ -43,7 +44,7 @@ from scipy.integrate import solve_ivp
 __all__ = [
     "Segment", "Plan", "ChainedChart", "IdentityChart",
     "plan_sinusoidal", "plan_piecewise", "plan_polynomial", "plan", "simulate_plan", "sampled_inputs", "input_sampler",
-    "sinusoidal_change",
+    "sinusoidal_change", "gauss_legendre_unit",
 ]
 
 InputFn = Callable[[float], tuple[float, float]]
@@ -122,9 +123,13 @@ class IdentityChart(ChainedChart):
 
 
 # ----- exact response of the chain with constant v1 ----------------------------------------
-def _gauss(nodes: int = 24) -> tuple[np.ndarray, np.ndarray]:
+@functools.lru_cache(maxsize=8)
+def gauss_legendre_unit(nodes: int = 24) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Legendre nodes and weights on [0, 1], computed once per node count (read-only)."""
     x, w = np.polynomial.legendre.leggauss(nodes)
-    return 0.5 * (x + 1.0), 0.5 * w  # on [0, 1]
+    x, w = 0.5 * (x + 1.0), 0.5 * w
+    x.flags.writeable = w.flags.writeable = False
+    return x, w
 
 
 def _phi(a: float, t: float, dim: int) -> np.ndarray:
@@ -147,7 +152,7 @@ def _chain_response(a: float, T: float, w0: np.ndarray, basis: Sequence[Callable
     dim = w0.shape[0]
     free = _phi(a, T, dim) @ w0
     M = np.zeros((dim, len(basis)))
-    xs, ws = _gauss()
+    xs, ws = gauss_legendre_unit()
     pts = sorted(set([0.0, T, *[b for b in breaks if 0.0 < b < T]]))
     for lo, hi in zip(pts[:-1], pts[1:]):
         s = lo + (hi - lo) * xs
@@ -346,7 +351,7 @@ def input_sampler(p: Plan, z0, chart: ChainedChart) -> Callable[[float, float], 
     """
     dense = _chain_dense(p, z0)
     total = p.duration
-    x, w = np.polynomial.legendre.leggauss(SAMPLING_NODES)
+    x, w = gauss_legendre_unit(SAMPLING_NODES)
     ends = [t0 + seg.duration for t0, seg, _ in dense]
     n = np.asarray(z0).shape[0]
 
@@ -359,8 +364,8 @@ def input_sampler(p: Plan, z0, chart: ChainedChart) -> Callable[[float, float], 
         lo, hi = lo[keep], hi[keep]
         period = np.minimum(np.floor((0.5 * (lo + hi)) / h).astype(np.int64), K - 1)
         which = np.minimum(np.searchsorted(np.asarray(ends), 0.5 * (lo + hi)), len(dense) - 1)
-        t = 0.5 * (lo + hi)[:, None] + 0.5 * (hi - lo)[:, None] * x[None, :]  # (P, nodes)
-        wq = 0.5 * (hi - lo)[:, None] * w[None, :]
+        t = lo[:, None] + (hi - lo)[:, None] * x[None, :]  # (P, nodes)
+        wq = (hi - lo)[:, None] * w[None, :]
         Z = np.empty(t.shape + (n,))
         V = np.empty(t.shape + (2,))
         for j, (t0, seg, sol) in enumerate(dense):

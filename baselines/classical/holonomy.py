@@ -16,7 +16,6 @@ over counter-clockwise and clockwise squares (the chapter uses the counter-clock
 
 from __future__ import annotations
 
-import functools
 import math
 
 import numpy as np
@@ -24,6 +23,7 @@ from scipy.optimize import brentq
 
 from baselines.agents import EnvConstants
 from baselines.classical.base import ClassicalAgent, encoded_dim, wrap
+from baselines.classical.chained import gauss_legendre_unit
 
 __all__ = ["ppr_alpha", "ppr_square_q3", "ppr_holonomy", "ppr_side", "HolonomyPPRAgent"]
 
@@ -203,13 +203,6 @@ class HolonomyPPRAgent(ClassicalAgent):
 
 
 # ----- three-body (n-body) space robot, section 7.8.4 --------------------------------------------
-@functools.lru_cache(maxsize=8)
-def _unit_gauss(nodes: int) -> tuple[np.ndarray, np.ndarray]:
-    """Gauss-Legendre nodes and weights on [0, 1] (computed once per node count)."""
-    x, w = np.polynomial.legendre.leggauss(nodes)
-    return 0.5 * (x + 1.0), 0.5 * w
-
-
 def space_square_holonomy(system, phi: np.ndarray, delta, nodes: int = 24):
     """Change of theta_1 over the square cycle of side delta on (phi_1, phi_2) from phi.
 
@@ -220,7 +213,7 @@ def space_square_holonomy(system, phi: np.ndarray, delta, nodes: int = 24):
     `delta` may be an array of sides (one batched call of s per side of the square): the
     result then has its shape, else it is a float.
     """
-    x, wq = _unit_gauss(nodes)
+    x, wq = gauss_legendre_unit(nodes)
     d = np.asarray(delta, dtype=float)
     D = d.reshape(-1)
     p = np.repeat(np.asarray(phi, dtype=float)[None], D.size, axis=0)  # (K, 2) current corner

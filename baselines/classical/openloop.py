@@ -42,9 +42,16 @@ PLAN_CACHE_SIZE = 4096
 _PLAN_CACHE: "OrderedDict[tuple, tuple[np.ndarray, float]]" = OrderedDict()
 
 
+def _exact(v) -> object:
+    """A hashable, exact stand-in for a parameter value (array reprs round to 8 digits)."""
+    if isinstance(v, np.ndarray):
+        return (v.dtype.str, v.shape, v.tobytes())
+    return repr(v)
+
+
 def _chart_key(chart: ChainedChart) -> tuple:
-    """The chart's class and its (scalar) parameters, e.g. the car's wheelbase l."""
-    return (type(chart).__module__, type(chart).__qualname__, tuple(sorted((k, repr(v)) for k, v in vars(chart).items())))
+    """The chart's class and its parameters, e.g. the car's wheelbase l, the trailer lengths."""
+    return (type(chart).__module__, type(chart).__qualname__, tuple(sorted((k, _exact(v)) for k, v in vars(chart).items())))
 
 
 class UnicycleChart(ChainedChart):
@@ -101,7 +108,7 @@ class OpenLoopAgent(ClassicalAgent):
         Memoized (read-only arrays): see the module docstring.
         """
         e0 = np.ascontiguousarray(e0, dtype=float)
-        key = (_chart_key(self.chart), self.method, tuple(sorted((k, repr(v)) for k, v in self.timing.items())),
+        key = (_chart_key(self.chart), self.method, tuple(sorted((k, _exact(v)) for k, v in self.timing.items())),
                float(self.dt), tuple(np.asarray(self.constants.u_max, dtype=float).ravel()), self.max_plan_steps, e0.tobytes())
         hit = _PLAN_CACHE.get(key)
         if hit is not None:

@@ -87,6 +87,11 @@ def __getattr__(name: str):
     return factory
 
 
+def _env_class(spec) -> Any:
+    """The env class (or creator) a registered spec points at."""
+    return load_env_creator(spec.entry_point) if isinstance(spec.entry_point, str) else spec.entry_point
+
+
 def make_vector_env(
     env_id: str,
     num_envs: int = 1,
@@ -98,7 +103,7 @@ def make_vector_env(
 ) -> VectorEnv:
     """`NonholonomicVectorEnv` for `env_id`, or the documented SyncVectorEnv fallback."""
     spec = gym.spec(env_id)
-    env_cls = load_env_creator(spec.entry_point) if isinstance(spec.entry_point, str) else spec.entry_point
+    env_cls = _env_class(spec)
     goal_conditioned = bool({**spec.kwargs, **kwargs}.get("goal_conditioned", False))
     # Goal-conditioned (Dict observation) envs use the SyncVectorEnv fallback for now: the
     # native batch path covers Box observations.
@@ -174,7 +179,7 @@ class NonholonomicVectorEnv(VectorEnv):
         **kwargs: Any,
     ) -> None:
         spec = gym.spec(env_id)
-        env_cls = load_env_creator(spec.entry_point) if isinstance(spec.entry_point, str) else spec.entry_point
+        env_cls = _env_class(spec)
         self.num_envs = _check_num_envs(num_envs)
         if max_episode_steps is not None and (
             isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1

@@ -3,21 +3,14 @@ nonholonomic with an irregular filtration on phi_1 + phi_2 = 0 (equal uniform bo
 
 from __future__ import annotations
 
-import gymnasium as gym
 import numpy as np
 import pytest
 import sympy as sp
 
 import nonholonomic_envs  # noqa: F401
+from conftest import env_system
 from nonholonomic_envs.analysis import analyze, brockett, integrals, lie_bracket, murray_test
 
-
-def env_system(env_id, **kw):
-    env = gym.make(env_id, **kw)
-    try:
-        return env.unwrapped.system
-    finally:
-        env.close()
 
 
 def test_two_body_space_robot_is_holonomic_with_theta1_plus_half_phi1():

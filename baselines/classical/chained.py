@@ -41,6 +41,8 @@ from typing import Callable, Sequence
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from baselines.classical import spectral
+
 __all__ = [
     "Segment", "Plan", "ChainedChart", "IdentityChart",
     "plan_sinusoidal", "plan_piecewise", "plan_polynomial", "plan", "simulate_plan", "sampled_inputs", "input_sampler",
@@ -222,23 +224,9 @@ def sinusoidal_change(a: float, b: float, k: int, w: float) -> float:
     return a ** k * b * T / (math.factorial(k) * (2.0 * w) ** k)
 
 
-def _chain_rhs(seg: Segment, n: int) -> Callable[[float, np.ndarray], np.ndarray]:
-    """Right-hand side of the chained form (7.45) under the inputs of one segment."""
-
-    def rhs(t, z):
-        v1, v2 = seg.v(t)
-        dz = np.empty(n)
-        dz[0] = v1
-        dz[1] = v2
-        dz[2:] = z[1:-1] * v1
-        return dz
-
-    return rhs
-
-
 def _integrate(z0: np.ndarray, seg: Segment) -> np.ndarray:
-    sol = solve_ivp(_chain_rhs(seg, z0.shape[0]), (0.0, seg.duration), z0, method="DOP853", rtol=1e-12, atol=1e-13)
-    return sol.y[:, -1]
+    """z at the end of one segment (the spectral chain `_chain_interval`)."""
+    return _chain_interval(seg, 0.0, seg.duration, z0)[-1].Z[-1].copy()
 
 
 def plan_sinusoidal(z0, zf, t1: float = 2.0, T: float = 4.0) -> Plan:
@@ -303,24 +291,74 @@ def simulate_plan(p: Plan, z0, chart: ChainedChart | None = None, dense: bool = 
     return state[:n], state[n:]
 
 
-def _chain_dense(p: Plan, z0) -> list[tuple[float, Segment, Callable[[np.ndarray], np.ndarray]]]:
-    """Dense solutions z(s) of the chained form (7.45) on each segment of p (solve_ivp,
-    DOP853 at rtol 1e-12): a list of (start time, segment, z(local times) -> (n, N))."""
+# ----- the chained trajectory, spectrally -----------------------------------------------------
+#: Chebyshev-Lobatto nodes per piece of a plan segment (`spectral.lobatto`).
+CHAIN_NODES = 64
+#: A piece whose trajectory or physical inputs are not resolved (`spectral.resolved`) is
+#: bisected, down to 1 / 2^MAX_BISECTIONS of its segment, and at most MAX_PIECES pieces per
+#: plan: beyond that (a plan that runs into a singularity of the chart) the last pieces are
+#: used as they are; the agent rejects the plan if its inputs are not finite.
+MAX_BISECTIONS = 12
+MAX_PIECES = 2048
+
+
+@dataclass(frozen=True)
+class _Piece:
+    """The chained trajectory on [a, a + h] of one segment (local time) at the Lobatto nodes."""
+
+    segment: int
+    a: float
+    h: float
+    depth: int
+    z0: np.ndarray  # (n,) z at the start of the piece
+    Z: np.ndarray  # (N, n) z at the nodes
+    V: np.ndarray  # (N, 2) v at the nodes
+
+
+def _chain_piece(seg: Segment, index: int, a: float, h: float, z0: np.ndarray, depth: int, L: spectral.Lobatto) -> tuple[_Piece, bool]:
+    """The chained form (7.45) on one piece: z1 = z10 + int v1, z2 = z20 + int v2,
+    z_k = z_k0 + int z_{k-1} v1 (k >= 3), each integral of the Chebyshev interpolant of its
+    integrand (exact for polynomial integrands of degree < N); returns the piece and whether
+    every integrand is resolved."""
+    n = z0.shape[0]
+    s = a + 0.5 * h * (L.x + 1.0)
+    V = np.stack([np.broadcast_to(np.asarray(vi, dtype=float), s.shape) for vi in seg.v(s)], axis=-1)
+    Z = np.empty((L.N, n))
+    half = 0.5 * h
+    Z[:, :2] = z0[:2] + half * (L.cum @ V)
+    for k in range(2, n):
+        Z[:, k] = z0[k] + half * (L.cum @ (Z[:, k - 1] * V[:, 0]))
+    ok = spectral.resolved(L, np.concatenate([V, Z[:, 1:-1] * V[:, :1], Z], axis=1))
+    return _Piece(index, a, h, depth, z0, Z, V), ok
+
+
+def _chain_interval(seg: Segment, a: float, h: float, z0: np.ndarray, index: int = 0, depth: int = 0, budget: list[int] | None = None) -> list[_Piece]:
+    """The chained trajectory on [a, a + h] of a segment from z(a) = z0, as resolved pieces in
+    time order (bisecting where needed; `budget` = [pieces left] shared by one plan)."""
+    L = spectral.lobatto(CHAIN_NODES)
+    budget = budget if budget is not None else [MAX_PIECES]
+    out: list[_Piece] = []
+    todo = [(a, h, depth)]
     z = np.asarray(z0, dtype=float)
-    n = z.shape[0]
-    out, t0 = [], 0.0
-    for seg in p.segments:
-        sol = solve_ivp(_chain_rhs(seg, n), (0.0, seg.duration), z, method="DOP853", rtol=1e-12, atol=1e-13, dense_output=True)
-        out.append((t0, seg, sol.sol))
-        z = sol.y[:, -1]
-        t0 += seg.duration
+    while todo:
+        lo, w, d = todo.pop()
+        pc, ok = _chain_piece(seg, index, lo, w, z, d, L)
+        if not ok and d < MAX_BISECTIONS and budget[0] > 0:
+            budget[0] -= 1
+            todo += [(lo + 0.5 * w, 0.5 * w, d + 1), (lo, 0.5 * w, d + 1)]  # first half next
+            continue
+        out.append(pc)
+        z = pc.Z[-1]
     return out
 
 
-#: Gauss-Legendre nodes per smooth piece of a control period in `sampled_inputs`. 12: on a
-#: one-trailer polynomial plan (steering rates ~20 rad/s) 6 nodes were 9e-6 off, while 12
-#: and 20 nodes agree to 3e-12.
-SAMPLING_NODES = 12
+def _chain_pieces(p: Plan, z0, budget: list[int]) -> list[_Piece]:
+    z = np.asarray(z0, dtype=float)
+    out: list[_Piece] = []
+    for j, seg in enumerate(p.segments):
+        out += _chain_interval(seg, 0.0, seg.duration, z, j, 0, budget)
+        z = out[-1].Z[-1]
+    return out
 
 
 def sampled_inputs(p: Plan, z0, chart: ChainedChart, dt: float) -> np.ndarray:
@@ -341,45 +379,63 @@ def sampled_inputs(p: Plan, z0, chart: ChainedChart, dt: float) -> np.ndarray:
     return input_sampler(p, z0, chart)(dt, 1.0)
 
 
+def _input_pieces(p: Plan, z0, chart: ChainedChart) -> list[tuple[_Piece, np.ndarray]]:
+    """The pieces of p's chained trajectory with the physical inputs u = chart.inputs(z, v)
+    at their nodes ((N, m) each), in time order, bisected until u is resolved as well."""
+    L = spectral.lobatto(CHAIN_NODES)
+    budget = [MAX_PIECES]
+    todo = _chain_pieces(p, z0, budget)
+    done: list[tuple[_Piece, np.ndarray]] = []
+    while todo:
+        # one batched call of the chart for every pending piece
+        u = np.asarray(chart.inputs(np.concatenate([pc.Z for pc in todo]), np.concatenate([pc.V for pc in todo])), dtype=float)
+        u = u.reshape(len(todo), L.N, -1)
+        nxt: list[_Piece] = []
+        for pc, up in zip(todo, u):
+            if pc.depth < MAX_BISECTIONS and budget[0] > 0 and not spectral.resolved(L, up):
+                budget[0] -= 1
+                seg = p.segments[pc.segment]
+                first = _chain_interval(seg, pc.a, 0.5 * pc.h, pc.z0, pc.segment, pc.depth + 1, budget)
+                nxt += first + _chain_interval(seg, pc.a + 0.5 * pc.h, 0.5 * pc.h, first[-1].Z[-1], pc.segment, pc.depth + 1, budget)
+            else:
+                done.append((pc, up))
+        todo = nxt
+    done.sort(key=lambda d: (d[0].segment, d[0].a))
+    return done
+
+
 def input_sampler(p: Plan, z0, chart: ChainedChart) -> Callable[[float, float], np.ndarray]:
-    """sample(dt, s): `sampled_inputs` of p time-scaled by s (`Plan.scaled`), from one integration.
+    """sample(dt, s): `sampled_inputs` of p time-scaled by s (`Plan.scaled`), from one trajectory.
 
     The system is driftless and the chart's input map linear in v, so the scaled plan's
     physical inputs are u_s(t) = u(t / s) / s and their average over [k dt, (k+1) dt) is
-    (U(t_{k+1} / s) - U(t_k / s)) / dt with U the integral of u: the dense chained trajectory
-    of the unscaled plan serves every time scale (the open-loop agents try several).
+    (U(t_{k+1} / s) - U(t_k / s)) / dt with U the integral of u: the chained trajectory of
+    the unscaled plan serves every time scale (the open-loop agents try several).
     """
-    dense = _chain_dense(p, z0)
+    L = spectral.lobatto(CHAIN_NODES)
+    done = _input_pieces(p, z0, chart)
+    seg_t0 = np.concatenate([[0.0], np.cumsum([seg.duration for seg in p.segments])])
+    starts = np.array([seg_t0[pc.segment] + pc.a for pc, _ in done])
+    widths = np.array([pc.h for pc, _ in done])
+    # Chebyshev coefficients of U(t) - U(piece start) per piece, and U at the piece starts
+    A = np.stack([0.5 * pc.h * (L.anti @ up) for pc, up in done])  # (P, N+1, m)
+    U0 = np.concatenate([np.zeros((1, A.shape[-1])), np.cumsum(A.sum(axis=1), axis=0)[:-1]])  # T_k(1) = 1
     total = p.duration
-    x, w = gauss_legendre_unit(SAMPLING_NODES)
-    ends = [t0 + seg.duration for t0, seg, _ in dense]
-    n = np.asarray(z0).shape[0]
+    P = len(done)
 
     def sample(dt: float, s: float = 1.0) -> np.ndarray:
         h = dt / s  # one control period in the unscaled plan's time
         K = int(math.ceil(total / h - 1e-9))
-        cuts = np.unique(np.concatenate([np.minimum(np.arange(K + 1) * h, total), [t0 for t0, _, _ in dense], ends]))
-        lo, hi = cuts[:-1], cuts[1:]
-        keep = hi - lo > 1e-15
-        lo, hi = lo[keep], hi[keep]
-        period = np.minimum(np.floor((0.5 * (lo + hi)) / h).astype(np.int64), K - 1)
-        which = np.minimum(np.searchsorted(np.asarray(ends), 0.5 * (lo + hi)), len(dense) - 1)
-        t = lo[:, None] + (hi - lo)[:, None] * x[None, :]  # (P, nodes)
-        wq = (hi - lo)[:, None] * w[None, :]
-        Z = np.empty(t.shape + (n,))
-        V = np.empty(t.shape + (2,))
-        for j, (t0, seg, sol) in enumerate(dense):
-            rows = which == j
-            if not np.any(rows):
-                continue
-            local = np.clip(t[rows] - t0, 0.0, seg.duration)
-            Z[rows] = np.moveaxis(sol(local.ravel()), 0, -1).reshape(local.shape + (n,))
-            V[rows] = np.stack(np.broadcast_arrays(*(np.asarray(vi, dtype=float) for vi in seg.v(local))), axis=-1)
-        # charts take (B, n) batches: flatten the nodes
-        u = np.asarray(chart.inputs(Z.reshape(-1, n), V.reshape(-1, 2)), dtype=float).reshape(t.shape + (-1,))
-        pieces = np.einsum("pq,pqm->pm", wq, u)
-        U = np.zeros((K, u.shape[-1]))
-        np.add.at(U, period, pieces)
-        return U / dt
+        g = np.minimum(np.arange(K + 1) * h, total)
+        piece = np.clip(np.searchsorted(starts, g, side="right") - 1, 0, P - 1)
+        x = np.clip(2.0 * (g - starts[piece]) / widths[piece] - 1.0, -1.0, 1.0)
+        Ul = np.empty((K + 1, A.shape[-1]))
+        bounds = np.searchsorted(piece, np.arange(P + 1))
+        for j in range(P):
+            lo, hi = bounds[j], bounds[j + 1]
+            if lo < hi:
+                Ul[lo:hi] = np.polynomial.chebyshev.chebval(x[lo:hi], A[j]).T
+        # U(g_{k+1}) - U(g_k), with the piece offsets apart (0 within a piece)
+        return ((U0[piece[1:]] - U0[piece[:-1]]) + (Ul[1:] - Ul[:-1])) / dt
 
     return sample

@@ -1,0 +1,76 @@
+"""Chebyshev (Lobatto) interpolation, cumulative integration and evaluation on an interval.
+
+The open-loop planners of section 7.8.1 produce inputs that are analytic on each plan segment
+(constants, polynomials, sinusoids), so the chained trajectory of (7.45), z_k = z_k(0) +
+int z_{k-1} v1 dt, and the physical inputs u(z, v) of a chart are analytic there as well.
+A function f on [a, b] sampled at the N Chebyshev-Lobatto points is represented by its
+interpolant p of degree N - 1; for analytic f the coefficients of p decay geometrically, and
+once the last quarter of them is below the tolerance the interpolant (and the integral of it)
+is accurate to about that tolerance (Trefethen, *Approximation Theory and Approximation
+Practice*, ch. 8 and 19). `resolved` is that test, `cumulative` integrates the interpolant
+exactly (values of int_a^x p at the nodes) and `anti` gives the Chebyshev coefficients of
+int_a^x p, to evaluate anywhere (numpy.polynomial.chebyshev.chebval).
+
+Everything is a small dense matrix computed once per N (`lobatto`).
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+from numpy.polynomial import chebyshev as C
+
+__all__ = ["Lobatto", "lobatto", "resolved"]
+
+
+class Lobatto:
+    """Nodes and matrices for N Chebyshev-Lobatto points on [-1, 1] (increasing order).
+
+    x: (N,) nodes; coef: (N, N) values -> Chebyshev coefficients (a DCT-I);
+    cum: (N, N) values -> int_{-1}^{x_i} p dx at the nodes; anti: (N+1, N) values ->
+    Chebyshev coefficients of int_{-1}^x p dx (degree N).
+    """
+
+    def __init__(self, N: int) -> None:
+        if N < 4:
+            raise ValueError(f"N must be >= 4 Chebyshev-Lobatto points, got {N}")
+        self.N = N
+        j = np.arange(N)
+        self.x = -np.cos(np.pi * j / (N - 1))
+        # c_k = 2/(N-1) sum''_j f_j T_k(x_j), halved for k = 0 and k = N-1 (DCT-I)
+        T = np.cos(np.pi * np.outer(j, j) / (N - 1)) * ((-1.0) ** j)[:, None]  # T_k(x_j) = (-1)^k cos(pi j k/(N-1))
+        w = np.full(N, 2.0 / (N - 1))
+        w[[0, -1]] *= 0.5
+        coef = T * w[None, :]
+        coef[[0, -1]] *= 0.5
+        self.coef = coef
+        integ = np.stack([C.chebint(np.eye(N)[k], lbnd=-1.0) for k in range(N)], axis=-1)  # (N+1, N)
+        self.anti = integ @ coef
+        self.cum = C.chebvander(self.x, N) @ self.anti
+        for a in (self.x, self.coef, self.anti, self.cum):
+            a.flags.writeable = False
+
+
+@functools.lru_cache(maxsize=8)
+def lobatto(N: int) -> Lobatto:
+    return Lobatto(N)
+
+
+#: Relative size of the last quarter of the Chebyshev coefficients below which a function
+#: counts as resolved (relative to max(1, max |f|) per column).
+TAIL_TOL = 1e-13
+
+
+def resolved(L: Lobatto, F: np.ndarray, tol: float = TAIL_TOL) -> bool:
+    """Whether every column of F (values at the nodes, (N, ...)) is resolved by the interpolant.
+
+    Non-finite values count as resolved: refining cannot repair them, and the caller checks
+    finiteness of its final result."""
+    F = F.reshape(L.N, -1)
+    if not np.all(np.isfinite(F)):
+        return True
+    c = L.coef @ F
+    tail = np.max(np.abs(c[-(L.N // 4):]), axis=0)
+    scale = np.maximum(1.0, np.max(np.abs(F), axis=0))
+    return bool(np.all(tail <= tol * scale))

@@ -60,9 +60,15 @@ def lobatto(N: int) -> Lobatto:
 #: Relative size of the last quarter of the Chebyshev coefficients below which a function
 #: counts as resolved (relative to max(1, max |f|) per column).
 TAIL_TOL = 1e-13
+#: ... or below which it counts as resolved to rounding when the coefficients have stopped
+#: decaying (a plateau: the last quarter is not 4x below the third one). Values computed with
+#: cancellation (a chart far from its origin, |z| ~ 1e3) carry noise of ~1e-13 relative that
+#: no bisection removes; accepting the plateau bounds the error by ~1e-11 relative instead
+#: of bisecting to the limit.
+PLATEAU_TOL = 1e-11
 
 
-def resolved(L: Lobatto, F: np.ndarray, tol: float = TAIL_TOL) -> bool:
+def resolved(L: Lobatto, F: np.ndarray, tol: float = TAIL_TOL, plateau: float = PLATEAU_TOL) -> bool:
     """Whether every column of F (values at the nodes, (N, ...)) is resolved by the interpolant.
 
     Non-finite values count as resolved: refining cannot repair them, and the caller checks
@@ -70,7 +76,9 @@ def resolved(L: Lobatto, F: np.ndarray, tol: float = TAIL_TOL) -> bool:
     F = F.reshape(L.N, -1)
     if not np.all(np.isfinite(F)):
         return True
-    c = L.coef @ F
-    tail = np.max(np.abs(c[-(L.N // 4):]), axis=0)
+    c = np.abs(L.coef @ F)
+    q = L.N // 4
+    tail = np.max(c[-q:], axis=0)
+    third = np.max(c[-2 * q:-q], axis=0)
     scale = np.maximum(1.0, np.max(np.abs(F), axis=0))
-    return bool(np.all(tail <= tol * scale))
+    return bool(np.all((tail <= tol * scale) | ((tail <= plateau * scale) & (4.0 * tail >= third))))

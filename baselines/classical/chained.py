@@ -153,17 +153,18 @@ def _chain_response(a: float, T: float, w0: np.ndarray, basis: Sequence[Callable
     """
     dim = w0.shape[0]
     free = _phi(a, T, dim) @ w0
-    M = np.zeros((dim, len(basis)))
     xs, ws = gauss_legendre_unit()
     pts = sorted(set([0.0, T, *[b for b in breaks if 0.0 < b < T]]))
-    for lo, hi in zip(pts[:-1], pts[1:]):
-        s = lo + (hi - lo) * xs
-        wq = (hi - lo) * ws
-        for i, si in enumerate(s):
-            col = _phi(a, T - si, dim)[:, 0]  # exp(aS(T - s)) e1
-            for j, f in enumerate(basis):
-                M[:, j] += wq[i] * col * f(np.asarray(si))
-    return free, M
+    lo, hi = np.array(pts[:-1])[:, None], np.array(pts[1:])[:, None]
+    s = (lo + (hi - lo) * xs).ravel()  # the nodes of every smooth piece
+    wq = ((hi - lo) * ws).ravel()
+    # exp(aS(T - s)) e1 = ((a (T - s))^k / k!)_k, built as _phi's recursion builds it
+    col = np.empty((dim, s.shape[0]))
+    col[0] = 1.0
+    for k in range(1, dim):
+        col[k] = col[k - 1] * (a * (T - s) / k)
+    B = np.stack([np.broadcast_to(np.asarray(f(s), dtype=float), s.shape) for f in basis], axis=-1)
+    return free, col @ (wq[:, None] * B)
 
 
 def _constant(v1: float, v2: float) -> InputFn:
@@ -300,6 +301,8 @@ CHAIN_NODES = 64
 #: used as they are; the agent rejects the plan if its inputs are not finite.
 MAX_BISECTIONS = 12
 MAX_PIECES = 2048
+#: Grid points per vectorized evaluation of the antiderivatives in `input_sampler`.
+_CHUNK = 4096
 
 
 @dataclass(frozen=True)
@@ -422,6 +425,7 @@ def input_sampler(p: Plan, z0, chart: ChainedChart) -> Callable[[float, float], 
     U0 = np.concatenate([np.zeros((1, A.shape[-1])), np.cumsum(A.sum(axis=1), axis=0)[:-1]])  # T_k(1) = 1
     total = p.duration
     P = len(done)
+    A.flags.writeable = False
 
     def sample(dt: float, s: float = 1.0) -> np.ndarray:
         h = dt / s  # one control period in the unscaled plan's time
@@ -430,11 +434,9 @@ def input_sampler(p: Plan, z0, chart: ChainedChart) -> Callable[[float, float], 
         piece = np.clip(np.searchsorted(starts, g, side="right") - 1, 0, P - 1)
         x = np.clip(2.0 * (g - starts[piece]) / widths[piece] - 1.0, -1.0, 1.0)
         Ul = np.empty((K + 1, A.shape[-1]))
-        bounds = np.searchsorted(piece, np.arange(P + 1))
-        for j in range(P):
-            lo, hi = bounds[j], bounds[j + 1]
-            if lo < hi:
-                Ul[lo:hi] = np.polynomial.chebyshev.chebval(x[lo:hi], A[j]).T
+        for c0 in range(0, K + 1, _CHUNK):  # bounded memory for long (time-scaled) plans
+            sl = slice(c0, c0 + _CHUNK)
+            Ul[sl] = np.einsum("pk,pkm->pm", np.polynomial.chebyshev.chebvander(x[sl], L.N), A[piece[sl]])
         # U(g_{k+1}) - U(g_k), with the piece offsets apart (0 within a piece)
         return ((U0[piece[1:]] - U0[piece[:-1]]) + (Ul[1:] - Ul[:-1])) / dt
 

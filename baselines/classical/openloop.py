@@ -83,16 +83,29 @@ class OpenLoopAgent(ClassicalAgent):
         self.name = method
         self.plans: list[np.ndarray | None] = []
         self.scales: list[float] = []
+        self._pending = np.zeros(0, dtype=bool)  # envs whose plan is made at their next step
+        self._pack()
 
     def allocate(self, n_envs: int) -> None:
         super().allocate(n_envs)
         self.plans = [None] * n_envs
         self.scales = [1.0] * n_envs
+        self._pending = np.ones(n_envs, dtype=bool)
+        self._pack()
 
     def reset_envs(self, mask):
         super().reset_envs(mask)
         for i in np.flatnonzero(mask):
             self.plans[i] = None
+        self._pending[mask] = True
+
+    def _pack(self) -> None:
+        """All plans in one (sum K_i, m) array with per-env offsets: `control` is one gather."""
+        lengths = np.array([0 if p is None else p.shape[0] for p in self.plans], dtype=np.int64)
+        self._length = lengths
+        self._offset = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+        parts = [p for p in self.plans if p is not None and p.shape[0]]
+        self._flat = np.concatenate(parts) if parts else np.zeros((0, self.constants.m))
 
     #: Longest plan (in control periods) the agent executes. Near a chart limit of the chained
     #: transformation (heading +-pi/2 for the car) z0 is huge and the time-scaled plan would
@@ -144,17 +157,17 @@ class OpenLoopAgent(ClassicalAgent):
         return u, s
 
     def update(self, e, t):
-        for i in range(e.shape[0]):
-            if self.plans[i] is None:
+        todo = np.flatnonzero(self._pending)
+        if todo.size:
+            for i in todo:
                 self.plans[i], self.scales[i] = self.make_plan(e[i])
+            self._pending[todo] = False
+            self._pack()
 
     def control(self, e, t):
         """The planned input of the current step (t = k dt), 0 after the plan; e is ignored."""
-        k = np.rint(np.asarray(t) / self.dt).astype(np.int64)
+        k = np.broadcast_to(np.rint(np.asarray(t) / self.dt).astype(np.int64), (e.shape[0],))
         u = np.zeros((e.shape[0], self.constants.m))
-        for i, ki in enumerate(np.broadcast_to(k, (e.shape[0],))):
-            p = self.plans[i]
-            if 0 <= ki < p.shape[0]:
-                u[i] = p[ki]
+        live = (k >= 0) & (k < self._length)
+        u[live] = self._flat[self._offset[live] + k[live]]
         return u
-

@@ -26,9 +26,16 @@ exponential as a finite sum, Gauss-Legendre quadrature exact for the polynomial
 integrands). When z1f = z10 the two linear planners go through an intermediate point
 (section 7.8.1), chosen with z1 displaced by `z1_detour` and the other coordinates halfway.
 
-`simulate_plan` integrates a plan (optionally mapped to a physical system's inputs through
-a `ChainedChart`) with `solve_ivp` and returns the per-step *averaged* physical inputs an
-open-loop agent replays under zero-order hold.
+Execution: `sampled_inputs` / `input_sampler` give the per-step *averaged* physical inputs
+an open-loop agent replays under zero-order hold. The planners' inputs are analytic on each
+segment, so the chained trajectory is computed spectrally rather than by a step-size
+controlled integrator: on each piece of a segment, z1 = z10 + int v1, z2 = z20 + int v2 and
+z_k = z_k0 + int z_{k-1} v1 (the iterated integrals of (7.45)) are integrated exactly for the
+Chebyshev interpolant of each integrand at `CHAIN_NODES` Lobatto points (`spectral`); a piece
+is bisected until every integrand and the physical input u = chart.inputs(z, v) are
+resolved to ~1e-13 (polynomial and piecewise-constant plans: exact up to rounding, the chain
+being polynomial in t). `simulate_plan` integrates a plan and U = int u with `solve_ivp`
+(rtol 1e-12): the independent reference the tests compare the spectral result with.
 """
 
 from __future__ import annotations
@@ -371,12 +378,12 @@ def sampled_inputs(p: Plan, z0, chart: ChainedChart, dt: float) -> np.ndarray:
     z1 = theta is then exact at every step); the remaining zero-order-hold error is O(dt^2)
     per step in the coupled coordinates.
 
-    The chained trajectory z(t) is integrated once with dense output; each period is split
-    at the plan's segment ends (where the inputs may jump) and the physical input
-    u = chart.inputs(z, v) is integrated on every smooth piece by `SAMPLING_NODES`-point
-    Gauss-Legendre quadrature, in one batched call of the chart (the integrand is smooth on
-    a piece, so the quadrature error is far below the integration tolerance;
-    `tests/test_classical_chained.py` checks the result against solve_ivp of the integral).
+    The chained trajectory is computed piecewise spectrally (module docstring) and the
+    physical input u = chart.inputs(z, v) evaluated at the pieces' nodes in one batched call
+    of the chart (more only where a piece must be bisected); U = int u is the exact
+    antiderivative of u's interpolant on each piece (continuous across pieces and across
+    the segment ends, where the inputs may jump), and each average is a difference of U
+    (`tests/test_classical_chained.py` checks the result against solve_ivp of the integral).
     The last period is averaged over dt with u = 0 after the plan.
     """
     return input_sampler(p, z0, chart)(dt, 1.0)

@@ -3,8 +3,8 @@
 At the first step of an episode the agent reads the goal-frame error e0, maps it to chained
 coordinates z0 = phi(e0) through a `ChainedChart`, plans a steering of the chained form
 (7.45) from z0 to the chained image of the goal with one of the chapter's three methods
-(`chained.plan_*`), integrates the plan (solve_ivp) into the physical inputs averaged over
-each control period, and from then on replays them by its own step counter, ignoring the
+(`chained.plan_*`), integrates the plan (spectrally, `chained.input_sampler`) into the
+physical inputs averaged over each control period, and from then on replays them by its own step counter, ignoring the
 observations (it is open loop: no disturbance or model error is corrected). After the plan
 ends it outputs u = 0.
 
@@ -18,8 +18,8 @@ measured |e| at the end of the plan < 5e-3 at dt = 0.05 and < 1e-4 at dt = 0.01 
 chapter cases and random starts).
 
 Cost: a plan is a pure function of (chart and its parameters, method, timing, dt, u_max,
-e0), and integrating it at rtol 1e-12 dominates an open-loop agent's CPU time; plans are
-therefore memoized (`_PLAN_CACHE`, least recently used, `PLAN_CACHE_SIZE` entries), so that
+e0), and integrating it (a few ms; the chart's input map at the Chebyshev nodes dominates
+for the car) is most of an open-loop agent's CPU time; plans are therefore memoized (`_PLAN_CACHE`, least recently used, `PLAN_CACHE_SIZE` entries), so that
 evaluations that start from the same first observation (the leaderboard's nominal, input
 disturbance and perturbed-start suites) integrate each plan once.
 """

@@ -332,13 +332,15 @@ def _chain_piece(seg: Segment, index: int, a: float, h: float, z0: np.ndarray, d
     every integrand is resolved."""
     n = z0.shape[0]
     s = a + 0.5 * h * (L.x + 1.0)
-    V = np.stack([np.broadcast_to(np.asarray(vi, dtype=float), s.shape) for vi in seg.v(s)], axis=-1)
+    V = np.empty((L.N, 2))
+    V[:, 0], V[:, 1] = seg.v(s)  # (broadcasts constant inputs)
     Z = np.empty((L.N, n))
     half = 0.5 * h
     Z[:, :2] = z0[:2] + half * (L.cum @ V)
     for k in range(2, n):
         Z[:, k] = z0[k] + half * (L.cum @ (Z[:, k - 1] * V[:, 0]))
-    ok = spectral.resolved(L, np.concatenate([V, Z[:, 1:-1] * V[:, :1], Z], axis=1))
+    # the integrands (v1, v2, z_2 v1, ..., z_{n-1} v1); each z is the integral of one of them
+    ok = spectral.resolved(L, np.concatenate([V, Z[:, 1:-1] * V[:, :1]], axis=1))
     return _Piece(index, a, h, depth, z0, Z, V), ok
 
 
@@ -441,9 +443,14 @@ def input_sampler(p: Plan, z0, chart: ChainedChart) -> Callable[[float, float], 
         piece = np.clip(np.searchsorted(starts, g, side="right") - 1, 0, P - 1)
         x = np.clip(2.0 * (g - starts[piece]) / widths[piece] - 1.0, -1.0, 1.0)
         Ul = np.empty((K + 1, A.shape[-1]))
+        bounds = np.searchsorted(piece, np.arange(P + 1))  # piece is nondecreasing along g
         for c0 in range(0, K + 1, _CHUNK):  # bounded memory for long (time-scaled) plans
-            sl = slice(c0, c0 + _CHUNK)
-            Ul[sl] = np.einsum("pk,pkm->pm", np.polynomial.chebyshev.chebvander(x[sl], L.N), A[piece[sl]])
+            c1 = min(c0 + _CHUNK, K + 1)
+            T = np.polynomial.chebyshev.chebvander(x[c0:c1], L.N)
+            for j in range(piece[c0], piece[c1 - 1] + 1):
+                lo, hi = max(bounds[j], c0), min(bounds[j + 1], c1)
+                if lo < hi:
+                    Ul[lo:hi] = T[lo - c0:hi - c0] @ A[j]
         # U(g_{k+1}) - U(g_k), with the piece offsets apart (0 within a piece)
         return ((U0[piece[1:]] - U0[piece[:-1]]) + (Ul[1:] - Ul[:-1])) / dt
 

@@ -74,11 +74,11 @@ def resolved(L: Lobatto, F: np.ndarray, tol: float = TAIL_TOL, plateau: float = 
     Non-finite values count as resolved: refining cannot repair them, and the caller checks
     finiteness of its final result."""
     F = F.reshape(L.N, -1)
-    if not np.all(np.isfinite(F)):
-        return True
     c = np.abs(L.coef @ F)
     q = L.N // 4
-    tail = np.max(c[-q:], axis=0)
-    third = np.max(c[-2 * q:-q], axis=0)
-    scale = np.maximum(1.0, np.max(np.abs(F), axis=0))
-    return bool(np.all((tail <= tol * scale) | ((tail <= plateau * scale) & (4.0 * tail >= third))))
+    tail = c[-q:].max(axis=0)
+    if not np.isfinite(tail).all():  # a non-finite value spreads to every coefficient
+        return True
+    third = c[-2 * q:-q].max(axis=0)
+    scale = np.maximum(1.0, np.abs(F).max(axis=0))
+    return bool(((tail <= tol * scale) | ((tail <= plateau * scale) & (4.0 * tail >= third))).all())

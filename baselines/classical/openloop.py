@@ -31,7 +31,7 @@ from collections import OrderedDict
 import numpy as np
 
 from baselines.agents import EnvConstants
-from baselines.classical.base import ClassicalAgent, wrap
+from baselines.classical.base import ClassicalAgent, scale_to_bounds, wrap
 from baselines.classical.chained import ChainedChart, input_sampler, plan
 from baselines.classical.unicycle import from_chained_inputs, to_chained
 
@@ -163,6 +163,14 @@ class OpenLoopAgent(ClassicalAgent):
                 self.plans[i], self.scales[i] = self.make_plan(e[i])
             self._pending[todo] = False
             self._pack()
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        if self._pending.any():
+            return super().act(obs)
+        # every env replays its plan: the observation is not needed, skip decoding it
+        u = self.control(np.empty((obs.shape[0], 0)), self.t)
+        self.steps += 1
+        return scale_to_bounds(u, self.constants.u_max)
 
     def control(self, e, t):
         """The planned input of the current step (t = k dt), 0 after the plan; e is ignored."""

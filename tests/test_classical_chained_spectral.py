@@ -183,3 +183,35 @@ def test_unicycle_sampled_inputs_match_solve_ivp_over_random_starts(method):
         p = plan(method, z0, chart.goal_z(), **chart.default_timing(method))
         expected = reference_averages(p, z0, chart, 0.05)
         np.testing.assert_allclose(sampled_inputs(p, z0, chart, 0.05), expected, rtol=0, atol=1e-9 * max(1.0, np.max(np.abs(expected))))
+
+
+# ----- the replay ------------------------------------------------------------------------------------
+def test_open_loop_agent_replays_its_plans_row_by_row():
+    """predict returns plan row k at step k (0 after the plan), per env; an episode start in
+    one env re-plans that env only, from its new first observation."""
+    import gymnasium as gym
+
+    import nonholonomic_envs  # noqa: F401
+    from baselines.agents import make_agent
+
+    envs = [gym.make("ChainedForm-v0", n=4) for _ in range(3)]
+    agent = make_agent("polynomial", envs[0])
+    obs = np.stack([e.reset(seed=10 + i)[0] for i, e in enumerate(envs)])
+    starts = np.ones(3, dtype=bool)
+    plans = [agent.make_plan(agent.decode(obs[i:i + 1])[0])[0] for i in range(3)]
+    K = max(p.shape[0] for p in plans)
+    assert all(np.all(np.abs(p) <= agent.constants.u_max) for p in plans)  # replayed unscaled
+    for k in range(K + 3):
+        if k == 7:  # env 1 starts a new episode
+            obs[1] = envs[1].reset(seed=99)[0]
+            starts[1] = True
+            plans[1] = agent.make_plan(agent.decode(obs[1:2])[0])[0]
+            k1 = k
+        a, _ = agent.predict(obs, episode_start=starts)
+        starts[:] = False
+        for i in range(3):
+            j = k - k1 if (i == 1 and k >= 7) else k
+            expected = plans[i][j] if j < plans[i].shape[0] else np.zeros(2)
+            np.testing.assert_array_equal(a[i], expected.astype(np.float32))
+        for i, e in enumerate(envs):
+            obs[i] = e.step(a[i])[0]

@@ -167,15 +167,20 @@ class OpenLoopAgent(ClassicalAgent):
     def act(self, obs: np.ndarray) -> np.ndarray:
         if self._pending.any():
             return super().act(obs)
-        # every env replays its plan: the observation is not needed, skip decoding it
-        u = self.control(np.empty((obs.shape[0], 0)), self.t)
+        # every env replays its plan: the observation is not needed, skip decoding it; the
+        # step counter is the clock (control(e, t) with t = steps * dt gives the same)
+        u = self._replay(self.steps)
         self.steps += 1
         return scale_to_bounds(u, self.constants.u_max)
 
     def control(self, e, t):
         """The planned input of the current step (t = k dt), 0 after the plan; e is ignored."""
         k = np.broadcast_to(np.rint(np.asarray(t) / self.dt).astype(np.int64), (e.shape[0],))
-        u = np.zeros((e.shape[0], self.constants.m))
+        return self._replay(k)
+
+    def _replay(self, k: np.ndarray) -> np.ndarray:
+        """Row k[i] of plan i ((B,) step indices), 0 outside the plan."""
+        u = np.zeros((k.shape[0], self.constants.m))
         live = (k >= 0) & (k < self._length)
         u[live] = self._flat[self._offset[live] + k[live]]
         return u

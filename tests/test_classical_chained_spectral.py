@@ -52,6 +52,7 @@ def test_lobatto_integrates_polynomials_exactly(N):
     y = np.linspace(-1, 1, 17)
     np.testing.assert_allclose(np.polynomial.chebyshev.chebval(y, anti), F(y), rtol=0, atol=1e-12 * np.max(np.abs(F(y))))
     assert L.x[0] == -1.0 and L.x[-1] == 1.0 and np.all(np.diff(L.x) > 0)
+    np.testing.assert_allclose(spectral.vander_t(y, N), np.polynomial.chebyshev.chebvander(y, N).T, rtol=0, atol=1e-13)
 
 
 def test_resolved_tells_resolved_from_unresolved():

@@ -446,11 +446,11 @@ def input_sampler(p: Plan, z0, chart: ChainedChart) -> Callable[[float, float], 
         bounds = np.searchsorted(piece, np.arange(P + 1))  # piece is nondecreasing along g
         for c0 in range(0, K + 1, _CHUNK):  # bounded memory for long (time-scaled) plans
             c1 = min(c0 + _CHUNK, K + 1)
-            T = np.polynomial.chebyshev.chebvander(x[c0:c1], L.N)
+            T = spectral.vander_t(x[c0:c1], L.N)  # (N+1, c)
             for j in range(piece[c0], piece[c1 - 1] + 1):
                 lo, hi = max(bounds[j], c0), min(bounds[j + 1], c1)
                 if lo < hi:
-                    Ul[lo:hi] = T[lo - c0:hi - c0] @ A[j]
+                    Ul[lo:hi] = (A[j].T @ T[:, lo - c0:hi - c0]).T
         # U(g_{k+1}) - U(g_k), with the piece offsets apart (0 within a piece)
         return ((U0[piece[1:]] - U0[piece[:-1]]) + (Ul[1:] - Ul[:-1])) / dt
 

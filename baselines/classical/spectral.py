@@ -21,7 +21,7 @@ import functools
 import numpy as np
 from numpy.polynomial import chebyshev as C
 
-__all__ = ["Lobatto", "lobatto", "resolved"]
+__all__ = ["Lobatto", "lobatto", "resolved", "vander_t"]
 
 
 class Lobatto:
@@ -82,3 +82,17 @@ def resolved(L: Lobatto, F: np.ndarray, tol: float = TAIL_TOL, plateau: float = 
     third = c[-2 * q:-q].max(axis=0)
     scale = np.maximum(1.0, np.abs(F).max(axis=0))
     return bool(((tail <= tol * scale) | ((tail <= plateau * scale) & (4.0 * tail >= third))).all())
+
+
+def vander_t(x: np.ndarray, K: int) -> np.ndarray:
+    """(K+1, len(x)) T_k(x_j) by the three-term recurrence (chebvander transposed: rows are
+    contiguous, which is what makes it fast for many points)."""
+    V = np.empty((K + 1, x.shape[0]))
+    V[0] = 1.0
+    if K >= 1:
+        V[1] = x
+    x2 = 2.0 * x
+    for k in range(2, K + 1):
+        np.multiply(x2, V[k - 1], out=V[k])
+        V[k] -= V[k - 2]
+    return V

@@ -393,7 +393,8 @@ def sampled_inputs(p: Plan, z0, chart: ChainedChart, dt: float) -> np.ndarray:
 
 def _input_pieces(p: Plan, z0, chart: ChainedChart) -> list[tuple[_Piece, np.ndarray]]:
     """The pieces of p's chained trajectory with the physical inputs u = chart.inputs(z, v)
-    at their nodes ((N, m) each), in time order, bisected until u is resolved as well."""
+    at their nodes ((N, m) each), in time order, bisected until u is resolved as well (z on
+    the halves of a piece is its resolved interpolant there, v is evaluated afresh)."""
     L = spectral.lobatto(CHAIN_NODES)
     budget = [MAX_PIECES]
     todo = _chain_pieces(p, z0, budget)
@@ -402,15 +403,21 @@ def _input_pieces(p: Plan, z0, chart: ChainedChart) -> list[tuple[_Piece, np.nda
         # one batched call of the chart for every pending piece
         u = np.asarray(chart.inputs(np.concatenate([pc.Z for pc in todo]), np.concatenate([pc.V for pc in todo])), dtype=float)
         u = u.reshape(len(todo), L.N, -1)
+        ok = spectral.resolved_each(L, u)
         nxt: list[_Piece] = []
-        for pc, up in zip(todo, u):
-            if pc.depth < MAX_BISECTIONS and budget[0] > 0 and not spectral.resolved(L, up):
-                budget[0] -= 1
-                seg = p.segments[pc.segment]
-                first = _chain_interval(seg, pc.a, 0.5 * pc.h, pc.z0, pc.segment, pc.depth + 1, budget)
-                nxt += first + _chain_interval(seg, pc.a + 0.5 * pc.h, 0.5 * pc.h, first[-1].Z[-1], pc.segment, pc.depth + 1, budget)
-            else:
+        for pc, up, good in zip(todo, u, ok):
+            if good or pc.depth >= MAX_BISECTIONS or budget[0] <= 0:
                 done.append((pc, up))
+                continue
+            budget[0] -= 1
+            # the trajectory is resolved on pc: its interpolant gives z on the halves
+            seg = p.segments[pc.segment]
+            for side, Zh in enumerate(L.halves @ pc.Z):
+                a = pc.a + 0.5 * pc.h * side
+                s = a + 0.25 * pc.h * (L.x + 1.0)
+                V = np.empty((L.N, 2))
+                V[:, 0], V[:, 1] = seg.v(s)
+                nxt.append(_Piece(pc.segment, a, 0.5 * pc.h, pc.depth + 1, Zh[0].copy(), Zh, V))
         todo = nxt
     done.sort(key=lambda d: (d[0].segment, d[0].a))
     return done

@@ -21,7 +21,7 @@ import functools
 import numpy as np
 from numpy.polynomial import chebyshev as C
 
-__all__ = ["Lobatto", "lobatto", "resolved", "vander_t"]
+__all__ = ["Lobatto", "lobatto", "resolved", "resolved_each", "vander_t"]
 
 
 class Lobatto:
@@ -29,7 +29,8 @@ class Lobatto:
 
     x: (N,) nodes; coef: (N, N) values -> Chebyshev coefficients (a DCT-I);
     cum: (N, N) values -> int_{-1}^{x_i} p dx at the nodes; anti: (N+1, N) values ->
-    Chebyshev coefficients of int_{-1}^x p dx (degree N).
+    Chebyshev coefficients of int_{-1}^x p dx (degree N); halves: (2, N, N) values -> p at
+    the nodes of [-1, 0] and of [0, 1].
     """
 
     def __init__(self, N: int) -> None:
@@ -48,7 +49,9 @@ class Lobatto:
         integ = np.stack([C.chebint(np.eye(N)[k], lbnd=-1.0) for k in range(N)], axis=-1)  # (N+1, N)
         self.anti = integ @ coef
         self.cum = C.chebvander(self.x, N) @ self.anti
-        for a in (self.x, self.coef, self.anti, self.cum):
+        # values at the nodes of the left / right half of the interval, from values at the nodes
+        self.halves = np.stack([C.chebvander(0.5 * (self.x + side), N - 1) @ coef for side in (-1.0, 1.0)])
+        for a in (self.x, self.coef, self.anti, self.cum, self.halves):
             a.flags.writeable = False
 
 
@@ -73,15 +76,18 @@ def resolved(L: Lobatto, F: np.ndarray, tol: float = TAIL_TOL, plateau: float = 
 
     Non-finite values count as resolved: refining cannot repair them, and the caller checks
     finiteness of its final result."""
-    F = F.reshape(L.N, -1)
+    return bool(resolved_each(L, F.reshape(1, L.N, -1), tol, plateau)[0])
+
+
+def resolved_each(L: Lobatto, F: np.ndarray, tol: float = TAIL_TOL, plateau: float = PLATEAU_TOL) -> np.ndarray:
+    """`resolved` for each of P functions at once: F (P, N, k) -> (P,) bool."""
     c = np.abs(L.coef @ F)
     q = L.N // 4
-    tail = c[-q:].max(axis=0)
-    if not np.isfinite(tail).all():  # a non-finite value spreads to every coefficient
-        return True
-    third = c[-2 * q:-q].max(axis=0)
-    scale = np.maximum(1.0, np.abs(F).max(axis=0))
-    return bool(((tail <= tol * scale) | ((tail <= plateau * scale) & (4.0 * tail >= third))).all())
+    tail = c[:, -q:].max(axis=1)
+    third = c[:, -2 * q:-q].max(axis=1)
+    scale = np.maximum(1.0, np.abs(F).max(axis=1))
+    ok = (tail <= tol * scale) | ((tail <= plateau * scale) & (4.0 * tail >= third))
+    return ok.all(axis=1) | ~np.isfinite(tail).all(axis=1)  # non-finite spreads to every coefficient
 
 
 def vander_t(x: np.ndarray, K: int) -> np.ndarray:

@@ -216,3 +216,40 @@ def test_open_loop_agent_replays_its_plans_row_by_row():
             np.testing.assert_array_equal(a[i], expected.astype(np.float32))
         for i, e in enumerate(envs):
             obs[i] = e.step(a[i])[0]
+
+
+# ----- the 1e-6 estimate and the rejection of hopeless plans ---------------------------------------
+def test_estimate_then_full_accuracy_equals_full_accuracy_directly():
+    """Resuming the refinement from the estimate's pieces computes what a direct full-accuracy
+    sampler computes; the estimate itself is within ~1e-6 relative."""
+    z0 = np.array([1.42397451e00, -3.26799687e03, 1.96065863e01, -3.00927669e-01])
+    chart = CarChart(0.5)
+    p = plan("sinusoidal", z0, chart.goal_z())
+    both, direct = ch.input_sampler(p, z0, chart), ch.input_sampler(p, z0, chart)
+    est = both.estimate(0.05, 3.0)
+    full = direct(0.05, 3.0)
+    scale = np.max(np.abs(full))
+    np.testing.assert_allclose(both(0.05, 3.0), full, rtol=0, atol=1e-13 * scale)
+    assert np.max(np.abs(est - full)) < 1e-5 * scale
+    np.testing.assert_array_equal(both.estimate(0.05, 3.0), both(0.05, 3.0))  # full accuracy once known
+
+
+@pytest.mark.parametrize("method,theta", [("sinusoidal", 1.53), ("polynomial", 1.55)])
+def test_hopeless_plan_rejected_from_the_estimate_as_at_full_accuracy(method, theta):
+    """A car start near heading pi/2 (|z| ~ 1e3-1e4) needs a time scale beyond max_plan_steps:
+    no plan (u = 0), and the reported scale is the first one the saturation loop computes
+    at full accuracy, to ~1e-6."""
+    import gymnasium as gym
+
+    import nonholonomic_envs  # noqa: F401
+    from baselines.agents import make_agent
+
+    agent = make_agent(method, gym.make("CarLike-v0"))
+    e0 = np.array([0.5, 0.3, theta, 0.1, 0.1])
+    u, s = agent._make_plan(e0)
+    assert u.shape == (0, 2)
+    z0 = agent.chart.to_z(e0[None])[0]
+    p = plan(method, z0, agent.chart.goal_z(), **agent.timing)
+    first = 1.02 * np.max(np.abs(ch.input_sampler(p, z0, agent.chart)(agent.dt, 1.0)) / agent.constants.u_max)
+    assert p.duration * first / agent.dt > agent.max_plan_steps  # rejected at full accuracy too
+    assert s == pytest.approx(first, rel=1e-5)

@@ -53,7 +53,7 @@ from baselines.classical import spectral
 __all__ = [
     "Segment", "Plan", "ChainedChart", "IdentityChart",
     "plan_sinusoidal", "plan_piecewise", "plan_polynomial", "plan", "simulate_plan", "sampled_inputs", "input_sampler",
-    "sinusoidal_change", "gauss_legendre_unit",
+    "sinusoidal_change", "gauss_legendre_unit", "InputSampler",
 ]
 
 InputFn = Callable[[float], tuple[float, float]]
@@ -391,19 +391,21 @@ def sampled_inputs(p: Plan, z0, chart: ChainedChart, dt: float) -> np.ndarray:
     return input_sampler(p, z0, chart)(dt, 1.0)
 
 
-def _input_pieces(p: Plan, z0, chart: ChainedChart) -> list[tuple[_Piece, np.ndarray]]:
-    """The pieces of p's chained trajectory with the physical inputs u = chart.inputs(z, v)
-    at their nodes ((N, m) each), in time order, bisected until u is resolved as well (z on
-    the halves of a piece is its resolved interpolant there, v is evaluated afresh)."""
+def _refine_inputs(p: Plan, chart: ChainedChart, todo: list[_Piece], budget: list[int], tol: float,
+                   known: np.ndarray | None = None) -> list[tuple[_Piece, np.ndarray]]:
+    """Pieces of p's chained trajectory with the physical inputs u = chart.inputs(z, v) at
+    their nodes ((N, m) each), bisected until u is resolved to `tol` as well (z on the halves
+    of a piece is its resolved interpolant there, v is evaluated afresh); in time order.
+    `known`: u at the nodes of `todo` if already computed ((len(todo), N, m))."""
     L = spectral.lobatto(CHAIN_NODES)
-    budget = [MAX_PIECES]
-    todo = _chain_pieces(p, z0, budget)
     done: list[tuple[_Piece, np.ndarray]] = []
     while todo:
-        # one batched call of the chart for every pending piece
-        u = np.asarray(chart.inputs(np.concatenate([pc.Z for pc in todo]), np.concatenate([pc.V for pc in todo])), dtype=float)
-        u = u.reshape(len(todo), L.N, -1)
-        ok = spectral.resolved_each(L, u)
+        if known is not None:
+            u, known = known, None
+        else:  # one batched call of the chart for every pending piece
+            u = np.asarray(chart.inputs(np.concatenate([pc.Z for pc in todo]), np.concatenate([pc.V for pc in todo])), dtype=float)
+            u = u.reshape(len(todo), L.N, -1)
+        ok = spectral.resolved_each(L, u, tol, max(tol, spectral.PLATEAU_TOL))
         nxt: list[_Piece] = []
         for pc, up, good in zip(todo, u, ok):
             if good or pc.depth >= MAX_BISECTIONS or budget[0] <= 0:
@@ -423,16 +425,67 @@ def _input_pieces(p: Plan, z0, chart: ChainedChart) -> list[tuple[_Piece, np.nda
     return done
 
 
-def input_sampler(p: Plan, z0, chart: ChainedChart) -> Callable[[float, float], np.ndarray]:
-    """sample(dt, s): `sampled_inputs` of p time-scaled by s (`Plan.scaled`), from one trajectory.
+def _input_pieces(p: Plan, z0, chart: ChainedChart) -> list[tuple[_Piece, np.ndarray]]:
+    """`_refine_inputs` from the chained trajectory of p, to `spectral.TAIL_TOL`."""
+    budget = [MAX_PIECES]
+    return _refine_inputs(p, chart, _chain_pieces(p, z0, budget), budget, spectral.TAIL_TOL)
+
+
+#: Tolerance of `InputSampler.estimate` (relative, as `spectral.TAIL_TOL`).
+ESTIMATE_TOL = 1e-6
+
+
+class InputSampler:
+    """sampler(dt, s): `sampled_inputs` of p time-scaled by s (`Plan.scaled`), from one trajectory.
 
     The system is driftless and the chart's input map linear in v, so the scaled plan's
     physical inputs are u_s(t) = u(t / s) / s and their average over [k dt, (k+1) dt) is
     (U(t_{k+1} / s) - U(t_k / s)) / dt with U the integral of u: the chained trajectory of
     the unscaled plan serves every time scale (the open-loop agents try several).
+
+    `estimate(dt, s)` gives the same averages with u resolved only to ESTIMATE_TOL (~1e-6
+    relative): enough to reject a plan whose time scale is hopeless (a start near a chart
+    singularity, |z| ~ 1e8, where u carries rounding noise no bisection removes) without
+    bisecting it to the limit. Refining is resumed from the estimate's pieces, so a sampler
+    used both ways computes what a sampler used only at full accuracy computes (a piece that
+    fails the loose test fails the strict one).
     """
+
+    def __init__(self, p: Plan, z0, chart: ChainedChart) -> None:
+        self.plan, self.chart = p, chart
+        self._budget = [MAX_PIECES]
+        self._chain = _chain_pieces(p, z0, self._budget)
+        self._rough: tuple[list, Callable] | None = None
+        self._exact: Callable[[float, float], np.ndarray] | None = None
+
+    def estimate(self, dt: float, s: float = 1.0) -> np.ndarray:
+        if self._exact is not None:
+            return self._exact(dt, s)
+        if self._rough is None:
+            done = _refine_inputs(self.plan, self.chart, self._chain, self._budget, ESTIMATE_TOL)
+            self._rough = (done, _sampler(self.plan, done))
+        return self._rough[1](dt, s)
+
+    def __call__(self, dt: float, s: float = 1.0) -> np.ndarray:
+        if self._exact is None:
+            if self._rough is not None:  # resume from the estimate's pieces (and their u)
+                rough = self._rough[0]
+                done = _refine_inputs(self.plan, self.chart, [pc for pc, _ in rough], self._budget, spectral.TAIL_TOL, np.stack([u for _, u in rough]))
+            else:
+                done = _refine_inputs(self.plan, self.chart, self._chain, self._budget, spectral.TAIL_TOL)
+            self._exact = _sampler(self.plan, done)
+            self._rough = None
+        return self._exact(dt, s)
+
+
+def input_sampler(p: Plan, z0, chart: ChainedChart) -> InputSampler:
+    """The `InputSampler` of plan p from z0 through chart (one chained trajectory)."""
+    return InputSampler(p, z0, chart)
+
+
+def _sampler(p: Plan, done: list[tuple[_Piece, np.ndarray]]) -> Callable[[float, float], np.ndarray]:
+    """The per-period averages of the inputs at the nodes of `done` (`InputSampler`)."""
     L = spectral.lobatto(CHAIN_NODES)
-    done = _input_pieces(p, z0, chart)
     seg_t0 = np.concatenate([[0.0], np.cumsum([seg.duration for seg in p.segments])])
     starts = np.array([seg_t0[pc.segment] + pc.a for pc, _ in done])
     widths = np.array([pc.h for pc, _ in done])

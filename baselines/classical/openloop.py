@@ -11,7 +11,10 @@ ends it outputs u = 0.
 Saturation: if a planned input exceeds u_max, the whole plan is time-scaled (v(t) ->
 v(t/s)/s, s > 1): the system is driftless, so the path is unchanged and the inputs never hit
 the bounds. The episode must then be long enough for the stretched plan (`plans[i]` holds
-the per-step inputs, `scales[i]` the time scale).
+the per-step inputs, `scales[i]` the time scale). A plan that would exceed `max_plan_steps`
+is not executed (u = 0); when that is already clear from the first time scale, it is decided
+on a 1e-6 estimate of the inputs (`chained.InputSampler.estimate`; `scales[i]` then holds
+that estimate's scale).
 
 Accuracy: the replayed inputs are per-step averages, so the zero-order-hold error is O(dt^2):
 measured |e| at the end of the plan < 5e-3 at dt = 0.05 and < 1e-4 at dt = 0.01 (unicycle,
@@ -143,6 +146,14 @@ class OpenLoopAgent(ClassicalAgent):
         p = plan(self.method, z0, zf, **self.timing)
         s = 1.0
         sample = input_sampler(p, z0, self.chart)
+        # the first time scale below, from a 1e-6 estimate: a plan that would need far more
+        # than max_plan_steps is rejected without resolving its inputs to full accuracy
+        # (near a chart singularity that is costly and pointless); the margin 2 covers the
+        # estimate's error many times over
+        est = sample.estimate(self.dt, s)
+        ratio = float(np.max(np.abs(est) / self.constants.u_max)) if est.size else 0.0
+        if ratio > 1.0 and p.duration * ratio * 1.02 / self.dt > 2.0 * self.max_plan_steps:
+            return none, ratio * 1.02
         u = sample(self.dt, s)
         for _ in range(6):
             ratio = float(np.max(np.abs(u) / self.constants.u_max)) if u.size else 0.0

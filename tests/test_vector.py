@@ -305,7 +305,13 @@ def test_vector_env_equals_single_envs(variant, mode):
         (vobs, vr, vte, vtr, vinfo), _ = v
         assert np.array_equal(vte, [x[2] for x in s]) and np.array_equal(vtr, [x[3] for x in s])
         if exact:
-            assert np.array_equal(_flat(vobs), np.stack([_flat(x[0]) for x in s]))
+            sobs = np.stack([_flat(x[0]) for x in s])
+            if venv._fused is not None:
+                # the fused kernel's cos/sin entries come from the flow's own cos/sin (angle
+                # addition): within one float32 rounding of the single env's (tests/test_fused.py)
+                np.testing.assert_allclose(_flat(vobs), sobs, rtol=0, atol=2.0**-23)
+            else:
+                assert np.array_equal(_flat(vobs), sobs)
             assert np.array_equal(vr, [x[1] for x in s])
         else:
             np.testing.assert_allclose(_flat(vobs), np.stack([_flat(x[0]) for x in s]), rtol=1e-6, atol=1e-6)
@@ -334,6 +340,7 @@ def test_vector_env_numpy_kernels_equal_single_envs(variant, monkeypatch):
     """With few sub-envs an env with scalar twins steps row by row with them
     (`SCALAR_ROWS_MAX`); forcing the batched numpy kernels gives the same results."""
     monkeypatch.setattr(NonholonomicVectorEnv, "SCALAR_ROWS_MAX", 0)
+    monkeypatch.setattr("nonholonomic_envs.envs.vector.fused_step_for", lambda env: None)
     test_vector_env_equals_single_envs(variant, AutoresetMode.NEXT_STEP)
 
 

@@ -12,6 +12,12 @@ and every (auto)reset calls the prototype's `sample_reset(rng_i, options)` with 
 own generator. Nothing here is specific to a system, a task or an order: a state x = (q, v)
 or a Dict observation is whatever the prototype's methods return.
 
+Fused step. Where `envs.fused` has a compiled kernel for the prototype (today
+`Unicycle-v0` under its own task; any override falls back), clip, transition and observation
+run in one numba loop over the rows instead (`fused_step_for`): the same state, reward,
+flags and info bitwise, the observation's cos/sin entries within one float32 rounding
+(tests/test_fused.py). `use_fused = False` on an instance forces the numpy methods.
+
 Equivalence with single envs. `reset(seed=s)` seeds sub-env i with s + i (gymnasium's
 convention for vector envs), or with seed[i] when a list is given. Sub-env i then produces
 exactly the sequence of `gym.make(ID, **kwargs)` reset with seed s + i and stepped with the
@@ -58,6 +64,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from nonholonomic_envs.envs.core import NonholonomicEnv, Transition, validate_action
+from nonholonomic_envs.envs.fused import fused_step_for
 from nonholonomic_envs.envs.tasks import PointStabilization
 from nonholonomic_envs.scalar import twin_is_current
 
@@ -232,6 +239,11 @@ class NonholonomicVectorEnv(VectorEnv):
             and task_cls.sample_goal is PointStabilization.sample_goal and task_cls.sample_start is PointStabilization.sample_start
             and not {"sample_reset", "_lift"} & set(vars(self.env)) and not {"sample_goal", "sample_start"} & set(vars(task))
         )
+        #: Use the fused compiled step when `envs.fused` has one for this env (same results).
+        self.use_fused = True
+        self._fused = None
+        self._fused_sizes: tuple[int, ...] = ()
+        self._fused_step()  # compile (or load numba's on-disk cache) now, not in the first step
         # read-only all-True mask shared by the info entries every sub-env has
         self._all_true = np.ones(N, dtype=bool)
         self._all_true.flags.writeable = False
@@ -357,11 +369,18 @@ class NonholonomicVectorEnv(VectorEnv):
         N = self.num_envs
         env = self.env
         a = validate_action(actions, self._m, (N,))
-        u = env.clip_action(a)
-        if N <= self.SCALAR_ROWS_MAX and env._scalar_ok and env._scalar_usable():
-            tr = self._transition_rows(u)
+        fused = self._fused_step()
+        fused_out = fused(self.state, self.goal, a) if fused is not None else None
+        if fused_out is not None:
+            fields, obs_fused = fused_out
+            tr = Transition(t=self.t + env.dt, **fields)
+            u = None  # only goal-conditioned envs (never fused) report u
         else:
-            tr = env.transition(self.state, self.goal, self.t, u)
+            u = env.clip_action(a)
+            if N <= self.SCALAR_ROWS_MAX and env._scalar_ok and env._scalar_usable():
+                tr = self._transition_rows(u)
+            else:
+                tr = env.transition(self.state, self.goal, self.t, u)
         self.state = tr.state
         self.t = tr.t
         self.steps += 1
@@ -388,7 +407,11 @@ class NonholonomicVectorEnv(VectorEnv):
             error[idx] = env.task.error_norm(e_new)
             success[idx] = self._success(self.state[idx], e_new)
 
-        if self._obs_from_error and tr.e is not None:
+        if fused_out is not None:
+            obs = obs_fused
+            if any_reset:
+                obs[idx] = env.observe_error(e_new, self.t[idx], self.state[idx])
+        elif self._obs_from_error and tr.e is not None:
             e = tr.e
             if any_reset:  # rows reset in this call: their new error (tr.e is ours to change)
                 e[idx] = e_new
@@ -443,6 +466,19 @@ class NonholonomicVectorEnv(VectorEnv):
             if len(self._trail) > 2000:
                 del self._trail[:1000]
         return obs, reward, terminated, truncated, info
+
+    def _fused_step(self):
+        """The prototype's fused compiled step (`envs.fused`), or None (the numpy methods).
+
+        Decided again whenever an instance dict of the env, system or task changed size (a
+        new attribute, e.g. a monkeypatched method, may shadow what the kernel reproduces)."""
+        env = self.env
+        objs = (env, getattr(env, "system", None), getattr(env, "task", None))
+        sizes = tuple(len(getattr(o, "__dict__", ())) for o in objs)
+        if sizes != self._fused_sizes:
+            self._fused_sizes = sizes
+            self._fused = fused_step_for(env) if self.use_fused else None
+        return self._fused
 
     def _transition_rows(self, u: np.ndarray) -> Transition:
         """`transition(state, goal, t, u)` computed row by row with the scalar twins."""

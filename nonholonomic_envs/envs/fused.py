@@ -1,0 +1,220 @@
+"""Fused compiled transitions: the whole batched step of an env in one loop over the rows.
+
+`NonholonomicEnv.transition` followed by `observe_error` is ~60 numpy calls per step; on a
+batch of thousands of rows each is a full pass over memory, and the float64 sin/cos passes
+(libm: no SIMD) dominate. For the envs RL users step by the million, a kernel compiled with
+numba does the same arithmetic row by row in one pass: clip the action, the system's step
+(flow and angle wrap), the task's error, success, out-of-bounds test, reward and error norm,
+and the clipped float32 observation.
+
+Same results, not approximately. Each kernel performs the IEEE operations of the batched
+numpy methods it replaces, in the same order (no fast-math: LLVM may not reassociate or
+contract), and numba's `math.sin`/`math.cos` are libm's, which numpy's float64 loops also
+call; tests/test_fused.py checks the fused step bitwise against `transition` + `observe_error`
+on random batches (angles at the wrap, w = 0, out of bounds, at the goal) and the vector env
+against single envs. A row whose step is not finite (a numerical fault, see
+`NonholonomicEnv.transition`) makes the kernel report failure, and the caller recomputes the
+whole batch with the numpy methods, which handle it.
+
+When it applies. `fused_step_for(env)` returns a kernel only when the env's arithmetic is
+the one the kernel was written against: the registered system and task classes' own methods
+(a subclass overriding any of them, or an instance attribute shadowing one, falls back to
+numpy), order 1, no clock features, no goal conditioning, and numba importable. numba is a
+dependency of the package; without it everything still runs on the numpy path.
+
+Kernels so far: the unicycle (7.26) under `PointStabilization` (`Unicycle-v0`), the env
+issue 9's throughput target is stated for.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+from typing import Any, Callable
+
+import numpy as np
+
+from nonholonomic_envs.scalar import _owner
+
+__all__ = ["fused_step_for", "numba_available"]
+
+
+PI = math.pi
+TWO_PI = 2.0 * math.pi
+
+
+def numba_available() -> bool:
+    """numba compiles the kernels; without it the vector env uses the numpy methods. (Imported
+    on first use only: `import nonholonomic_envs` stays fast.)"""
+    return importlib.util.find_spec("numba") is not None
+
+
+def _unicycle_kernel(q, goal, cg, sg, gstride, a, c, state, f, b, obs):  # pragma: no cover - compiled
+    """One control period of `UnicycleEnv` for every row; False if a row is not finite.
+
+    Row i, with the operations of (in order) `NonholonomicEnv.clip_action`,
+    `integrators.unicycle_flow` (the exact ZOH flow of (7.26)), `Unicycle.wrap`,
+    `se2_relative`, `PointStabilization.{is_success, out_of_bounds, reward, error_norm}`,
+    `encode_angles` and `NonholonomicEnv._clip_obs`."""
+    dt, lo0, hi0, lo1, hi1, w0, w1, w2, iw, pen, pos_tol, ang_tol = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11]
+    b0, b1, olo0, ohi0, olo1, ohi1 = c[12], c[13], c[14], c[15], c[16], c[17]
+    stop_on_success = c[18] != 0.0
+    reward, error = f[0], f[1]
+    success, oob, terminated = b[0], b[1], b[2]
+    n = q.shape[0]
+    for i in range(n):
+        v = a[i, 0]
+        v = hi0 if v > hi0 else (lo0 if v < lo0 else v)
+        w = a[i, 1]
+        w = hi1 if w > hi1 else (lo1 if w < lo1 else w)
+        th = q[i, 2]
+        half = 0.5 * w * dt
+        sh = math.sin(half)
+        s = sh / half if half != 0.0 else 1.0
+        chord = v * dt * s
+        mid = th + half
+        cm = math.cos(mid)
+        sm = math.sin(mid)
+        x = q[i, 0] + chord * cm
+        y = q[i, 1] + chord * sm
+        xw = th + w * dt + PI
+        if xw < 0.0 or xw >= TWO_PI:
+            xw = xw % TWO_PI
+        th1 = xw - PI
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th1)):
+            return False
+        state[i, 0] = x
+        state[i, 1] = y
+        state[i, 2] = th1
+        dx = x - goal[i, 0]
+        dy = y - goal[i, 1]
+        cs = cg[i * gstride]
+        sn = sg[i * gstride]
+        # cos/sin of the new heading theta + w dt = mid + half from the flow's own values
+        # (angle addition; cos(half) >= 0 for |half| <= pi/2), then rotated by the goal heading
+        ch = math.sqrt(1.0 - sh * sh) if abs(half) <= 1.5 else math.cos(half)
+        c1 = cm * ch - sm * sh
+        s1 = sm * ch + cm * sh
+        ex = cs * dx + sn * dy
+        ey = -sn * dx + cs * dy
+        xw = th1 - goal[i, 2] + PI
+        if xw < 0.0 or xw >= TWO_PI:
+            xw = xw % TWO_PI
+        et = xw - PI
+        x2 = ex * ex
+        y2 = ey * ey
+        t2 = et * et
+        lin = x2 + y2
+        ok = math.sqrt(lin) < pos_tol and abs(et) < ang_tol
+        out = abs(x) > b0 or abs(y) > b1
+        cost = w0 * x2
+        cost += w1 * y2
+        cost += w2 * t2
+        p = v / hi0
+        r = w / hi1
+        uc = p * p
+        uc += r * r
+        cost = cost + iw * uc
+        rew = -dt * cost - pen * (1.0 if out else 0.0)
+        err = math.sqrt(lin + t2)
+        if not (math.isfinite(rew) and math.isfinite(err)):
+            return False
+        reward[i] = rew
+        error[i] = err
+        success[i] = ok
+        oob[i] = out
+        terminated[i] = out or (stop_on_success and ok)
+        obs[i, 0] = min(max(ex, olo0), ohi0)
+        obs[i, 1] = min(max(ey, olo1), ohi1)
+        obs[i, 2] = c1 * cs + s1 * sn
+        obs[i, 3] = s1 * cs - c1 * sn
+    return True
+
+
+_COMPILED: dict[str, Callable[..., bool]] = {}
+
+
+def _compiled(name: str, fn: Callable[..., bool]) -> Callable[..., bool]:
+    """fn compiled once per process (numba caches the machine code on disk, next to this file)."""
+    if name not in _COMPILED:
+        import numba
+
+        _COMPILED[name] = numba.njit(cache=True, nogil=True)(fn)
+    return _COMPILED[name]
+
+
+def _owned_by(obj: object, expected: dict[str, type]) -> bool:
+    """Every method name is provided by the expected class (not a subclass, not the instance)."""
+    d = getattr(obj, "__dict__", {})
+    return all(_owner(type(obj), name) is cls and name not in d for name, cls in expected.items())
+
+
+def fused_step_for(env: Any) -> Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[dict[str, np.ndarray], np.ndarray] | None] | None:
+    """A fused `step(state, goal, a)` for this prototype env, or None (use the numpy path).
+
+    The returned function takes the batched state (N, n), goal (N, n) and the validated,
+    *unclipped* actions (N, m) and returns (fields, obs): the `Transition` fields of
+    `env.transition(state, goal, t, clip_action(a))` except t (dict of arrays) and
+    `env.observe_error(e)`; or None when a row is not finite (then the caller runs the numpy
+    methods, which turn it into a numerical fault)."""
+    if not numba_available():
+        return None
+    from nonholonomic_envs.envs.core import NonholonomicEnv
+    from nonholonomic_envs.envs.tasks import PointStabilization
+    from nonholonomic_envs.systems.base import System
+    from nonholonomic_envs.systems.unicycle import Unicycle
+
+    system, task = getattr(env, "system", None), getattr(env, "task", None)
+    if not isinstance(env, NonholonomicEnv) or type(system) is not Unicycle or task is None:
+        return None
+    if env.order != 1 or env.plant is not system or env.clock or getattr(env, "goal_mode", None) is not None:
+        return None
+    env_methods = {k: NonholonomicEnv for k in ("transition", "observe_error", "clip_action", "_clip_obs")}
+    sys_methods = {"step": System, "singular": System, "flow": Unicycle, "wrap": Unicycle, "relative": Unicycle}
+    task_methods = {k: PointStabilization for k in ("error", "observe_error", "is_success", "out_of_bounds", "reward", "error_norm")}
+    if not (_owned_by(env, env_methods) and _owned_by(system, sys_methods) and _owned_by(task, task_methods)):
+        return None
+    lo, hi = env._obs_clip
+    if not (lo[2] == -1.0 and hi[2] == 1.0 and lo[3] == -1.0 and hi[3] == 1.0):
+        return None  # the kernel writes cos/sin unclipped (their clip is then the identity)
+    kernel = _compiled("unicycle", _unicycle_kernel)
+    u_lo, u_hi = env._u_lo, env._u_hi
+    if any(-a != b for a, b in zip(u_lo, u_hi)):
+        return None  # the reward normalizes by u_max = the upper bound
+    w = [float(x) for x in task.error_weights]
+    c = task.config
+    consts = np.array([
+        float(env.dt), u_lo[0], u_hi[0], u_lo[1], u_hi[1], w[0], w[1], w[2], float(c.input_weight),
+        float(c.out_of_bounds_penalty), task.pos_tol, task.ang_tol, float(task.state_bound[0]), float(task.state_bound[1]),
+        float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]), float(bool(env.terminate_on_success)),
+    ])
+
+    def step(state: np.ndarray, goal: np.ndarray, a: np.ndarray):
+        N = state.shape[0]
+        g2 = goal[:, 2]
+        if N > 1 and (g2 == g2[0]).all():  # one goal heading (a fixed goal): its cos/sin once
+            cg, sg = np.cos(g2[:1]), np.sin(g2[:1])
+            stride = 0
+        else:
+            cg, sg = np.cos(g2), np.sin(g2)
+            stride = 1
+        state_new = np.empty((N, 3))
+        f = np.empty((2, N))
+        b = np.empty((3, N), dtype=bool)
+        obs = np.empty((N, 4), dtype=np.float32)
+        ok = kernel(
+            np.ascontiguousarray(state, dtype=float), np.ascontiguousarray(goal, dtype=float), cg, sg, stride,
+            np.ascontiguousarray(a, dtype=float), consts, state_new, f, b, obs,
+        )
+        if not ok:
+            return None
+        zeros = np.zeros(N, dtype=bool)
+        fields = {
+            "state": state_new, "reward": f[0], "error": f[1], "success": b[0], "out_of_bounds": b[1], "terminated": b[2],
+            "singular": zeros, "fault": zeros, "e": None,
+        }
+        return fields, obs
+
+    q0 = np.zeros((1, 3))
+    step(q0, q0, np.zeros((1, 2)))  # compile now (or load numba's on-disk cache), not in a user's step
+    return step

@@ -347,3 +347,35 @@ def test_change_of_coordinates_space_robot_theta_to_q():
     assert _zero(moved.S - sp.Matrix.vstack(sp.zeros(1, n - 1), sp.eye(n - 1)))
     with pytest.raises(ValueError, match="old coordinates"):
         model_th.in_coordinates(model_q.q, list(model_q.q)[:2])
+
+
+def test_fused_xdot_equals_terms_and_lapack_solve():
+    """`xdot` evaluates the symbolic [G v; M^{-1}(G^T S tau - m)] (sympy's inverse) as one
+    expression; it equals the numeric terms with LAPACK's solve, batched and for one state."""
+    model, G, red = _offset()
+    k = red.kernels()
+    assert k._xdot_fused is not None
+    rng = np.random.default_rng(8)
+    x = rng.normal(size=(7, 5))
+    tau = rng.normal(size=(7, 2))
+    Gq, M, GtS, mvec = k.terms(x[:, :3], x[:, 3:])
+    ref = np.concatenate(
+        [np.einsum("...ij,...j->...i", Gq, x[:, 3:]), np.linalg.solve(M, (np.einsum("...ij,...j->...i", GtS, tau) - mvec)[..., None])[..., 0]],
+        axis=-1,
+    )
+    np.testing.assert_allclose(k.xdot(x, tau), ref, rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(k.xdot(x[3], tau[3]), ref[3], rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(k.xdot(x, tau[0]), k.xdot(x, np.tile(tau[0], (7, 1))), rtol=0, atol=0)
+
+
+def test_dynamic_plant_qdot_is_the_reduced_model():
+    """The env plant's qdot (fused) equals the kinematic G(q) v with vdot from the terms."""
+    import gymnasium as gym
+
+    from nonholonomic_envs.systems.second_order import SecondOrder
+
+    plant = gym.make("UnicycleDynamic-v0").unwrapped.plant
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=(9, plant.n))
+    u = rng.normal(size=(9, plant.m))
+    np.testing.assert_allclose(plant.qdot(x, u), SecondOrder.qdot(plant, x, u), rtol=1e-13, atol=1e-14)

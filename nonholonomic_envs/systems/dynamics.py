@@ -117,6 +117,7 @@ def fused_lambdify(
         consts.append(const)
     symbols = [s for group in args for s in group]
     fn = sp.lambdify(symbols, flat, modules="numpy", cse=True) if flat else None
+    dense = [len(entries) == e.shape[0] * e.shape[1] for e, entries in zip(exprs, slots)]
     sizes = [len(g) for g in args]
 
     def evaluate(*arrays: np.ndarray) -> list[np.ndarray]:
@@ -126,13 +127,18 @@ def fused_lambdify(
         for a, k in zip(arrays, sizes):
             if a.shape[-1:] != (k,):
                 raise ValueError(f"argument with last axis {k} expected, got shape {a.shape}")
-        batch = np.broadcast_shapes(*(a.shape[:-1] for a in arrays))
+        leading = [a.shape[:-1] for a in arrays]
+        # the common case (one batch shape) without np.broadcast_shapes' cost
+        batch = leading[0] if all(sh == leading[0] for sh in leading) else np.broadcast_shapes(*leading)
         comps = [a[..., i] for a in arrays for i in range(a.shape[-1])]
         vals = fn(*comps) if fn is not None else []
         out = []
-        for e, entries, const in zip(exprs, slots, consts):
-            res = np.empty(batch + e.shape)
-            res[...] = const
+        for e, entries, const, full in zip(exprs, slots, consts, dense):
+            if full:  # every entry is an expression: no constant fill needed
+                res = np.empty(batch + e.shape)
+            else:
+                res = np.empty(batch + e.shape)
+                res[...] = const
             for i, j, k in entries:
                 res[..., i, j] = vals[k]
             out.append(res)
@@ -478,9 +484,29 @@ class ReducedKernels:
         rhs = np.einsum("...ij,...j->...i", M, np.asarray(a, dtype=float)) + mvec
         return solve_small(GtS, rhs)
 
+    #: Up to this many reduced velocities, `xdot` evaluates the symbolic right-hand side
+    #: [G v; M^{-1} (G^T S tau - m)] (M inverted by sympy once) as one lambdified expression,
+    #: instead of the terms, a batched solve and two einsums per call.
+    FUSED_XDOT_MAX_DOF: ClassVar[int] = 3
+
+    @property
+    def _xdot_fused(self) -> Callable[..., list[np.ndarray]] | None:
+        if "_xdot_fn" not in self.__dict__:
+            red = self.model
+            fn = None
+            if red.dof <= self.FUSED_XDOT_MAX_DOF:
+                rhs = sp.Matrix.vstack(red.G * sp.Matrix(red.v), red.vdot)
+                fn = fused_lambdify([rhs], [red.q, red.v, red.tau])
+            self.__dict__["_xdot_fn"] = fn
+        return self.__dict__["_xdot_fn"]
+
     def xdot(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Right-hand side (G v, vdot) of the reduced state-space model, (..., n + m)."""
         x = np.asarray(x, dtype=float)
+        fused = self._xdot_fused
+        if fused is not None:
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                return fused(x[..., : self.n], x[..., self.n :], np.asarray(tau, dtype=float))[0][..., 0]
         q, v = x[..., : self.n], x[..., self.n :]
         G, M, GtS, mvec = self.terms(q, v)
         rhs = np.einsum("...ij,...j->...i", GtS, np.asarray(tau, dtype=float)) - mvec
@@ -583,6 +609,10 @@ class DynamicSystem(SecondOrder):
     def acceleration(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Forward dynamics vdot = M^{-1} (G^T S tau - m(q, v))."""
         return self.kernels.vdot(q, v, u)
+
+    def qdot(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """xdot = (G(q) v, M^{-1} (G^T S tau - m(q, v))) in one kernel call (`ReducedKernels.xdot`)."""
+        return self.kernels.xdot(x, u)
 
     def computed_torque(self, x: np.ndarray, a: np.ndarray) -> np.ndarray:
         """The tau of (7.42) that produces vdot = a at state x, (..., p)."""

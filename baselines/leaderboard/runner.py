@@ -441,7 +441,9 @@ class CellStore:
         fd, tmp = tempfile.mkstemp(prefix=p.name + ".", suffix=".tmp", dir=self.root)
         try:
             with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                json.dump(doc, fh, sort_keys=True, separators=(",", ":"))
+                # json.dumps (C encoder) then one write: json.dump streams through the
+                # pure-Python encoder, ~10x slower on a cell's plot data
+                fh.write(json.dumps(doc, sort_keys=True, separators=(",", ":")))
                 fh.flush()
                 os.fsync(fh.fileno())
             os.replace(tmp, p)

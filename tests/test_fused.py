@@ -90,7 +90,6 @@ def test_fused_step_falls_back_on_nonfinite_rows():
     for fused in (True, False):
         venv = gym.make_vec("Unicycle-v0", num_envs=2)
         venv.use_fused = fused
-        venv._fused_sizes = ()  # re-decide
         venv.reset(seed=3)
         venv.state[0, 0] = 1e200  # a user's assignment far outside the arena
         results.append(venv.step(a))
@@ -133,7 +132,6 @@ def test_fused_vector_env_equals_numpy_vector_env():
     for fused in (True, False):
         venv = gym.make_vec("Unicycle-v0", num_envs=300, max_episode_steps=30, state_bound=2.5)
         venv.use_fused = fused
-        venv._fused_sizes = ()
         obs, _ = venv.reset(seed=11)
         rng = np.random.default_rng(0)
         out = [obs]

@@ -472,6 +472,28 @@ class NonholonomicEnv(gym.Env):
         self._obs_trig = self._obs_trig_columns() if self.goal_mode is None else ()
         self._clip_obs_scalar = self._compile_obs_clip() if self._scalar_ok else None
         self._clip_action_fn = self._compile_action_clip()
+        self._obs_len = len(self._obs_lo_t)
+        self._bind_scalar_calls()
+
+    def _bind_scalar_calls(self) -> None:
+        """The scalar twins the fast path calls, with the base classes' one-line forwarding
+        methods skipped: where a method is the base class's own (not overridden by a subclass
+        or an instance attribute), call what it forwards to. Same functions, same results,
+        fewer Python calls per step. Re-bound when an instance dict changes (`_scalar_usable`)."""
+        task, system = self.task, self.system
+
+        def base(obj: Any, name: str, cls: type) -> bool:
+            return getattr(type(obj), name, None) is cls.__dict__[name] and name not in getattr(obj, "__dict__", {})
+
+        self._sc_clip = self._clip_action_fn if base(self, "clip_action_scalar", NonholonomicEnv) else self.clip_action_scalar
+        self._sc_error = system.relative_scalar if base(task, "error_scalar", PointStabilization) else task.error_scalar
+        fn = getattr(task, "_evaluate_fn", None)
+        self._sc_evaluate = fn if fn is not None and base(task, "evaluate_scalar", PointStabilization) else task.evaluate_scalar
+        #: None: the default `singular_scalar` (no singularity, always False) need not be called
+        self._sc_singular = None if base(system, "singular_scalar", System) else system.singular_scalar
+        enc = getattr(task, "_encode_fn", None)
+        plain = enc is not None and base(task, "observe_error_scalar", PointStabilization) and base(task, "encode_scalar", PointStabilization)
+        self._sc_encode = enc if plain else None
 
     def _obs_trig_columns(self) -> tuple[bool, ...]:
         """Per observation entry: a cos/sin value with bounds exactly +-1, whose clip is the
@@ -527,12 +549,16 @@ class NonholonomicEnv(gym.Env):
 
     def observe_scalar(self, state: list[float], goal: list[float], t: float, e: list[float] | None = None) -> np.ndarray:
         """Scalar twin of `observe` for one configuration (`e`: its error, if already known)."""
-        obs = self.task.observe_scalar(state, goal) if e is None else self.task.observe_error_scalar(e, state)
+        if e is None:
+            obs = self.task.observe_scalar(state, goal)
+        else:
+            enc = self._sc_encode
+            obs = enc(e) if enc is not None else self.task.observe_error_scalar(e, state)
         if self.clock:
             obs += [math.sin(w * t) for w in self._clock_w]
             obs += [math.cos(w * t) for w in self._clock_w]
         # np.clip(obs, lo, hi) element by element (min(max(x, lo), hi))
-        if len(obs) != len(self._obs_lo_t):
+        if len(obs) != self._obs_len:
             raise ValueError(f"the scalar observation has {len(obs)} entries, the observation space {len(self._obs_lo_t)}")
         return np.array(self._clip_obs_scalar(obs), dtype=np.float32)
 
@@ -552,10 +578,11 @@ class NonholonomicEnv(gym.Env):
         else:
             fault = True
             state_new = list(state)
+        error_fn, evaluate_fn, singular_fn = self._sc_error, self._sc_evaluate, self._sc_singular
         for _ in range(2):
-            e = self.task.error_scalar(state_new, goal)
-            err, success, oob, reward = self.task.evaluate_scalar(state_new, e, u, self._u_hi, self.dt)
-            singular = system.singular_scalar(state_new)
+            e = error_fn(state_new, goal)
+            err, success, oob, reward = evaluate_fn(state_new, e, u, self._u_hi, self.dt)
+            singular = False if singular_fn is None else singular_fn(state_new)
             # a finite state whose cost overflows is a numerical fault too (as in `transition`)
             if fault or (math.isfinite(reward) and math.isfinite(err)):
                 break
@@ -572,7 +599,7 @@ class NonholonomicEnv(gym.Env):
                 validate_action(action, self.system.m)  # raises with the standard message if any is NaN/inf
         else:
             a = validate_action(action, self.system.m).tolist()
-        u = self.clip_action_scalar(a)
+        u = self._sc_clip(a)
         # lists from the arrays each step (cheap), so a user's assignment to env.state holds
         goal = self.goal.tolist()
         state, t, reward, terminated, e, err, success, oob, singular, fault = self.transition_scalar(
@@ -599,6 +626,8 @@ class NonholonomicEnv(gym.Env):
         if sizes != self._scalar_watch_sizes:
             self._scalar_watch_sizes = sizes
             self._scalar_watch_ok = not any(name in d for d, names in self._scalar_watch for name in names)
+            self._bind_scalar_calls()
+            self._scalar_watch_sizes = (len(d_env), len(d_sys), len(d_task))  # binding added attributes
         return self._scalar_watch_ok
 
     def _after_step(self) -> None:
@@ -679,7 +708,7 @@ class NonholonomicEnv(gym.Env):
         return self._lift(self.task.validate_state(state, "state"))
 
     def step(self, action: Any):
-        if self._scalar_usable():
+        if self._scalar_ok and self._scalar_usable():
             return self._step_scalar(action)
         u = self.clip_action(validate_action(action, self.plant.m))
         tr = self.transition(self.state, self.goal, self.t, u)

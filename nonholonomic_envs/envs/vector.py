@@ -470,11 +470,12 @@ class NonholonomicVectorEnv(VectorEnv):
     def _fused_step(self):
         """The prototype's fused compiled step (`envs.fused`), or None (the numpy methods).
 
-        Decided again whenever an instance dict of the env, system or task changed size (a
-        new attribute, e.g. a monkeypatched method, may shadow what the kernel reproduces)."""
+        Decided again when `use_fused` changes or an instance dict of the env, system or task
+        changed size (a new attribute, e.g. a monkeypatched method, may shadow what the
+        kernel reproduces)."""
         env = self.env
         objs = (env, getattr(env, "system", None), getattr(env, "task", None))
-        sizes = tuple(len(getattr(o, "__dict__", ())) for o in objs)
+        sizes = (self.use_fused,) + tuple(len(getattr(o, "__dict__", ())) for o in objs)
         if sizes != self._fused_sizes:
             self._fused_sizes = sizes
             self._fused = fused_step_for(env) if self.use_fused else None

@@ -18,8 +18,8 @@ import sympy as sp
 
 from typing import Sequence
 
-from nonholonomic_envs.integrators import unicycle_flow, unicycle_flow_scalar
-from nonholonomic_envs.scalar import TWO_PI, wrap_angle_scalar
+from nonholonomic_envs.integrators import unicycle_flow
+from nonholonomic_envs.scalar import TWO_PI
 from nonholonomic_envs.systems.base import Params, SymbolicModel, System, wrap_angle
 from nonholonomic_envs.systems.se2 import se2_compose, se2_relative
 
@@ -95,9 +95,13 @@ class Unicycle(System):
 
     # scalar twins (single-env fast path, see nonholonomic_envs.scalar) -------------------
     def step_scalar(self, q: Sequence[float], u: Sequence[float], dt: float) -> list[float]:
-        x = unicycle_flow_scalar(q, u[0], u[1], dt)
-        x[2] = wrap_angle_scalar(x[2])
-        return x
+        # unicycle_flow_scalar + wrap_angle_scalar written out (the same operations)
+        w = u[1]
+        half = 0.5 * w * dt
+        chord = u[0] * dt * (math.sin(half) / half if half != 0.0 else 1.0)
+        th = q[2]
+        mid = th + half
+        return [q[0] + chord * math.cos(mid), q[1] + chord * math.sin(mid), (th + w * dt + math.pi) % TWO_PI - math.pi]
 
     def relative_scalar(self, q: Sequence[float], goal: Sequence[float]) -> list[float]:
         # se2_relative_scalar(q, goal) written out for n = 3 (the same operations)

@@ -106,3 +106,24 @@ def test_car_agents_apply_to_rear_drive_only():
     names = lambda es: {getattr(e, "name", e) for e in es}  # noqa: E731
     assert {"samson", *OPEN_LOOP} <= names(rear)
     assert not ({"samson", *OPEN_LOOP} & names(front))
+
+
+def test_car_chart_closed_forms_equal_the_flat_output_recursion():
+    """CarChart's closed-form to_z / from_z / inputs (section 7.8.1) are the N = 0 case of the
+    general flat-output chart (`TrailerChart`), computed by Taylor jets."""
+    from baselines.classical.car import CarChart
+    from baselines.classical.trailer import TrailerChart
+
+    ch = CarChart(0.7)
+    rng = np.random.default_rng(3)
+    B = 300
+    e = np.column_stack([rng.uniform(-3, 3, (B, 2)), rng.uniform(-1.4, 1.4, B), rng.uniform(-0.7, 0.7, B), rng.uniform(-1.3, 1.3, B)])
+    z = ch.to_z(e)
+    ref = TrailerChart.to_z(ch, np.stack([e[:, 0], e[:, 1], e[:, 4], e[:, 2]], axis=-1))
+    np.testing.assert_allclose(z, ref, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(ch.from_z(z), TrailerChart.from_z(ch, z), rtol=1e-12, atol=1e-12)
+    v = rng.normal(size=(B, 2))
+    np.testing.assert_allclose(ch.inputs(z, v), TrailerChart.inputs(ch, z, v), rtol=1e-12, atol=1e-12)
+    bad = z.copy()
+    bad[:3, 1] = np.nan
+    assert np.all(ch.inputs(bad, v)[:3] == 0.0) and np.all(np.isfinite(ch.inputs(bad, v)))

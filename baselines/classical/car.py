@@ -73,9 +73,39 @@ class CarChart(TrailerChart):
         super().__init__(l, ())
 
     def to_z(self, e):
+        """z = (x, sec^3(theta) tan(phi) / l, tan(theta), y): the N = 0 chart in closed form
+        (the flat-output recursion `TrailerChart.to_z` gives the same, tested to 1e-12)."""
         e = np.atleast_2d(np.asarray(e, dtype=float))
         phi = e[..., 4] if e.shape[-1] >= 5 else e[..., 3]
-        return super().to_z(np.stack([e[..., 0], e[..., 1], phi, wrap(e[..., 2])], axis=-1))
+        th = wrap(e[..., 2])
+        c = np.cos(th)
+        return np.stack([e[..., 0], np.tan(phi) / (self.l * c**3), np.tan(th), e[..., 1]], axis=-1)
+
+    def from_z(self, z) -> np.ndarray:
+        """Inverse chart, closed form: theta = arctan z3, phi = arctan(l z2 cos^3 theta); the
+        trailer order (x, y, phi, theta) of `TrailerChart.from_z`."""
+        z = np.atleast_2d(np.asarray(z, dtype=float))
+        th = np.arctan(z[..., 2])
+        phi = np.arctan(self.l * z[..., 1] * np.cos(th) ** 3)
+        return np.stack([z[..., 0], z[..., 3], phi, th], axis=-1)
+
+    def inputs(self, z, v):
+        """(u1, u2) of section 7.8.1 for chained inputs (v1, v2) at z: u1 = v1 / cos(theta),
+        u2 = -3 sin(theta) sin^2(phi) / (l cos^2(theta)) v1 + l cos^3(theta) cos^2(phi) v2;
+        0 where z or the result is not finite (as `TrailerChart.inputs`)."""
+        z = np.atleast_2d(np.asarray(z, dtype=float))
+        v = np.atleast_2d(np.asarray(v, dtype=float))
+        B = z.shape[0]
+        ok = np.all(np.isfinite(z), axis=-1)
+        q = self.from_z(np.where(ok[:, None], z, 0.0))
+        phi, th = q[:, 2], q[:, 3]
+        c, s = np.cos(th), np.sin(th)
+        v1, v2 = np.broadcast_to(v[..., 0], (B,)), np.broadcast_to(v[..., 1], (B,))
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            u1 = v1 / c
+            u2 = -3.0 * s * np.sin(phi) ** 2 / (self.l * c**2) * v1 + self.l * c**3 * np.cos(phi) ** 2 * v2
+        u = np.stack([u1, u2], axis=-1)
+        return np.where(ok[:, None] & np.isfinite(u), u, 0.0)
 
 
 class _CarDecode:

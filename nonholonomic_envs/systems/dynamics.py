@@ -490,23 +490,51 @@ class ReducedKernels:
     FUSED_XDOT_MAX_DOF: ClassVar[int] = 3
 
     @property
-    def _xdot_fused(self) -> Callable[..., list[np.ndarray]] | None:
+    def _xdot_fused(self) -> Callable[[np.ndarray, np.ndarray], np.ndarray] | None:
+        """xdot(x, tau) as one lambdified expression of the components (None: too large)."""
         if "_xdot_fn" not in self.__dict__:
-            red = self.model
-            fn = None
-            if red.dof <= self.FUSED_XDOT_MAX_DOF:
-                rhs = sp.Matrix.vstack(red.G * sp.Matrix(red.v), red.vdot)
-                fn = fused_lambdify([rhs], [red.q, red.v, red.tau])
-            self.__dict__["_xdot_fn"] = fn
+            self.__dict__["_xdot_fn"] = self._build_xdot() if self.model.dof <= self.FUSED_XDOT_MAX_DOF else None
         return self.__dict__["_xdot_fn"]
+
+    def _build_xdot(self) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+        red = self.model
+        rhs = list(sp.Matrix.vstack(red.G * sp.Matrix(red.v), red.vdot))
+        k = len(rhs)
+        xs, taus = list(red.q) + list(red.v), list(red.tau)
+        live = [i for i, e in enumerate(rhs) if e.free_symbols]
+        consts = {i: float(rhs[i]) for i in range(k) if i not in live}
+        fn = sp.lambdify(xs + taus, [rhs[i] for i in live], modules="numpy", cse=True)
+        # a denominator that depends on the state can vanish (a singular M): only then is the
+        # evaluation wrapped in errstate (the env turns the inf/NaN into a numerical fault)
+        guard = any(sp.fraction(sp.together(rhs[i]))[1].free_symbols for i in live)
+        nx, nt = len(xs), len(taus)
+
+        def xdot(x: np.ndarray, tau: np.ndarray) -> np.ndarray:
+            tau = np.asarray(tau, dtype=float)
+            if x.shape[-1] != nx or tau.shape[-1:] != (nt,):
+                raise ValueError(f"x (..., {nx}) and tau (..., {nt}) expected, got shapes {x.shape}, {tau.shape}")
+            batch = x.shape[:-1] if tau.shape[:-1] == x.shape[:-1] else np.broadcast_shapes(x.shape[:-1], tau.shape[:-1])
+            args = [x[..., i] for i in range(nx)] + [tau[..., i] for i in range(nt)]
+            if guard:
+                with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                    vals = fn(*args)
+            else:
+                vals = fn(*args)
+            out = np.empty(batch + (k,))
+            for i, val in zip(live, vals):
+                out[..., i] = val
+            for i, c in consts.items():
+                out[..., i] = c
+            return out
+
+        return xdot
 
     def xdot(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Right-hand side (G v, vdot) of the reduced state-space model, (..., n + m)."""
         x = np.asarray(x, dtype=float)
         fused = self._xdot_fused
         if fused is not None:
-            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-                return fused(x[..., : self.n], x[..., self.n :], np.asarray(tau, dtype=float))[0][..., 0]
+            return fused(x, tau)
         q, v = x[..., : self.n], x[..., self.n :]
         G, M, GtS, mvec = self.terms(q, v)
         rhs = np.einsum("...ij,...j->...i", GtS, np.asarray(tau, dtype=float)) - mvec

@@ -188,7 +188,8 @@ class SigmaExponentialAgent(ClassicalAgent):
         grid = np.concatenate([np.linspace(self.z1_min, 6.0, 120), -np.linspace(self.z1_min, 6.0, 120)])
         out = np.empty(z.shape[0])
         frac = np.linspace(0.0, 1.0, 21)
-        for r, row in enumerate(z):
+        rows = []
+        for row in z:
             cands = np.concatenate([[row[0]] if abs(row[0]) >= self.z1_min else [], grid])
             d = cands - row[0]
             zs = np.empty((cands.shape[0], n))
@@ -201,7 +202,14 @@ class SigmaExponentialAgent(ClassicalAgent):
                 peak = np.maximum(peak, np.max(np.abs(along), axis=-1))
             xi = np.stack([zs[:, 1]] + [zs[:, i] / cands ** (i - 1) for i in range(2, n)], axis=-1)
             worst = np.max(np.abs(xi[:, 1:]), axis=-1) if n > 2 else np.zeros_like(cands)
-            peak = np.maximum(peak, self._closed_loop_peak(cands, xi))
+            rows.append((cands, d, xi, worst, peak))
+        if not rows:
+            return out
+        # the closed-loop predictions of every row's candidates in one batch
+        sizes = [len(r[0]) for r in rows]
+        loop_peaks = np.split(self._closed_loop_peak(np.concatenate([r[0] for r in rows]), np.concatenate([r[2] for r in rows])), np.cumsum(sizes)[:-1])
+        for r, ((cands, d, xi, worst, peak), loop_peak) in enumerate(zip(rows, loop_peaks)):
+            peak = np.maximum(peak, loop_peak)
             ok = (worst < self.xi_max) & (peak < self.peak_max)
             if ok.any():
                 idx = np.flatnonzero(ok)

@@ -25,12 +25,14 @@ def _chain(system):
 
 
 def _config(system, q: np.ndarray) -> np.ndarray:
-    return np.asarray(q, dtype=float)[: _chain(system).n_bodies]
+    """The configuration (theta_1, phi) of a state (..., n) (dynamic states append velocities)."""
+    return np.asarray(q, dtype=float)[..., : _chain(system).n_bodies]
 
 
 def trail_point(system, q: np.ndarray) -> np.ndarray:
-    """The far end of the last body (the manipulator tip)."""
-    return _chain(system).joint_positions(_config(system, q))[-1]
+    """The far end of the last body (the manipulator tip), (2,); a batch of states (..., n)
+    gives (..., 2) (the leaderboard's path lengths)."""
+    return _chain(system).joint_positions(_config(system, q))[..., -1, :]
 
 
 def draw(canvas: Canvas, system, q: np.ndarray, *, ghost: bool = False) -> None:

@@ -117,6 +117,7 @@ def fused_lambdify(
         consts.append(const)
     symbols = [s for group in args for s in group]
     fn = sp.lambdify(symbols, flat, modules="numpy", cse=True) if flat else None
+    dense = [len(entries) == e.shape[0] * e.shape[1] for e, entries in zip(exprs, slots)]
     sizes = [len(g) for g in args]
 
     def evaluate(*arrays: np.ndarray) -> list[np.ndarray]:
@@ -126,13 +127,18 @@ def fused_lambdify(
         for a, k in zip(arrays, sizes):
             if a.shape[-1:] != (k,):
                 raise ValueError(f"argument with last axis {k} expected, got shape {a.shape}")
-        batch = np.broadcast_shapes(*(a.shape[:-1] for a in arrays))
+        leading = [a.shape[:-1] for a in arrays]
+        # the common case (one batch shape) without np.broadcast_shapes' cost
+        batch = leading[0] if all(sh == leading[0] for sh in leading) else np.broadcast_shapes(*leading)
         comps = [a[..., i] for a in arrays for i in range(a.shape[-1])]
         vals = fn(*comps) if fn is not None else []
         out = []
-        for e, entries, const in zip(exprs, slots, consts):
-            res = np.empty(batch + e.shape)
-            res[...] = const
+        for e, entries, const, full in zip(exprs, slots, consts, dense):
+            if full:  # every entry is an expression: no constant fill needed
+                res = np.empty(batch + e.shape)
+            else:
+                res = np.empty(batch + e.shape)
+                res[...] = const
             for i, j, k in entries:
                 res[..., i, j] = vals[k]
             out.append(res)
@@ -478,9 +484,57 @@ class ReducedKernels:
         rhs = np.einsum("...ij,...j->...i", M, np.asarray(a, dtype=float)) + mvec
         return solve_small(GtS, rhs)
 
+    #: Up to this many reduced velocities, `xdot` evaluates the symbolic right-hand side
+    #: [G v; M^{-1} (G^T S tau - m)] (M inverted by sympy once) as one lambdified expression,
+    #: instead of the terms, a batched solve and two einsums per call.
+    FUSED_XDOT_MAX_DOF: ClassVar[int] = 3
+
+    @property
+    def _xdot_fused(self) -> Callable[[np.ndarray, np.ndarray], np.ndarray] | None:
+        """xdot(x, tau) as one lambdified expression of the components (None: too large)."""
+        if "_xdot_fn" not in self.__dict__:
+            self.__dict__["_xdot_fn"] = self._build_xdot() if self.model.dof <= self.FUSED_XDOT_MAX_DOF else None
+        return self.__dict__["_xdot_fn"]
+
+    def _build_xdot(self) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+        red = self.model
+        rhs = list(sp.Matrix.vstack(red.G * sp.Matrix(red.v), red.vdot))
+        k = len(rhs)
+        xs, taus = list(red.q) + list(red.v), list(red.tau)
+        live = [i for i, e in enumerate(rhs) if e.free_symbols]
+        consts = {i: float(rhs[i]) for i in range(k) if i not in live}
+        fn = sp.lambdify(xs + taus, [rhs[i] for i in live], modules="numpy", cse=True)
+        # a denominator that depends on the state can vanish (a singular M): only then is the
+        # evaluation wrapped in errstate (the env turns the inf/NaN into a numerical fault)
+        guard = any(sp.fraction(sp.together(rhs[i]))[1].free_symbols for i in live)
+        nx, nt = len(xs), len(taus)
+
+        def xdot(x: np.ndarray, tau: np.ndarray) -> np.ndarray:
+            tau = np.asarray(tau, dtype=float)
+            if x.shape[-1] != nx or tau.shape[-1:] != (nt,):
+                raise ValueError(f"x (..., {nx}) and tau (..., {nt}) expected, got shapes {x.shape}, {tau.shape}")
+            batch = x.shape[:-1] if tau.shape[:-1] == x.shape[:-1] else np.broadcast_shapes(x.shape[:-1], tau.shape[:-1])
+            args = [x[..., i] for i in range(nx)] + [tau[..., i] for i in range(nt)]
+            if guard:
+                with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                    vals = fn(*args)
+            else:
+                vals = fn(*args)
+            out = np.empty(batch + (k,))
+            for i, val in zip(live, vals):
+                out[..., i] = val
+            for i, c in consts.items():
+                out[..., i] = c
+            return out
+
+        return xdot
+
     def xdot(self, x: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Right-hand side (G v, vdot) of the reduced state-space model, (..., n + m)."""
         x = np.asarray(x, dtype=float)
+        fused = self._xdot_fused
+        if fused is not None:
+            return fused(x, tau)
         q, v = x[..., : self.n], x[..., self.n :]
         G, M, GtS, mvec = self.terms(q, v)
         rhs = np.einsum("...ij,...j->...i", GtS, np.asarray(tau, dtype=float)) - mvec
@@ -583,6 +637,10 @@ class DynamicSystem(SecondOrder):
     def acceleration(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Forward dynamics vdot = M^{-1} (G^T S tau - m(q, v))."""
         return self.kernels.vdot(q, v, u)
+
+    def qdot(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """xdot = (G(q) v, M^{-1} (G^T S tau - m(q, v))) in one kernel call (`ReducedKernels.xdot`)."""
+        return self.kernels.xdot(x, u)
 
     def computed_torque(self, x: np.ndarray, a: np.ndarray) -> np.ndarray:
         """The tau of (7.42) that produces vdot = a at state x, (..., p)."""

@@ -455,16 +455,28 @@ class InputSampler:
         self.plan, self.chart = p, chart
         self._budget = [MAX_PIECES]
         self._chain = _chain_pieces(p, z0, self._budget)
-        self._rough: tuple[list, Callable] | None = None
+        self._rough: list | None = None
         self._exact: Callable[[float, float], np.ndarray] | None = None
+
+    def _estimated(self) -> list:
+        """[pieces with u resolved to ESTIMATE_TOL, their sampler (built when first used)]."""
+        if self._rough is None:
+            self._rough = [_refine_inputs(self.plan, self.chart, self._chain, self._budget, ESTIMATE_TOL), None]
+        return self._rough
 
     def estimate(self, dt: float, s: float = 1.0) -> np.ndarray:
         if self._exact is not None:
             return self._exact(dt, s)
-        if self._rough is None:
-            done = _refine_inputs(self.plan, self.chart, self._chain, self._budget, ESTIMATE_TOL)
-            self._rough = (done, _sampler(self.plan, done))
-        return self._rough[1](dt, s)
+        rough = self._estimated()
+        if rough[1] is None:
+            rough[1] = _sampler(self.plan, rough[0])
+        return rough[1](dt, s)
+
+    def estimate_peak(self) -> np.ndarray:
+        """max |u| over the nodes (m,), inputs resolved to ESTIMATE_TOL: (about) a bound on
+        every per-period average at every time scale s (which is the peak / s)."""
+        done = self._exact_pieces if self._exact is not None else self._estimated()[0]
+        return np.max(np.abs(np.concatenate([u for _, u in done])), axis=0)
 
     def __call__(self, dt: float, s: float = 1.0) -> np.ndarray:
         if self._exact is None:
@@ -473,7 +485,7 @@ class InputSampler:
                 done = _refine_inputs(self.plan, self.chart, [pc for pc, _ in rough], self._budget, spectral.TAIL_TOL, np.stack([u for _, u in rough]))
             else:
                 done = _refine_inputs(self.plan, self.chart, self._chain, self._budget, spectral.TAIL_TOL)
-            self._exact = _sampler(self.plan, done)
+            self._exact, self._exact_pieces = _sampler(self.plan, done), done
             self._rough = None
         return self._exact(dt, s)
 

@@ -149,11 +149,14 @@ class OpenLoopAgent(ClassicalAgent):
         # the first time scale below, from a 1e-6 estimate: a plan that would need far more
         # than max_plan_steps is rejected without resolving its inputs to full accuracy
         # (near a chart singularity that is costly and pointless); the margin 2 covers the
-        # estimate's error many times over
-        est = sample.estimate(self.dt, s)
-        ratio = float(np.max(np.abs(est) / self.constants.u_max)) if est.size else 0.0
-        if ratio > 1.0 and p.duration * ratio * 1.02 / self.dt > 2.0 * self.max_plan_steps:
-            return none, ratio * 1.02
+        # estimate's error many times over. The estimate's averages are only sampled when
+        # its peak input (>= every average, up to the interpolant between nodes) allows it.
+        hopeless = max(1.0, 2.0 * self.max_plan_steps * self.dt / (1.02 * p.duration)) if p.duration > 0 else np.inf
+        if np.max(sample.estimate_peak() / self.constants.u_max) > hopeless:
+            est = sample.estimate(self.dt, s)
+            ratio = float(np.max(np.abs(est) / self.constants.u_max)) if est.size else 0.0
+            if ratio > hopeless:
+                return none, ratio * 1.02
         u = sample(self.dt, s)
         for _ in range(6):
             ratio = float(np.max(np.abs(u) / self.constants.u_max)) if u.size else 0.0

@@ -81,9 +81,10 @@ envs:
     driving_velocity: {input: 0}
     mismatch: {params: {l: 1.1}}    # wheelbase
   NTrailer-v0:
-    # the flat-output chart (baselines/classical/trailer.py) is evaluated with Taylor jets:
-    # several minutes per 66-episode cell on this machine, and its agents do not park the
-    # train in 40 s (measured in trailer.py); run it with --envs NTrailer-v0
+    # the flat-output chart (baselines/classical/trailer.py) is evaluated with Taylor jets;
+    # its 20 cells cost about a minute of CPU (the 15 open-loop cells 54 s, session 3, load
+    # ~2.5), beyond the default run's budget, and its agents do not park the train in 40 s
+    # (measured in trailer.py); run it with --envs NTrailer-v0
     in_default_run: false
     env_kwargs: {dt: 0.05, u_max: [1.0, 2.0]}
     horizon: 800          # 40 s

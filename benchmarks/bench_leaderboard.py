@@ -46,6 +46,17 @@ def pendulum_steps_per_second(n_steps: int) -> float:
     return n_steps / wall, n_steps / cpu
 
 
+def _clear_agent_caches() -> None:
+    """Empty the agents' per-process memo tables (module-level dicts named *_CACHE, e.g.
+    openloop._PLAN_CACHE), so that a repeat costs what a fresh process does."""
+    for name, mod in list(sys.modules.items()):
+        if not name.startswith("baselines."):
+            continue
+        for attr, val in list(vars(mod).items()):
+            if attr.endswith("_CACHE") and isinstance(val, dict):
+                val.clear()
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--agents", nargs="+", default=None)
@@ -74,6 +85,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     best = None
     for r in range(args.repeat):
+        _clear_agent_caches()  # every repeat from scratch: no plan or grid memoized by an earlier one
         with tempfile.TemporaryDirectory() as out:
             t0 = time.perf_counter()
             c0 = time.process_time()

@@ -228,10 +228,40 @@ def space_square_holonomy(system, phi: np.ndarray, delta, nodes: int = 24):
     return float(total[0]) if d.ndim == 0 else total.reshape(d.shape)
 
 
-def space_side(system, phi: np.ndarray, gamma: float, delta_max: float = math.pi, max_cycles: int = 8) -> tuple[float, int]:
-    """Smallest number of cycles N and side delta (smallest |delta|) with N h(delta) = gamma."""
+#: (body parameters, phi, delta_max) -> (grid of sides, holonomy per side) of `space_side`
+_SIDE_GRID_CACHE: dict = {}
+_SIDE_GRID_CACHE_SIZE = 64
+
+
+def _side_grid(system, phi: np.ndarray, delta_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """The bracketing grid of `space_side` and the holonomy h(delta) on it.
+
+    h depends on the shape phi (and the body parameters), not on gamma: an agent plans every
+    episode towards the same goal shape, so the 721-side batched quadrature is done once per
+    (parameters, phi, delta_max) and reused (the same values, so the same brackets and roots).
+    """
+    phi = np.asarray(phi, dtype=float)
+    try:
+        key = (system.params, phi.tobytes(), phi.shape, float(delta_max))
+        hash(key)
+    except (AttributeError, TypeError):  # a system without hashable parameters: no reuse
+        key = None
+    if key is not None and key in _SIDE_GRID_CACHE:
+        return _SIDE_GRID_CACHE[key]
     grid = np.linspace(-delta_max, delta_max, 721)
     h = space_square_holonomy(system, phi, grid)
+    grid.flags.writeable = False
+    h.flags.writeable = False
+    if key is not None:
+        if len(_SIDE_GRID_CACHE) >= _SIDE_GRID_CACHE_SIZE:
+            _SIDE_GRID_CACHE.clear()
+        _SIDE_GRID_CACHE[key] = (grid, h)
+    return grid, h
+
+
+def space_side(system, phi: np.ndarray, gamma: float, delta_max: float = math.pi, max_cycles: int = 8) -> tuple[float, int]:
+    """Smallest number of cycles N and side delta (smallest |delta|) with N h(delta) = gamma."""
+    grid, h = _side_grid(system, phi, delta_max)
     for N in range(1, max_cycles + 1):
         f = N * h - gamma
         best = None
@@ -300,41 +330,46 @@ class HolonomySpaceRobotAgent(ClassicalAgent):
         self.corner[mask] = 0
         self.t1[mask] = np.nan
 
-    def _corners(self, i: int) -> list[np.ndarray]:
-        f, d = self.goal[1:], self.delta[i]
-        return [f + [d, 0.0], f + [d, d], f + [0.0, d], f.copy()] * int(self.cycles[i])
+    #: corner c of the square is phi_f + _CORNER_OFFSETS[c % 4] * Delta (4 corners per cycle)
+    _CORNER_OFFSETS = np.array([[1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.0, 0.0]])
+
+    def _targets(self) -> np.ndarray:
+        """The current corner of every env's square, (B, 2) (meaningful in stage 2)."""
+        return self.goal[1:] + self._CORNER_OFFSETS[self.corner % 4] * self.delta[:, None]
 
     def update(self, e, t):
         tol = 1e-6
-        for i in range(e.shape[0]):
-            if self.stage[i] == 1 and np.all(np.abs(e[i, 1:]) < tol):
-                self.t1[i] = t[i]
-                theta1 = float(e[i, 0] + self.goal[0])
-                self.theta1_t1[i] = theta1
-                gamma = float(wrap(-e[i, 0]))
-                if abs(gamma) < tol:
-                    self.stage[i] = 3
-                    continue
-                self.delta[i], self.cycles[i] = space_side(self.model, self.goal[1:], gamma, self.delta_max)
-                self.stage[i], self.corner[i] = 2, 0
-            if self.stage[i] == 2:
-                corners = self._corners(i)
-                phi = e[i, 1:] + self.goal[1:]
-                while self.corner[i] < len(corners) and np.all(np.abs(corners[self.corner[i]] - phi) < tol):
-                    self.corner[i] += 1
-                if self.corner[i] >= len(corners):
-                    self.stage[i] = 3
+        shaped = (self.stage == 1) & np.all(np.abs(e[:, 1:]) < tol, axis=-1)
+        for i in np.flatnonzero(shaped):
+            self.t1[i] = t[i]
+            theta1 = float(e[i, 0] + self.goal[0])
+            self.theta1_t1[i] = theta1
+            gamma = float(wrap(-e[i, 0]))
+            if abs(gamma) < tol:
+                self.stage[i] = 3
+                continue
+            self.delta[i], self.cycles[i] = space_side(self.model, self.goal[1:], gamma, self.delta_max)
+            self.stage[i], self.corner[i] = 2, 0
+        # pass every corner already reached (one joint at a time, so a corner can coincide
+        # with the position only at the end of its side)
+        phi = e[:, 1:] + self.goal[1:]
+        while True:
+            left = (self.stage == 2) & (self.corner < 4 * self.cycles)
+            hit = left & np.all(np.abs(self._targets() - phi) < tol, axis=-1)
+            if not hit.any():
+                break
+            self.corner[hit] += 1
+        self.stage[(self.stage == 2) & (self.corner >= 4 * self.cycles)] = 3
 
     def control(self, e, t):
         u = np.zeros((e.shape[0], 2))
-        for i in range(e.shape[0]):
-            if self.stage[i] == 1:
-                u[i] = np.clip(-e[i, 1:] / self.dt, -self.k_phi, self.k_phi)
-            elif self.stage[i] == 2:
-                target = self._corners(i)[self.corner[i]]
-                err = target - (e[i, 1:] + self.goal[1:])
-                j = int(np.argmax(np.abs(err)))  # one joint at a time (a side of the square)
-                u[i, j] = np.clip(err[j] / self.dt, -self.k_theta, self.k_theta)
+        s1 = self.stage == 1
+        u[s1] = np.clip(-e[s1, 1:] / self.dt, -self.k_phi, self.k_phi)
+        s2 = np.flatnonzero(self.stage == 2)
+        if s2.size:
+            err = self._targets()[s2] - (e[s2, 1:] + self.goal[1:])
+            j = np.argmax(np.abs(err), axis=-1)  # one joint at a time (a side of the square)
+            u[s2, j] = np.clip(err[np.arange(s2.size), j] / self.dt, -self.k_theta, self.k_theta)
         return u
 
 
@@ -348,6 +383,16 @@ def _quintic(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Rest-to-rest profile p(s) = 10 s^3 - 15 s^4 + 6 s^5 on [0, 1] and its first two derivatives."""
     s = np.clip(s, 0.0, 1.0)
     return 10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4, 60 * s - 180 * s**2 + 120 * s**3
+
+
+def _quintic_rows(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`_quintic` of each element of s (B,), with scalar powers: numpy's array power may round
+    differently from the scalar pow in the last bit, and the references of a batch must equal
+    those of single envs (the same value as `_quintic(np.asarray(s_i))`, bitwise)."""
+    rows = [(10 * x**3 - 15 * x**4 + 6 * x**5, 30 * x**2 - 60 * x**3 + 30 * x**4, 60 * x - 180 * x**2 + 120 * x**3)
+            for x in np.clip(s, 0.0, 1.0).tolist()]
+    p, dp, ddp = np.array(rows, dtype=float).reshape(-1, 3).T
+    return p, dp, ddp
 
 
 class HolonomyLiftAgent(ClassicalAgent):
@@ -392,8 +437,14 @@ class HolonomyLiftAgent(ClassicalAgent):
         self.k_p, self.k_d, self.t_min, self.accel_fraction = float(k_p), float(k_d), float(t_min), float(accel_fraction)
         self.theta_tol, self.max_corrections, self.settle, self.settle_timeout = float(theta_tol), int(max_corrections), float(settle), float(settle_timeout)
         self.delta_max = float(delta_max)
+        # moves[i]: the remaining moves (a, b, T) of env i; the current one, moves[i][0], is
+        # mirrored in the arrays move_a, move_b, move_T so that the references of all envs are
+        # evaluated together (only envs whose move ends touch the lists)
         self.moves: list[list[tuple[np.ndarray, np.ndarray, float]]] = []
         self.move_start = np.zeros(0)
+        self.move_a = np.zeros((0, 2))
+        self.move_b = np.zeros((0, 2))
+        self.move_T = np.ones(0)
         self.stage = np.zeros(0, dtype=np.int64)
         self.cycles_done = np.zeros(0, dtype=np.int64)
         self.t1 = np.zeros(0)
@@ -404,6 +455,9 @@ class HolonomyLiftAgent(ClassicalAgent):
         super().allocate(n_envs)
         self.moves = [[] for _ in range(n_envs)]
         self.move_start = np.zeros(n_envs)
+        self.move_a = np.zeros((n_envs, 2))
+        self.move_b = np.zeros((n_envs, 2))
+        self.move_T = np.ones(n_envs)
         self.stage = np.zeros(n_envs, dtype=np.int64)
         self.cycles_done = np.zeros(n_envs, dtype=np.int64)
         self.t1 = np.full(n_envs, np.nan)
@@ -436,61 +490,81 @@ class HolonomyLiftAgent(ClassicalAgent):
             a_lim = self.accel_fraction * float(np.min(self.constants.u_max))
         return max(self.t_min, math.sqrt(5.78 * d / a_lim))
 
+    def _set_moves(self, i: int, moves: list[tuple[np.ndarray, np.ndarray, float]]) -> None:
+        """Replace env i's remaining moves (and the mirror of the current one)."""
+        self.moves[i] = moves
+        if moves:
+            a, b, T = moves[0]
+            self.move_a[i], self.move_b[i], self.move_T[i] = a, b, T
+
     def _square(self, i: int, phi: np.ndarray, gamma: float) -> None:
         delta, cycles = space_side(self.model, self.goal[1:], gamma, self.delta_max)
         self.deltas[i].append(delta)
         f = self.goal[1:]
         corners = [f + [delta, 0.0], f + [delta, delta], f + [0.0, delta], f.copy()] * cycles
         pts = [phi, *corners]
-        self.moves[i] = [(pts[j], pts[j + 1], self._duration(pts[j], pts[j + 1])) for j in range(len(corners))]
+        self._set_moves(i, [(pts[j], pts[j + 1], self._duration(pts[j], pts[j + 1])) for j in range(len(corners))])
 
-    def _reference(self, i: int, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
-        a, b, T = self.moves[i][0]
-        s = (t - self.move_start[i]) / T
-        p, dp, ddp = _quintic(np.asarray(s))
-        return a + (b - a) * p, (b - a) * dp / T, (b - a) * ddp / T**2, bool(s >= 1.0)
+    def _progress(self, t: np.ndarray) -> np.ndarray:
+        """s = (t - start) / T of every env's current move, (B,)."""
+        return (t - self.move_start) / self.move_T
+
+    def _references(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(phi_r, phi_r', phi_r'') (B, 2) of every env's current move at times t."""
+        T = self.move_T
+        p, dp, ddp = _quintic_rows(self._progress(t))
+        T2 = np.array([x**2 for x in T.tolist()])  # scalar pow, as for one env (see _quintic_rows)
+        d = self.move_b - self.move_a
+        return self.move_a + d * p[:, None], d * dp[:, None] / T[:, None], d * ddp[:, None] / T2[:, None]
+
+    def _moving(self) -> np.ndarray:
+        """Envs tracking a move (stage 1 or 2 with a move left), (B,) bool."""
+        has = np.fromiter((bool(m) for m in self.moves), dtype=bool, count=len(self.moves))
+        return ((self.stage == 1) | (self.stage == 2)) & has
 
     def update(self, e, t):
-        for i in range(e.shape[0]):
-            phi, v = e[i, 1:3] + self.goal[1:], e[i, 3:5]
-            if self.stage[i] == 0:  # plan phase 1
-                self.moves[i] = [(phi.copy(), self.goal[1:].copy(), self._duration(phi, self.goal[1:]))]
-                self.move_start[i] = t[i]
-                self.stage[i] = 1
+        t = np.asarray(t, dtype=float)
+        phi_all, v_all = e[:, 1:3] + self.goal[1:], e[:, 3:5]
+        # envs whose current move ends now (a move ends when its time is over and the joints
+        # are settled, or settle_timeout after its time); stage-0 envs only plan this step
+        over = self._progress(t) >= 1.0
+        late = t - self.move_start - self.move_T
+        settled = np.all(np.abs(self.move_b - phi_all) < self.settle, axis=-1) & np.all(np.abs(v_all) < self.settle, axis=-1)
+        ends = self._moving() & over & (settled | (late > self.settle_timeout))
+        for i in np.flatnonzero(self.stage == 0):  # plan phase 1
+            phi = phi_all[i]
+            self._set_moves(i, [(phi.copy(), self.goal[1:].copy(), self._duration(phi, self.goal[1:]))])
+            self.move_start[i] = t[i]
+            self.stage[i] = 1
+        for i in np.flatnonzero(ends):
+            phi = phi_all[i]
+            self.moves[i].pop(0)
+            self.move_start[i] = t[i]
+            if self.moves[i]:
+                a0, b0, _ = self.moves[i][0]
+                self.moves[i][0] = (phi.copy(), b0, self._duration(phi, b0))  # start from where we are
+                self._set_moves(i, self.moves[i])
                 continue
-            if self.stage[i] == 3 or not self.moves[i]:
+            gamma = float(wrap(-e[i, 0]))
+            if self.stage[i] == 1:
+                self.t1[i], self.theta1_t1[i] = t[i], float(e[i, 0] + self.goal[0])
+            elif self.stage[i] == 2:
+                self.cycles_done[i] += 1
+            if abs(gamma) < self.theta_tol or (self.stage[i] == 2 and self.cycles_done[i] > self.max_corrections):
+                self.stage[i] = 3
                 continue
-            r, _, _, over = self._reference(i, t[i])
-            b = self.moves[i][0][1]
-            late = t[i] - self.move_start[i] - self.moves[i][0][2]
-            if over and ((np.all(np.abs(b - phi) < self.settle) and np.all(np.abs(v) < self.settle)) or late > self.settle_timeout):
-                self.moves[i].pop(0)
-                self.move_start[i] = t[i]
-                if self.moves[i]:
-                    a0, b0, _ = self.moves[i][0]
-                    self.moves[i][0] = (phi.copy(), b0, self._duration(phi, b0))  # start from where we are
-                    continue
-                gamma = float(wrap(-e[i, 0]))
-                if self.stage[i] == 1:
-                    self.t1[i], self.theta1_t1[i] = t[i], float(e[i, 0] + self.goal[0])
-                elif self.stage[i] == 2:
-                    self.cycles_done[i] += 1
-                if abs(gamma) < self.theta_tol or (self.stage[i] == 2 and self.cycles_done[i] > self.max_corrections):
-                    self.stage[i] = 3
-                    continue
-                self.stage[i] = 2
-                self._square(i, phi, gamma)
+            self.stage[i] = 2
+            self._square(i, phi, gamma)
 
     def control(self, e, t):
-        B = e.shape[0]
-        acc = np.zeros((B, 2))
-        for i in range(B):
-            phi, v = e[i, 1:3] + self.goal[1:], e[i, 3:5]
-            if self.stage[i] in (1, 2) and self.moves[i]:
-                r, dr, ddr, _ = self._reference(i, t[i])
-            else:
-                r, dr, ddr = self.goal[1:], np.zeros(2), np.zeros(2)
-            acc[i] = ddr + self.k_d * (dr - v) + self.k_p * (r - phi)
+        phi, v = e[:, 1:3] + self.goal[1:], e[:, 3:5]
+        r, dr, ddr = self._references(np.asarray(t, dtype=float))
+        moving = self._moving()[:, None]
+        # not moving (stage 3): hold phi_f with PD + computed torque
+        r = np.where(moving, r, self.goal[1:])
+        dr = np.where(moving, dr, 0.0)
+        ddr = np.where(moving, ddr, 0.0)
+        acc = ddr + self.k_d * (dr - v) + self.k_p * (r - phi)
         if not self.torque:
             return acc
         x = np.concatenate([e[:, :3] + self.goal, e[:, 3:5]], axis=-1)

@@ -322,8 +322,72 @@ class SpaceRobotDynamic(SecondOrder):
         out[..., nb:, :] = np.linalg.inv(self.dynamics.M(self.configuration(x)))
         return out
 
+    # compiled path (numba, `space_robot_kernels`) ----------------------------------------
+    def _kernels(self):
+        """The compiled row kernels, or None: without numba, or when this instance's arithmetic
+        is not the class's own (a subclass or an instance attribute overriding the kernels it
+        replaces, e.g. a test's monkeypatch), where the numpy methods are used."""
+        k = _row_kernels()
+        if k is None:
+            return None
+        mine = type(self).qdot is SpaceRobotDynamic.qdot and "qdot" not in self.__dict__
+        dyn = self.dynamics
+        if not (mine and type(dyn).xdot is SpaceRobotDynamics.xdot and not {"xdot", "M"} & set(vars(dyn))):
+            return None
+        return k
+
+    @cached_property
+    def _kernel_constants(self) -> tuple[np.ndarray, tuple[float, ...], np.ndarray]:
+        """(H, diag(B) = H_ii + J_i, P) of the chain, as the kernels take them."""
+        c = self.chain
+        H = np.ascontiguousarray(c.H, dtype=float)
+        return H, tuple(float(b) for b in H.diagonal() + np.asarray(c.inertias, dtype=float)), np.ascontiguousarray(c.P, dtype=float)
+
+    def _rows(self, x: np.ndarray, u: np.ndarray) -> tuple[tuple[int, ...], np.ndarray, np.ndarray] | None:
+        """(batch shape, x rows (N, n), u rows (N, n-1)) broadcast and contiguous, or None if
+        the shapes do not fit (the numpy path then raises its own error)."""
+        if x.ndim < 1 or u.ndim < 1 or x.shape[-1] != self.n or u.shape[-1] != self.n_bodies - 1:
+            return None
+        try:
+            batch = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
+        except ValueError:
+            return None
+        X = np.ascontiguousarray(np.broadcast_to(x, batch + x.shape[-1:]).reshape(-1, x.shape[-1]), dtype=float)
+        U = np.ascontiguousarray(np.broadcast_to(u, batch + u.shape[-1:]).reshape(-1, u.shape[-1]), dtype=float)
+        return batch, X, U
+
+    def flow(self, x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+        """RK4 with `substeps` substeps of the reduced model under constant tau (angles not
+        wrapped): `System.flow` (rk4_step of `qdot`), compiled row by row when numba is
+        available (`space_robot_kernels.flow_rows`, the same stages; equal to rounding)."""
+        k = self._kernels()
+        x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
+        rows = None if k is None else self._rows(x, u)
+        if rows is None:
+            return super().flow(x, u, dt)
+        batch, X, U = rows
+        out = np.empty_like(X)
+        H, D, P = self._kernel_constants
+        k.flow_rows(X, U, float(dt), int(self.substeps), H, D, P, out)
+        return out.reshape(batch + (self.n,))
+
     def computed_torque(self, x: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """The torque (7.42) giving vdot = a at x: tau = M a + m(phi, v), (..., n-1)."""
+        """The torque (7.42) giving vdot = a at x: tau = M a + m(phi, v), (..., n-1).
+
+        Compiled row by row when numba is available (`space_robot_kernels.computed_torque_rows`:
+        M = (P B^{-1} P^T)^{-1}, equal to G^T B G to rounding), else with numpy."""
+        x = np.asarray(x, dtype=float)
+        k = self._kernels()
+        rows = None if k is None else self._rows(x, np.asarray(a, dtype=float))
+        if rows is not None:
+            batch, X, A = rows
+            out = np.empty_like(A)
+            H, D, P = self._kernel_constants
+            k.computed_torque_rows(X, A, H, D, P, out)
+            return out.reshape(batch + (self.n_bodies - 1,))
+        return self._computed_torque_numpy(x, a)
+
+    def _computed_torque_numpy(self, x: np.ndarray, a: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float)
         M = self.dynamics.M(self.configuration(x))
         vdot0 = self.f(x)[..., self.n_bodies :]  # = -M^{-1} m
@@ -350,6 +414,20 @@ def _cse_lambdify(expr: sp.Matrix, q: tuple[sp.Symbol, ...]) -> Callable[[np.nda
         return out.reshape(batch + (rows, cols))
 
     return evaluate
+
+
+_ROW_KERNELS: list = []
+
+
+def _row_kernels():
+    """`space_robot_kernels` (imported, hence numba-compiled, on first use), or None without numba."""
+    if not _ROW_KERNELS:
+        try:
+            from nonholonomic_envs.systems import space_robot_kernels
+        except ImportError:  # numba missing: the numpy kernels
+            space_robot_kernels = None
+        _ROW_KERNELS.append(space_robot_kernels)
+    return _ROW_KERNELS[0]
 
 
 _SYMBOLIC_CACHE: dict = {}

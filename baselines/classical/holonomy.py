@@ -210,21 +210,27 @@ def space_square_holonomy(system, phi: np.ndarray, delta, nodes: int = 24):
     line integral of s along the closed path, whatever the speed: integrated per side by
     Gauss-Legendre quadrature of the model's s (the `forward integration of (7.52)` of
     section 7.8.4). Sides: phi_1 += delta, phi_2 += delta, phi_1 -= delta, phi_2 -= delta.
-    `delta` may be an array of sides (one batched call of s per side of the square): the
-    result then has its shape, else it is a float.
+    `delta` may be an array of sides (one batched call of s for the four sides of every
+    square): the result then has its shape, else it is a float.
     """
     x, wq = gauss_legendre_unit(nodes)
     d = np.asarray(delta, dtype=float)
     D = d.reshape(-1)
+    sides = ((0, 1.0), (1, 1.0), (0, -1.0), (1, -1.0))
     p = np.repeat(np.asarray(phi, dtype=float)[None], D.size, axis=0)  # (K, 2) current corner
-    total = np.zeros(D.size)
-    for j, sign in ((0, 1.0), (1, 1.0), (0, -1.0), (1, -1.0)):
+    pts = np.empty((4, D.size, nodes, 2))
+    steps = []
+    for k, (j, sign) in enumerate(sides):
         step = sign * D
-        pts = np.repeat(p[:, None, :], nodes, axis=1)  # (K, nodes, 2)
-        pts[:, :, j] += x[None, :] * step[:, None]
-        q = np.concatenate([np.zeros(pts.shape[:-1] + (1,)), pts], axis=-1)
-        total += np.sum(wq * system.s(q)[..., j], axis=-1) * step
+        pts[k] = p[:, None, :]
+        pts[k, :, :, j] += x[None, :] * step[:, None]
+        steps.append(step)
         p[:, j] += step
+    q = np.concatenate([np.zeros(pts.shape[:-1] + (1,)), pts], axis=-1)
+    s = system.s(q)  # (4, K, nodes, 2)
+    total = np.zeros(D.size)
+    for k, (j, _) in enumerate(sides):
+        total += np.sum(wq * s[k, ..., j], axis=-1) * steps[k]
     return float(total[0]) if d.ndim == 0 else total.reshape(d.shape)
 
 
@@ -380,19 +386,13 @@ def is_three_body_space_robot_order2(c: EnvConstants) -> bool:
 
 
 def _quintic(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Rest-to-rest profile p(s) = 10 s^3 - 15 s^4 + 6 s^5 on [0, 1] and its first two derivatives."""
+    """Rest-to-rest profile p(s) = 10 s^3 - 15 s^4 + 6 s^5 on [0, 1] and its first two derivatives.
+
+    In Horner form with products only (no `**`): numpy's array power and the scalar pow may
+    differ in the last bit, and a batch of envs must get the references of single envs."""
     s = np.clip(s, 0.0, 1.0)
-    return 10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4, 60 * s - 180 * s**2 + 120 * s**3
-
-
-def _quintic_rows(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`_quintic` of each element of s (B,), with scalar powers: numpy's array power may round
-    differently from the scalar pow in the last bit, and the references of a batch must equal
-    those of single envs (the same value as `_quintic(np.asarray(s_i))`, bitwise)."""
-    rows = [(10 * x**3 - 15 * x**4 + 6 * x**5, 30 * x**2 - 60 * x**3 + 30 * x**4, 60 * x - 180 * x**2 + 120 * x**3)
-            for x in np.clip(s, 0.0, 1.0).tolist()]
-    p, dp, ddp = np.array(rows, dtype=float).reshape(-1, 3).T
-    return p, dp, ddp
+    s2 = s * s
+    return s2 * s * (10.0 + s * (-15.0 + 6.0 * s)), s2 * (30.0 + s * (-60.0 + 30.0 * s)), s * (60.0 + s * (-180.0 + 120.0 * s))
 
 
 class HolonomyLiftAgent(ClassicalAgent):
@@ -484,7 +484,8 @@ class HolonomyLiftAgent(ClassicalAgent):
         d = float(np.max(np.abs(b - a)))
         if d == 0.0:
             return self.t_min
-        Ms = [self.plant.dynamics.M(np.concatenate([[0.0], p])[None])[0] for p in (a, b, 0.5 * (a + b))]
+        pts = np.stack([a, b, 0.5 * (a + b)])
+        Ms = self.plant.dynamics.M(np.concatenate([np.zeros((3, 1)), pts], axis=-1))  # (3, 2, 2), one call
         a_lim = self.accel_fraction * float(np.min(self.constants.u_max)) / max(float(np.max(np.sum(np.abs(M), axis=-1))) for M in Ms)
         if not self.torque:
             a_lim = self.accel_fraction * float(np.min(self.constants.u_max))
@@ -512,10 +513,9 @@ class HolonomyLiftAgent(ClassicalAgent):
     def _references(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(phi_r, phi_r', phi_r'') (B, 2) of every env's current move at times t."""
         T = self.move_T
-        p, dp, ddp = _quintic_rows(self._progress(t))
-        T2 = np.array([x**2 for x in T.tolist()])  # scalar pow, as for one env (see _quintic_rows)
+        p, dp, ddp = _quintic(self._progress(t))
         d = self.move_b - self.move_a
-        return self.move_a + d * p[:, None], d * dp[:, None] / T[:, None], d * ddp[:, None] / T2[:, None]
+        return self.move_a + d * p[:, None], d * dp[:, None] / T[:, None], d * ddp[:, None] / (T * T)[:, None]
 
     def _moving(self) -> np.ndarray:
         """Envs tracking a move (stage 1 or 2 with a move left), (B,) bool."""

@@ -348,6 +348,10 @@ class SpaceRobotDynamic(SecondOrder):
         the shapes do not fit (the numpy path then raises its own error)."""
         if x.ndim < 1 or u.ndim < 1 or x.shape[-1] != self.n or u.shape[-1] != self.n_bodies - 1:
             return None
+        if x.ndim == 2 and u.shape == (x.shape[0], u.shape[-1]):  # the env's batches: no copies
+            if x.flags.c_contiguous and u.flags.c_contiguous:
+                return x.shape[:1], x, u
+            return x.shape[:1], np.ascontiguousarray(x), np.ascontiguousarray(u)
         try:
             batch = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
         except ValueError:

@@ -221,18 +221,35 @@ def test_compiled_computed_torque_matches_numpy_and_the_sympy_model(n):
             np.testing.assert_allclose(ti, ref, rtol=1e-10, atol=1e-10)
 
 
-def test_compiled_flow_non_finite_rows_stay_non_finite_and_alone():
+def test_three_body_kernel_equals_the_general_kernel():
+    """`flow_rows3` (n = 3 written out on scalars, the env's default) vs the general loops."""
+    pytest.importorskip("numba")
+    from nonholonomic_envs.systems import space_robot_kernels as K
+
+    plant = _plant(3)
+    H, D, P = plant._kernel_constants
+    x, tau = _random_states(plant, np.random.default_rng(33), (50,))
+    a, b = np.empty_like(x), np.empty_like(x)
+    K.flow_rows3(x, tau, 0.05, plant.substeps, H, D, P, a)
+    K.flow_rows(x, tau, 0.05, plant.substeps, H, D, P, b)
+    np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-13)
+    assert not np.array_equal(a, x)
+
+
+@pytest.mark.parametrize("n", [3, 4])
+def test_compiled_flow_non_finite_rows_stay_non_finite_and_alone(n):
     """A NaN/inf state or torque gives a non-finite row (the env's numerical fault), as the
-    numpy path does, and does not touch the other rows."""
+    numpy path does, and does not touch the other rows (n = 3: `flow_rows3`, n = 4: the
+    general kernel)."""
     pytest.importorskip("numba")
     from nonholonomic_envs.systems.base import System
 
-    plant = _plant(3)
+    plant = _plant(n)
     rng = np.random.default_rng(3)
     x, tau = _random_states(plant, rng, (6,))
     x[1, 2] = np.nan
     x[2, 0] = np.inf
-    x[3, 4] = -np.inf
+    x[3, -1] = -np.inf
     tau[4, 0] = np.inf
     tau[5, 1] = 1e300  # overflows inside the step
     with np.errstate(all="ignore"):

@@ -363,7 +363,8 @@ class SpaceRobotDynamic(SecondOrder):
     def flow(self, x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
         """RK4 with `substeps` substeps of the reduced model under constant tau (angles not
         wrapped): `System.flow` (rk4_step of `qdot`), compiled row by row when numba is
-        available (`space_robot_kernels.flow_rows`, the same stages; equal to rounding)."""
+        available (`space_robot_kernels.flow_rows`, `flow_rows3` for three bodies: the same
+        stages; equal to rounding)."""
         k = self._kernels()
         x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
         rows = None if k is None else self._rows(x, u)
@@ -372,7 +373,7 @@ class SpaceRobotDynamic(SecondOrder):
         batch, X, U = rows
         out = np.empty_like(X)
         H, D, P = self._kernel_constants
-        k.flow_rows(X, U, float(dt), int(self.substeps), H, D, P, out)
+        (k.flow_rows3 if self.n_bodies == 3 else k.flow_rows)(X, U, float(dt), int(self.substeps), H, D, P, out)
         return out.reshape(batch + (self.n,))
 
     def computed_torque(self, x: np.ndarray, a: np.ndarray) -> np.ndarray:

@@ -33,7 +33,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["flow_rows", "computed_torque_rows"]
+__all__ = ["flow_rows", "flow_rows3", "computed_torque_rows"]
 
 _JIT = dict(cache=True, nogil=True)
 #: helpers are inlined into the kernels (numba IR inlining): no call or array refcounting per use
@@ -203,6 +203,100 @@ def flow_rows(x, tau, dt, substeps, H, D, P, out):  # pragma: no cover - compile
         for k in range(m):
             out[r, 1 + k] = phi[k]
             out[r, n + k] = v[k]
+
+
+@numba.njit(**_INLINE)
+def _rhs3(p1, p2, v1, v2, pt0, pt1, pt2, h10, h20, h21, d0, d1, d2):  # pragma: no cover - compiled
+    """`_rhs` written out for n = 3 on scalars: (theta_1dot, vdot_1, vdot_2).
+
+    The same formulas as the general kernel (B of (7.31) with b_ij = H_ij c_ij, s(phi) of
+    (7.33), the velocity terms n, the LDL^T solve of B thetaddot = P^T tau - n and vdot =
+    P thetaddot) with every intermediate a local scalar, so the compiler keeps them in
+    registers: ~2.5x faster than the general loops over small arrays. theta_i - theta_j:
+    theta_2 - theta_1 = phi_1, theta_3 - theta_2 = phi_2, theta_3 - theta_1 = phi_1 + phi_2."""
+    c10 = math.cos(p1)
+    s10 = math.sin(p1)
+    c21 = math.cos(p2)
+    s21 = math.sin(p2)
+    a20 = p1 + p2
+    c20 = math.cos(a20)
+    s20 = math.sin(a20)
+    b10 = h10 * c10
+    b20 = h20 * c20
+    b21 = h21 * c21
+    # column sums w_j of B and their tails T_i = sum_{j >= i} w_j; theta_1dot = s . v
+    t2 = b20 + b21 + d2
+    t1 = t2 + (b10 + d1 + b21)
+    t0 = t1 + (d0 + b10 + b20)
+    th1 = -(t1 * v1 + t2 * v2) / t0
+    # thetadot and its squares; n_k = sum_h H_kh sin(theta_k - theta_h) thetadot_h^2
+    td1 = th1 + v1
+    td2 = td1 + v2
+    q0 = th1 * th1
+    q1 = td1 * td1
+    q2 = td2 * td2
+    hs10 = h10 * s10
+    hs20 = h20 * s20
+    hs21 = h21 * s21
+    r0 = pt0 + (hs10 * q1 + hs20 * q2)
+    r1 = pt1 - (hs10 * q0 - hs21 * q2)
+    r2 = pt2 - (hs20 * q0 + hs21 * q1)
+    # B = L diag(e) L^T, then thetaddot = B^{-1} r
+    l10 = b10 / d0
+    l20 = b20 / d0
+    e1 = d1 - l10 * l10 * d0
+    l21 = (b21 - l20 * l10 * d0) / e1
+    e2 = d2 - l20 * l20 * d0 - l21 * l21 * e1
+    z1 = r1 - l10 * r0
+    z2 = r2 - l20 * r0 - l21 * z1
+    y2 = z2 / e2
+    y1 = z1 / e1 - l21 * y2
+    y0 = r0 / d0 - l10 * y1 - l20 * y2
+    return th1, y1 - y0, y2 - y1
+
+
+@numba.njit(**_JIT)
+def flow_rows3(x, tau, dt, substeps, H, D, P, out):  # pragma: no cover - compiled
+    """`flow_rows` for n = 3 (the chapter's robot, every SpaceRobotDynamic-v0 default) with
+    `_rhs3`; the same RK4 stages and update. P must be the chain's P (7.32): P^T tau =
+    (-tau_1, tau_1 - tau_2, tau_2)."""
+    h = dt / substeps
+    ha = 0.5 * h
+    c6 = h / 6.0
+    h10 = H[1, 0]
+    h20 = H[2, 0]
+    h21 = H[2, 1]
+    d0, d1, d2 = D
+    for r in range(x.shape[0]):
+        pt0 = P[0, 0] * tau[r, 0] + P[1, 0] * tau[r, 1]
+        pt1 = P[0, 1] * tau[r, 0] + P[1, 1] * tau[r, 1]
+        pt2 = P[0, 2] * tau[r, 0] + P[1, 2] * tau[r, 1]
+        th = x[r, 0]
+        p1 = x[r, 1]
+        p2 = x[r, 2]
+        v1 = x[r, 3]
+        v2 = x[r, 4]
+        for _ in range(substeps):
+            k1, a1, b1 = _rhs3(p1, p2, v1, v2, pt0, pt1, pt2, h10, h20, h21, d0, d1, d2)
+            w1 = v1 + ha * a1  # stage 2 velocities (= its phi rates)
+            w2 = v2 + ha * b1
+            k2, a2, b2 = _rhs3(p1 + ha * v1, p2 + ha * v2, w1, w2, pt0, pt1, pt2, h10, h20, h21, d0, d1, d2)
+            y1 = v1 + ha * a2
+            y2 = v2 + ha * b2
+            k3, a3, b3 = _rhs3(p1 + ha * w1, p2 + ha * w2, y1, y2, pt0, pt1, pt2, h10, h20, h21, d0, d1, d2)
+            z1 = v1 + h * a3
+            z2 = v2 + h * b3
+            k4, a4, b4 = _rhs3(p1 + h * y1, p2 + h * y2, z1, z2, pt0, pt1, pt2, h10, h20, h21, d0, d1, d2)
+            th = th + c6 * (((k1 + 2.0 * k2) + 2.0 * k3) + k4)
+            p1 = p1 + c6 * (((v1 + 2.0 * w1) + 2.0 * y1) + z1)
+            p2 = p2 + c6 * (((v2 + 2.0 * w2) + 2.0 * y2) + z2)
+            v1 = v1 + c6 * (((a1 + 2.0 * a2) + 2.0 * a3) + a4)
+            v2 = v2 + c6 * (((b1 + 2.0 * b2) + 2.0 * b3) + b4)
+        out[r, 0] = th
+        out[r, 1] = p1
+        out[r, 2] = p2
+        out[r, 3] = v1
+        out[r, 4] = v2
 
 
 @numba.njit(**_JIT)

@@ -221,3 +221,17 @@ def test_space_square_holonomy_batched_over_sides_equals_one_side_at_a_time():
     assert isinstance(space_square_holonomy(sysm, phi0, 0.3), float)
     np.testing.assert_allclose(batched, one, rtol=0, atol=1e-14)
     assert space_square_holonomy(sysm, phi0, 0.0) == 0.0
+
+
+def test_ppr_holonomy_grid_batched_equals_the_scalar_map():
+    """The batched bracketing grid of `ppr_side` is the closed-form map of each side to rounding
+    (both orientations, headings, the fold of the half angle included)."""
+    from baselines.classical.holonomy import _ppr_holonomy_grid
+
+    rng = np.random.default_rng(5)
+    grid = np.linspace(-4.0, 4.0, 801)
+    for _ in range(20):
+        q3, alpha, heading = rng.uniform(-np.pi, np.pi), rng.uniform(0.2, 1.0), rng.uniform(-np.pi, np.pi)
+        for ccw in (True, False):
+            one = np.array([ppr_holonomy(q3, float(d), alpha, heading, ccw) for d in grid])
+            np.testing.assert_allclose(_ppr_holonomy_grid(q3, grid, alpha, heading, ccw), one, rtol=0, atol=1e-11)

@@ -70,15 +70,41 @@ def ppr_holonomy(q3: float, delta: float, alpha: float, heading: float = 0.0, cc
     return ppr_square_q3(q3, delta, alpha, heading, ccw) - q3
 
 
+def _scale_tan_array(q: np.ndarray, factor: np.ndarray, shift: float) -> np.ndarray:
+    """`_scale_tan` elementwise on arrays (numpy's tan/atan: equal to math's to rounding)."""
+    a = 0.5 * (q + shift)
+    k = np.round(a / math.pi)  # half to even, as round()
+    a0 = a - k * math.pi
+    return 2.0 * (np.arctan(factor * np.tan(a0)) + k * math.pi) - shift
+
+
+def _ppr_holonomy_grid(q3: float, deltas: np.ndarray, alpha: float, heading: float, ccw: bool) -> np.ndarray:
+    """`ppr_holonomy` on an array of sides, batched; values within rounding of the scalar map."""
+    q = np.full(deltas.shape, q3 - heading)
+    ex, ey = np.exp(-alpha * deltas), np.exp(alpha * deltas)
+    if ccw:
+        q = _scale_tan_array(_scale_tan_array(q, ex, 0.0), ey, math.pi / 2)
+        q = _scale_tan_array(_scale_tan_array(q, 1.0 / ex, 0.0), 1.0 / ey, math.pi / 2)
+    else:
+        q = _scale_tan_array(_scale_tan_array(q, ey, math.pi / 2), ex, 0.0)
+        q = _scale_tan_array(_scale_tan_array(q, 1.0 / ey, math.pi / 2), 1.0 / ex, 0.0)
+    return q + heading - q3
+
+
 def ppr_side(q3: float, gamma: float, alpha: float, heading: float = 0.0, delta_max: float = 4.0, ccw: bool | None = None) -> tuple[float, bool]:
     """Side delta (and orientation) of the square with holonomy gamma from q3; smallest |delta|.
 
     ccw=None tries both orientations. Raises ValueError if no |delta| <= delta_max works.
+    The bracketing grid is evaluated batched; where the batched value is within 1e-9 of 0 the
+    exact scalar map is used instead, so the signs, hence the brackets and the roots (Brent's
+    method on the scalar map), are those of a point-by-point evaluation.
     """
     best: tuple[float, bool] | None = None
     grid = np.linspace(-delta_max, delta_max, 801)
     for orient in ((True, False) if ccw is None else (ccw,)):
-        f = np.array([ppr_holonomy(q3, d, alpha, heading, orient) - gamma for d in grid])
+        f = _ppr_holonomy_grid(q3, grid, alpha, heading, orient) - gamma
+        for i in np.flatnonzero(~(np.abs(f) >= 1e-9)):  # near 0 (or not finite): exact
+            f[i] = ppr_holonomy(q3, float(grid[i]), alpha, heading, orient) - gamma
         for i in np.flatnonzero(np.sign(f[:-1]) * np.sign(f[1:]) <= 0):
             if f[i] == 0.0 and f[i + 1] == 0.0:
                 continue

@@ -471,6 +471,7 @@ class HolonomyLiftAgent(ClassicalAgent):
         self.move_a = np.zeros((0, 2))
         self.move_b = np.zeros((0, 2))
         self.move_T = np.ones(0)
+        self.has_move = np.zeros(0, dtype=bool)  # moves[i] is not empty
         self.stage = np.zeros(0, dtype=np.int64)
         self.cycles_done = np.zeros(0, dtype=np.int64)
         self.t1 = np.zeros(0)
@@ -484,6 +485,7 @@ class HolonomyLiftAgent(ClassicalAgent):
         self.move_a = np.zeros((n_envs, 2))
         self.move_b = np.zeros((n_envs, 2))
         self.move_T = np.ones(n_envs)
+        self.has_move = np.zeros(n_envs, dtype=bool)
         self.stage = np.zeros(n_envs, dtype=np.int64)
         self.cycles_done = np.zeros(n_envs, dtype=np.int64)
         self.t1 = np.full(n_envs, np.nan)
@@ -494,6 +496,7 @@ class HolonomyLiftAgent(ClassicalAgent):
         super().reset_envs(mask)
         for i in np.flatnonzero(mask):
             self.moves[i] = []
+            self.has_move[i] = False
             self.stage[i] = 0
             self.cycles_done[i] = 0
             self.t1[i] = np.nan
@@ -520,6 +523,7 @@ class HolonomyLiftAgent(ClassicalAgent):
     def _set_moves(self, i: int, moves: list[tuple[np.ndarray, np.ndarray, float]]) -> None:
         """Replace env i's remaining moves (and the mirror of the current one)."""
         self.moves[i] = moves
+        self.has_move[i] = bool(moves)
         if moves:
             a, b, T = moves[0]
             self.move_a[i], self.move_b[i], self.move_T[i] = a, b, T
@@ -545,8 +549,7 @@ class HolonomyLiftAgent(ClassicalAgent):
 
     def _moving(self) -> np.ndarray:
         """Envs tracking a move (stage 1 or 2 with a move left), (B,) bool."""
-        has = np.fromiter((bool(m) for m in self.moves), dtype=bool, count=len(self.moves))
-        return ((self.stage == 1) | (self.stage == 2)) & has
+        return ((self.stage == 1) | (self.stage == 2)) & self.has_move
 
     def update(self, e, t):
         t = np.asarray(t, dtype=float)
@@ -565,6 +568,7 @@ class HolonomyLiftAgent(ClassicalAgent):
         for i in np.flatnonzero(ends):
             phi = phi_all[i]
             self.moves[i].pop(0)
+            self.has_move[i] = bool(self.moves[i])
             self.move_start[i] = t[i]
             if self.moves[i]:
                 a0, b0, _ = self.moves[i][0]

@@ -260,7 +260,7 @@ def space_square_holonomy(system, phi: np.ndarray, delta, nodes: int = 24):
     return float(total[0]) if d.ndim == 0 else total.reshape(d.shape)
 
 
-#: (body parameters, phi, delta_max) -> (grid of sides, holonomy per side) of `space_side`
+#: (system class, body parameters, phi, delta_max) -> (grid of sides, holonomy per side) of `space_side`
 _SIDE_GRID_CACHE: dict = {}
 _SIDE_GRID_CACHE_SIZE = 64
 
@@ -274,7 +274,7 @@ def _side_grid(system, phi: np.ndarray, delta_max: float) -> tuple[np.ndarray, n
     """
     phi = np.asarray(phi, dtype=float)
     try:
-        key = (system.params, phi.tobytes(), phi.shape, float(delta_max))
+        key = (type(system), system.params, phi.tobytes(), phi.shape, float(delta_max))
         hash(key)
     except (AttributeError, TypeError):  # a system without hashable parameters: no reuse
         key = None

@@ -26,6 +26,11 @@ below evaluates vdot as P thetaddot with thetaddot = B^{-1} (P^T tau - n): for a
 zero angular momentum the full equations and the reduced ones coincide, because the rows of
 [1 G]^{-1} below the first are P (P 1 = 0, P G = I), so P B^{-1} P^T = (G^T B G)^{-1}.
 
+The env's plant integrates this model with compiled row kernels when numba is available
+(`space_robot_kernels`: the same right-hand side and RK4 stages, equal to the numpy path to
+rounding; `SpaceRobotDynamic.flow`, `.computed_torque`); the numpy kernels here stay the
+reference and the fallback.
+
 `tests/test_space_robot_dynamics.py` checks the kernel against (i) the reduced model in the
 chapter's form (M, m by sympy from the geometric B), (ii) the Euler-Lagrange equations
 derived by sympy from the kinetic energy and integrated in theta with solve_ivp,

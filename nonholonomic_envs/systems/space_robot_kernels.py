@@ -24,6 +24,12 @@ so the results agree to rounding, not bitwise; tests/test_space_robot_dynamics.p
 against `xdot`/np.linalg.solve, the sympy reduced model and solve_ivp. No branch tests for
 finiteness: a NaN/inf state or torque propagates to a non-finite result, which the env turns
 into a numerical fault as before.
+
+Layout: `flow_rows` and `computed_torque_rows` work for any n (D, the diagonal of B, is passed
+as a tuple, so n is a compile-time constant and the small loops are specialized per n);
+`flow_rows3` is the three-body flow (every default env) written out on scalars. numba keeps
+the machine code in its on-disk cache next to this file: the first use after a change of
+this file compiles (seconds), later processes load it.
 """
 
 from __future__ import annotations
@@ -211,8 +217,8 @@ def _rhs3(p1, p2, v1, v2, pt0, pt1, pt2, h10, h20, h21, d0, d1, d2):  # pragma: 
 
     The same formulas as the general kernel (B of (7.31) with b_ij = H_ij c_ij, s(phi) of
     (7.33), the velocity terms n, the LDL^T solve of B thetaddot = P^T tau - n and vdot =
-    P thetaddot) with every intermediate a local scalar, so the compiler keeps them in
-    registers: ~2.5x faster than the general loops over small arrays. theta_i - theta_j:
+    P thetaddot) with every intermediate a local scalar, which the compiler keeps in
+    registers (the general kernel goes through small n x n work arrays). theta_i - theta_j:
     theta_2 - theta_1 = phi_1, theta_3 - theta_2 = phi_2, theta_3 - theta_1 = phi_1 + phi_2."""
     c10 = math.cos(p1)
     s10 = math.sin(p1)

@@ -70,15 +70,41 @@ def ppr_holonomy(q3: float, delta: float, alpha: float, heading: float = 0.0, cc
     return ppr_square_q3(q3, delta, alpha, heading, ccw) - q3
 
 
+def _scale_tan_array(q: np.ndarray, factor: np.ndarray, shift: float) -> np.ndarray:
+    """`_scale_tan` elementwise on arrays (numpy's tan/atan: equal to math's to rounding)."""
+    a = 0.5 * (q + shift)
+    k = np.round(a / math.pi)  # half to even, as round()
+    a0 = a - k * math.pi
+    return 2.0 * (np.arctan(factor * np.tan(a0)) + k * math.pi) - shift
+
+
+def _ppr_holonomy_grid(q3: float, deltas: np.ndarray, alpha: float, heading: float, ccw: bool) -> np.ndarray:
+    """`ppr_holonomy` on an array of sides, batched; values within rounding of the scalar map."""
+    q = np.full(deltas.shape, q3 - heading)
+    ex, ey = np.exp(-alpha * deltas), np.exp(alpha * deltas)
+    if ccw:
+        q = _scale_tan_array(_scale_tan_array(q, ex, 0.0), ey, math.pi / 2)
+        q = _scale_tan_array(_scale_tan_array(q, 1.0 / ex, 0.0), 1.0 / ey, math.pi / 2)
+    else:
+        q = _scale_tan_array(_scale_tan_array(q, ey, math.pi / 2), ex, 0.0)
+        q = _scale_tan_array(_scale_tan_array(q, 1.0 / ey, math.pi / 2), 1.0 / ex, 0.0)
+    return q + heading - q3
+
+
 def ppr_side(q3: float, gamma: float, alpha: float, heading: float = 0.0, delta_max: float = 4.0, ccw: bool | None = None) -> tuple[float, bool]:
     """Side delta (and orientation) of the square with holonomy gamma from q3; smallest |delta|.
 
     ccw=None tries both orientations. Raises ValueError if no |delta| <= delta_max works.
+    The bracketing grid is evaluated batched; where the batched value is within 1e-9 of 0 the
+    exact scalar map is used instead, so the signs, hence the brackets and the roots (Brent's
+    method on the scalar map), are those of a point-by-point evaluation.
     """
     best: tuple[float, bool] | None = None
     grid = np.linspace(-delta_max, delta_max, 801)
     for orient in ((True, False) if ccw is None else (ccw,)):
-        f = np.array([ppr_holonomy(q3, d, alpha, heading, orient) - gamma for d in grid])
+        f = _ppr_holonomy_grid(q3, grid, alpha, heading, orient) - gamma
+        for i in np.flatnonzero(~(np.abs(f) >= 1e-9)):  # near 0 (or not finite): exact
+            f[i] = ppr_holonomy(q3, float(grid[i]), alpha, heading, orient) - gamma
         for i in np.flatnonzero(np.sign(f[:-1]) * np.sign(f[1:]) <= 0):
             if f[i] == 0.0 and f[i + 1] == 0.0:
                 continue
@@ -210,28 +236,64 @@ def space_square_holonomy(system, phi: np.ndarray, delta, nodes: int = 24):
     line integral of s along the closed path, whatever the speed: integrated per side by
     Gauss-Legendre quadrature of the model's s (the `forward integration of (7.52)` of
     section 7.8.4). Sides: phi_1 += delta, phi_2 += delta, phi_1 -= delta, phi_2 -= delta.
-    `delta` may be an array of sides (one batched call of s per side of the square): the
-    result then has its shape, else it is a float.
+    `delta` may be an array of sides (one batched call of s for the four sides of every
+    square): the result then has its shape, else it is a float.
     """
     x, wq = gauss_legendre_unit(nodes)
     d = np.asarray(delta, dtype=float)
     D = d.reshape(-1)
+    sides = ((0, 1.0), (1, 1.0), (0, -1.0), (1, -1.0))
     p = np.repeat(np.asarray(phi, dtype=float)[None], D.size, axis=0)  # (K, 2) current corner
-    total = np.zeros(D.size)
-    for j, sign in ((0, 1.0), (1, 1.0), (0, -1.0), (1, -1.0)):
+    pts = np.empty((4, D.size, nodes, 2))
+    steps = []
+    for k, (j, sign) in enumerate(sides):
         step = sign * D
-        pts = np.repeat(p[:, None, :], nodes, axis=1)  # (K, nodes, 2)
-        pts[:, :, j] += x[None, :] * step[:, None]
-        q = np.concatenate([np.zeros(pts.shape[:-1] + (1,)), pts], axis=-1)
-        total += np.sum(wq * system.s(q)[..., j], axis=-1) * step
+        pts[k] = p[:, None, :]
+        pts[k, :, :, j] += x[None, :] * step[:, None]
+        steps.append(step)
         p[:, j] += step
+    q = np.concatenate([np.zeros(pts.shape[:-1] + (1,)), pts], axis=-1)
+    s = system.s(q)  # (4, K, nodes, 2)
+    total = np.zeros(D.size)
+    for k, (j, _) in enumerate(sides):
+        total += np.sum(wq * s[k, ..., j], axis=-1) * steps[k]
     return float(total[0]) if d.ndim == 0 else total.reshape(d.shape)
+
+
+#: (system class, body parameters, phi, delta_max) -> (grid of sides, holonomy per side) of `space_side`
+_SIDE_GRID_CACHE: dict = {}
+_SIDE_GRID_CACHE_SIZE = 64
+
+
+def _side_grid(system, phi: np.ndarray, delta_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """The bracketing grid of `space_side` and the holonomy h(delta) on it.
+
+    h depends on the shape phi (and the body parameters), not on gamma: an agent plans every
+    episode towards the same goal shape, so the 721-side batched quadrature is done once per
+    (parameters, phi, delta_max) and reused (the same values, so the same brackets and roots).
+    """
+    phi = np.asarray(phi, dtype=float)
+    try:
+        key = (type(system), system.params, phi.tobytes(), phi.shape, float(delta_max))
+        hash(key)
+    except (AttributeError, TypeError):  # a system without hashable parameters: no reuse
+        key = None
+    if key is not None and key in _SIDE_GRID_CACHE:
+        return _SIDE_GRID_CACHE[key]
+    grid = np.linspace(-delta_max, delta_max, 721)
+    h = space_square_holonomy(system, phi, grid)
+    grid.flags.writeable = False
+    h.flags.writeable = False
+    if key is not None:
+        if len(_SIDE_GRID_CACHE) >= _SIDE_GRID_CACHE_SIZE:
+            _SIDE_GRID_CACHE.clear()
+        _SIDE_GRID_CACHE[key] = (grid, h)
+    return grid, h
 
 
 def space_side(system, phi: np.ndarray, gamma: float, delta_max: float = math.pi, max_cycles: int = 8) -> tuple[float, int]:
     """Smallest number of cycles N and side delta (smallest |delta|) with N h(delta) = gamma."""
-    grid = np.linspace(-delta_max, delta_max, 721)
-    h = space_square_holonomy(system, phi, grid)
+    grid, h = _side_grid(system, phi, delta_max)
     for N in range(1, max_cycles + 1):
         f = N * h - gamma
         best = None
@@ -300,41 +362,46 @@ class HolonomySpaceRobotAgent(ClassicalAgent):
         self.corner[mask] = 0
         self.t1[mask] = np.nan
 
-    def _corners(self, i: int) -> list[np.ndarray]:
-        f, d = self.goal[1:], self.delta[i]
-        return [f + [d, 0.0], f + [d, d], f + [0.0, d], f.copy()] * int(self.cycles[i])
+    #: corner c of the square is phi_f + _CORNER_OFFSETS[c % 4] * Delta (4 corners per cycle)
+    _CORNER_OFFSETS = np.array([[1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.0, 0.0]])
+
+    def _targets(self) -> np.ndarray:
+        """The current corner of every env's square, (B, 2) (meaningful in stage 2)."""
+        return self.goal[1:] + self._CORNER_OFFSETS[self.corner % 4] * self.delta[:, None]
 
     def update(self, e, t):
         tol = 1e-6
-        for i in range(e.shape[0]):
-            if self.stage[i] == 1 and np.all(np.abs(e[i, 1:]) < tol):
-                self.t1[i] = t[i]
-                theta1 = float(e[i, 0] + self.goal[0])
-                self.theta1_t1[i] = theta1
-                gamma = float(wrap(-e[i, 0]))
-                if abs(gamma) < tol:
-                    self.stage[i] = 3
-                    continue
-                self.delta[i], self.cycles[i] = space_side(self.model, self.goal[1:], gamma, self.delta_max)
-                self.stage[i], self.corner[i] = 2, 0
-            if self.stage[i] == 2:
-                corners = self._corners(i)
-                phi = e[i, 1:] + self.goal[1:]
-                while self.corner[i] < len(corners) and np.all(np.abs(corners[self.corner[i]] - phi) < tol):
-                    self.corner[i] += 1
-                if self.corner[i] >= len(corners):
-                    self.stage[i] = 3
+        shaped = (self.stage == 1) & np.all(np.abs(e[:, 1:]) < tol, axis=-1)
+        for i in np.flatnonzero(shaped):
+            self.t1[i] = t[i]
+            theta1 = float(e[i, 0] + self.goal[0])
+            self.theta1_t1[i] = theta1
+            gamma = float(wrap(-e[i, 0]))
+            if abs(gamma) < tol:
+                self.stage[i] = 3
+                continue
+            self.delta[i], self.cycles[i] = space_side(self.model, self.goal[1:], gamma, self.delta_max)
+            self.stage[i], self.corner[i] = 2, 0
+        # pass every corner already reached (one joint at a time, so a corner can coincide
+        # with the position only at the end of its side)
+        phi = e[:, 1:] + self.goal[1:]
+        while True:
+            left = (self.stage == 2) & (self.corner < 4 * self.cycles)
+            hit = left & np.all(np.abs(self._targets() - phi) < tol, axis=-1)
+            if not hit.any():
+                break
+            self.corner[hit] += 1
+        self.stage[(self.stage == 2) & (self.corner >= 4 * self.cycles)] = 3
 
     def control(self, e, t):
         u = np.zeros((e.shape[0], 2))
-        for i in range(e.shape[0]):
-            if self.stage[i] == 1:
-                u[i] = np.clip(-e[i, 1:] / self.dt, -self.k_phi, self.k_phi)
-            elif self.stage[i] == 2:
-                target = self._corners(i)[self.corner[i]]
-                err = target - (e[i, 1:] + self.goal[1:])
-                j = int(np.argmax(np.abs(err)))  # one joint at a time (a side of the square)
-                u[i, j] = np.clip(err[j] / self.dt, -self.k_theta, self.k_theta)
+        s1 = self.stage == 1
+        u[s1] = np.clip(-e[s1, 1:] / self.dt, -self.k_phi, self.k_phi)
+        s2 = np.flatnonzero(self.stage == 2)
+        if s2.size:
+            err = self._targets()[s2] - (e[s2, 1:] + self.goal[1:])
+            j = np.argmax(np.abs(err), axis=-1)  # one joint at a time (a side of the square)
+            u[s2, j] = np.clip(err[np.arange(s2.size), j] / self.dt, -self.k_theta, self.k_theta)
         return u
 
 
@@ -345,9 +412,13 @@ def is_three_body_space_robot_order2(c: EnvConstants) -> bool:
 
 
 def _quintic(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Rest-to-rest profile p(s) = 10 s^3 - 15 s^4 + 6 s^5 on [0, 1] and its first two derivatives."""
+    """Rest-to-rest profile p(s) = 10 s^3 - 15 s^4 + 6 s^5 on [0, 1] and its first two derivatives.
+
+    In Horner form with products only (no `**`): numpy's array power and the scalar pow may
+    differ in the last bit, and a batch of envs must get the references of single envs."""
     s = np.clip(s, 0.0, 1.0)
-    return 10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4, 60 * s - 180 * s**2 + 120 * s**3
+    s2 = s * s
+    return s2 * s * (10.0 + s * (-15.0 + 6.0 * s)), s2 * (30.0 + s * (-60.0 + 30.0 * s)), s * (60.0 + s * (-180.0 + 120.0 * s))
 
 
 class HolonomyLiftAgent(ClassicalAgent):
@@ -392,8 +463,15 @@ class HolonomyLiftAgent(ClassicalAgent):
         self.k_p, self.k_d, self.t_min, self.accel_fraction = float(k_p), float(k_d), float(t_min), float(accel_fraction)
         self.theta_tol, self.max_corrections, self.settle, self.settle_timeout = float(theta_tol), int(max_corrections), float(settle), float(settle_timeout)
         self.delta_max = float(delta_max)
+        # moves[i]: the remaining moves (a, b, T) of env i; the current one, moves[i][0], is
+        # mirrored in the arrays move_a, move_b, move_T so that the references of all envs are
+        # evaluated together (only envs whose move ends touch the lists)
         self.moves: list[list[tuple[np.ndarray, np.ndarray, float]]] = []
         self.move_start = np.zeros(0)
+        self.move_a = np.zeros((0, 2))
+        self.move_b = np.zeros((0, 2))
+        self.move_T = np.ones(0)
+        self.has_move = np.zeros(0, dtype=bool)  # moves[i] is not empty
         self.stage = np.zeros(0, dtype=np.int64)
         self.cycles_done = np.zeros(0, dtype=np.int64)
         self.t1 = np.zeros(0)
@@ -404,6 +482,10 @@ class HolonomyLiftAgent(ClassicalAgent):
         super().allocate(n_envs)
         self.moves = [[] for _ in range(n_envs)]
         self.move_start = np.zeros(n_envs)
+        self.move_a = np.zeros((n_envs, 2))
+        self.move_b = np.zeros((n_envs, 2))
+        self.move_T = np.ones(n_envs)
+        self.has_move = np.zeros(n_envs, dtype=bool)
         self.stage = np.zeros(n_envs, dtype=np.int64)
         self.cycles_done = np.zeros(n_envs, dtype=np.int64)
         self.t1 = np.full(n_envs, np.nan)
@@ -414,6 +496,7 @@ class HolonomyLiftAgent(ClassicalAgent):
         super().reset_envs(mask)
         for i in np.flatnonzero(mask):
             self.moves[i] = []
+            self.has_move[i] = False
             self.stage[i] = 0
             self.cycles_done[i] = 0
             self.t1[i] = np.nan
@@ -430,11 +513,20 @@ class HolonomyLiftAgent(ClassicalAgent):
         d = float(np.max(np.abs(b - a)))
         if d == 0.0:
             return self.t_min
-        Ms = [self.plant.dynamics.M(np.concatenate([[0.0], p])[None])[0] for p in (a, b, 0.5 * (a + b))]
+        pts = np.stack([a, b, 0.5 * (a + b)])
+        Ms = self.plant.dynamics.M(np.concatenate([np.zeros((3, 1)), pts], axis=-1))  # (3, 2, 2), one call
         a_lim = self.accel_fraction * float(np.min(self.constants.u_max)) / max(float(np.max(np.sum(np.abs(M), axis=-1))) for M in Ms)
         if not self.torque:
             a_lim = self.accel_fraction * float(np.min(self.constants.u_max))
         return max(self.t_min, math.sqrt(5.78 * d / a_lim))
+
+    def _set_moves(self, i: int, moves: list[tuple[np.ndarray, np.ndarray, float]]) -> None:
+        """Replace env i's remaining moves (and the mirror of the current one)."""
+        self.moves[i] = moves
+        self.has_move[i] = bool(moves)
+        if moves:
+            a, b, T = moves[0]
+            self.move_a[i], self.move_b[i], self.move_T[i] = a, b, T
 
     def _square(self, i: int, phi: np.ndarray, gamma: float) -> None:
         delta, cycles = space_side(self.model, self.goal[1:], gamma, self.delta_max)
@@ -442,55 +534,67 @@ class HolonomyLiftAgent(ClassicalAgent):
         f = self.goal[1:]
         corners = [f + [delta, 0.0], f + [delta, delta], f + [0.0, delta], f.copy()] * cycles
         pts = [phi, *corners]
-        self.moves[i] = [(pts[j], pts[j + 1], self._duration(pts[j], pts[j + 1])) for j in range(len(corners))]
+        self._set_moves(i, [(pts[j], pts[j + 1], self._duration(pts[j], pts[j + 1])) for j in range(len(corners))])
 
-    def _reference(self, i: int, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
-        a, b, T = self.moves[i][0]
-        s = (t - self.move_start[i]) / T
-        p, dp, ddp = _quintic(np.asarray(s))
-        return a + (b - a) * p, (b - a) * dp / T, (b - a) * ddp / T**2, bool(s >= 1.0)
+    def _progress(self, t: np.ndarray) -> np.ndarray:
+        """s = (t - start) / T of every env's current move, (B,)."""
+        return (t - self.move_start) / self.move_T
+
+    def _references(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(phi_r, phi_r', phi_r'') (B, 2) of every env's current move at times t."""
+        T = self.move_T
+        p, dp, ddp = _quintic(self._progress(t))
+        d = self.move_b - self.move_a
+        return self.move_a + d * p[:, None], d * dp[:, None] / T[:, None], d * ddp[:, None] / (T * T)[:, None]
+
+    def _moving(self) -> np.ndarray:
+        """Envs tracking a move (stage 1 or 2 with a move left), (B,) bool."""
+        return ((self.stage == 1) | (self.stage == 2)) & self.has_move
 
     def update(self, e, t):
-        for i in range(e.shape[0]):
-            phi, v = e[i, 1:3] + self.goal[1:], e[i, 3:5]
-            if self.stage[i] == 0:  # plan phase 1
-                self.moves[i] = [(phi.copy(), self.goal[1:].copy(), self._duration(phi, self.goal[1:]))]
-                self.move_start[i] = t[i]
-                self.stage[i] = 1
+        t = np.asarray(t, dtype=float)
+        phi_all, v_all = e[:, 1:3] + self.goal[1:], e[:, 3:5]
+        # envs whose current move ends now (a move ends when its time is over and the joints
+        # are settled, or settle_timeout after its time); stage-0 envs only plan this step
+        over = self._progress(t) >= 1.0
+        late = t - self.move_start - self.move_T
+        settled = np.all(np.abs(self.move_b - phi_all) < self.settle, axis=-1) & np.all(np.abs(v_all) < self.settle, axis=-1)
+        ends = self._moving() & over & (settled | (late > self.settle_timeout))
+        for i in np.flatnonzero(self.stage == 0):  # plan phase 1
+            phi = phi_all[i]
+            self._set_moves(i, [(phi.copy(), self.goal[1:].copy(), self._duration(phi, self.goal[1:]))])
+            self.move_start[i] = t[i]
+            self.stage[i] = 1
+        for i in np.flatnonzero(ends):
+            phi = phi_all[i]
+            self.moves[i].pop(0)
+            self.has_move[i] = bool(self.moves[i])
+            self.move_start[i] = t[i]
+            if self.moves[i]:
+                a0, b0, _ = self.moves[i][0]
+                self.moves[i][0] = (phi.copy(), b0, self._duration(phi, b0))  # start from where we are
+                self._set_moves(i, self.moves[i])
                 continue
-            if self.stage[i] == 3 or not self.moves[i]:
+            gamma = float(wrap(-e[i, 0]))
+            if self.stage[i] == 1:
+                self.t1[i], self.theta1_t1[i] = t[i], float(e[i, 0] + self.goal[0])
+            elif self.stage[i] == 2:
+                self.cycles_done[i] += 1
+            if abs(gamma) < self.theta_tol or (self.stage[i] == 2 and self.cycles_done[i] > self.max_corrections):
+                self.stage[i] = 3
                 continue
-            r, _, _, over = self._reference(i, t[i])
-            b = self.moves[i][0][1]
-            late = t[i] - self.move_start[i] - self.moves[i][0][2]
-            if over and ((np.all(np.abs(b - phi) < self.settle) and np.all(np.abs(v) < self.settle)) or late > self.settle_timeout):
-                self.moves[i].pop(0)
-                self.move_start[i] = t[i]
-                if self.moves[i]:
-                    a0, b0, _ = self.moves[i][0]
-                    self.moves[i][0] = (phi.copy(), b0, self._duration(phi, b0))  # start from where we are
-                    continue
-                gamma = float(wrap(-e[i, 0]))
-                if self.stage[i] == 1:
-                    self.t1[i], self.theta1_t1[i] = t[i], float(e[i, 0] + self.goal[0])
-                elif self.stage[i] == 2:
-                    self.cycles_done[i] += 1
-                if abs(gamma) < self.theta_tol or (self.stage[i] == 2 and self.cycles_done[i] > self.max_corrections):
-                    self.stage[i] = 3
-                    continue
-                self.stage[i] = 2
-                self._square(i, phi, gamma)
+            self.stage[i] = 2
+            self._square(i, phi, gamma)
 
     def control(self, e, t):
-        B = e.shape[0]
-        acc = np.zeros((B, 2))
-        for i in range(B):
-            phi, v = e[i, 1:3] + self.goal[1:], e[i, 3:5]
-            if self.stage[i] in (1, 2) and self.moves[i]:
-                r, dr, ddr, _ = self._reference(i, t[i])
-            else:
-                r, dr, ddr = self.goal[1:], np.zeros(2), np.zeros(2)
-            acc[i] = ddr + self.k_d * (dr - v) + self.k_p * (r - phi)
+        phi, v = e[:, 1:3] + self.goal[1:], e[:, 3:5]
+        r, dr, ddr = self._references(np.asarray(t, dtype=float))
+        moving = self._moving()[:, None]
+        # not moving (stage 3): hold phi_f with PD + computed torque
+        r = np.where(moving, r, self.goal[1:])
+        dr = np.where(moving, dr, 0.0)
+        ddr = np.where(moving, ddr, 0.0)
+        acc = ddr + self.k_d * (dr - v) + self.k_p * (r - phi)
         if not self.torque:
             return acc
         x = np.concatenate([e[:, :3] + self.goal, e[:, 3:5]], axis=-1)

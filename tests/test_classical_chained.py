@@ -24,6 +24,25 @@ def chain_rhs(v):
     return rhs
 
 
+def reference_averages(p, z0, chart, dt):
+    """Per-period input averages of plan p by solve_ivp (rtol 1e-12) of (7.45) with U = int u
+    appended (`simulate_plan(dense=True)`), U differenced on the control grid."""
+    from baselines.classical.chained import simulate_plan
+
+    sols = simulate_plan(p, z0, chart, dense=True)
+    n = len(z0)
+    K = int(math.ceil(p.duration / dt - 1e-9))
+    grid = np.minimum(np.arange(K + 1) * dt, p.duration)
+
+    def U(t):
+        for t0, d, sol in sols:
+            if t <= t0 + d + 1e-12:
+                return sol(min(max(t - t0, 0.0), d))[n:]
+        return sols[-1][2](sols[-1][1])[n:]
+
+    return np.diff(np.stack([U(float(t)) for t in grid]), axis=0) / dt
+
+
 def integrate(p, z0):
     z = np.asarray(z0, dtype=float)
     for seg in p.segments:
@@ -252,7 +271,6 @@ def test_sampled_inputs_equal_the_integral_by_solve_ivp(method, which):
     solve_ivp (rtol 1e-12) of the chained form augmented with U(t) = int u dt, U sampled on
     the control grid (`simulate_plan(dense=True)`); time-scaled plans included."""
     from baselines.classical.car import CarChart
-    from baselines.classical.chained import simulate_plan
 
     chart, z0 = {"car": (CarChart(1.2), np.array([0.3, 0.2, -0.3, 1.0])),
                  "unicycle": (UnicycleChart(), np.array([1.0, -0.5, 2.0])),
@@ -260,19 +278,7 @@ def test_sampled_inputs_equal_the_integral_by_solve_ivp(method, which):
     dt = 0.05
     for s in (1.0, 1.37):
         p = plan(method, z0, chart.goal_z(), **chart.default_timing(method)).scaled(s)
-        sols = simulate_plan(p, z0, chart, dense=True)
-        n = z0.shape[0]
-        K = int(math.ceil(p.duration / dt - 1e-9))
-        grid = np.minimum(np.arange(K + 1) * dt, p.duration)
-
-        def U(t):
-            for t0, d, sol in sols:
-                if t <= t0 + d + 1e-12:
-                    return sol(min(max(t - t0, 0.0), d))[n:]
-            t0, d, sol = sols[-1]
-            return sol(d)[n:]
-
-        expected = np.diff(np.stack([U(float(t)) for t in grid]), axis=0) / dt
+        expected = reference_averages(p, z0, chart, dt)
         got = sampled_inputs(p, z0, chart, dt)
         assert got.shape == expected.shape
         np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9)

@@ -18,14 +18,8 @@ from baselines.classical import spectral
 from baselines.classical.car import CarChart
 from baselines.classical.chained import IdentityChart, plan, sampled_inputs
 from baselines.classical.openloop import UnicycleChart
+from test_classical_chained import chain_rhs, reference_averages  # solve_ivp references of (7.45)
 
-
-def chain_rhs(v):
-    def rhs(t, z):
-        v1, v2 = v(t)
-        return np.concatenate([[v1, v2], z[1:-1] * v1])
-
-    return rhs
 
 
 def reference_trajectory(p, z0):
@@ -130,20 +124,6 @@ def test_polynomial_plan_chain_is_the_exact_polynomial():
 
 
 # ----- the per-period averages --------------------------------------------------------------------
-def reference_averages(p, z0, chart, dt):
-    """solve_ivp (rtol 1e-12) of (7.45) with U = int u appended, U differenced on the grid."""
-    sols = ch.simulate_plan(p, z0, chart, dense=True)
-    n = len(z0)
-    K = int(math.ceil(p.duration / dt - 1e-9))
-    grid = np.minimum(np.arange(K + 1) * dt, p.duration)
-
-    def U(t):
-        for t0, d, sol in sols:
-            if t <= t0 + d + 1e-12:
-                return sol(min(max(t - t0, 0.0), d))[n:]
-        return sols[-1][2](sols[-1][1])[n:]
-
-    return np.diff(np.stack([U(float(t)) for t in grid]), axis=0) / dt
 
 
 @pytest.mark.parametrize("method,z0,zf", [c for c in CASES if len(c[1]) >= 4])

@@ -203,7 +203,18 @@ def test_corrupt_and_stale_cells_are_recomputed(tmp_path):
     finally:
         del lba.PolarAgent.version
     assert set(stats.recomputed) == {("Unicycle-v0", "lbt_polar", s) for s in SUITES}
-    assert set(stats.recomputed.values()) == {"stale (agent version changed)"}
+    assert set(stats.recomputed.values()) == {"stale (agent or simulation code changed)"}
+    # 6. changed simulation code (an env, system or task source) makes every cell stale
+    import baselines.leaderboard.runner as runner
+
+    real = runner.simulation_version
+    runner.simulation_version = lambda: "changed-simulation-code"
+    try:
+        cells, stats = run_leaderboard(load_config(cfg_path), out, env_ids=["Unicycle-v0"], agent_names=agents, progress=False)
+    finally:
+        runner.simulation_version = real
+    assert set(stats.recomputed) == {("Unicycle-v0", a, s) for a in agents for s in SUITES}
+    assert set(stats.recomputed.values()) == {"stale (agent or simulation code changed)"}
 
 
 def test_same_seed_same_table_other_seed_other_starts(tmp_path):

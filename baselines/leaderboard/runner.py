@@ -25,12 +25,15 @@ Agent version: SHA-256 over the sources of the agent's package (every .py file i
 directory of the module defining its class, plus `baselines/agents.py`), the class's
 `version` attribute if any, the factory kwargs, and the agent's `fingerprint()` if it defines
 one (learned agents: the SHA-256 of their model file; an agent with a `model_path` attribute
-that is a file gets that file hashed automatically).
+that is a file gets that file hashed automatically), and the simulation code the cell ran on
+(`simulation_version`: every .py file of the `nonholonomic_envs` package), so that a change to
+an env, system or task also makes its old cells stale.
 """
 
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
 import inspect
 import json
@@ -341,6 +344,20 @@ def _sha_file(path: Path, h: "hashlib._Hash") -> None:
     h.update(path.read_bytes())
 
 
+@functools.lru_cache(maxsize=1)
+def simulation_version() -> str:
+    """SHA-256 (hex, 16 chars) of the sources of the `nonholonomic_envs` package (systems,
+    tasks, envs, integrators, compiled kernels): what every cell's rollouts ran on."""
+    import nonholonomic_envs
+
+    root = Path(inspect.getsourcefile(nonholonomic_envs) or "").parent
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")):
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def agent_version(agent: Any, factory_kwargs: dict[str, Any] | None = None) -> str:
     """SHA-256 (hex, 16 chars) identifying the agent's code and data (see module docstring)."""
     h = hashlib.sha256()
@@ -364,6 +381,7 @@ def agent_version(agent: Any, factory_kwargs: dict[str, Any] | None = None) -> s
     mp = getattr(agent, "model_path", None)
     if mp is not None and Path(str(mp)).is_file():
         _sha_file(Path(str(mp)), h)
+    h.update(simulation_version().encode())
     return h.hexdigest()[:16]
 
 
@@ -423,7 +441,7 @@ class CellStore:
         if d.get("suite_hash") != suite_hash:
             return None, "stale (suite definition changed)"
         if d.get("agent_version") != version:
-            return None, "stale (agent version changed)"
+            return None, "stale (agent or simulation code changed)"
         return CellResult(env_id, agent, suite, suite_hash, version, d["payload"]), ""
 
     def save(self, cell: CellResult) -> Path:

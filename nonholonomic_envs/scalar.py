@@ -88,6 +88,12 @@ def _owner(cls: type, name: str) -> type | None:
     return None
 
 
+def provided_by(obj: object, name: str, cls: type) -> bool:
+    """True if `obj.name` is `cls`'s own definition: not overridden by a subclass of it, not
+    shadowed by an instance attribute (what a fused or shortcut path may rely on)."""
+    return _owner(type(obj), name) is cls and name not in getattr(obj, "__dict__", {})
+
+
 def twin_is_current(obj: object, pairs: Iterable[tuple[str, str]]) -> bool:
     """True if, for each (batched, scalar) method pair, the scalar twin is at least as derived.
 

@@ -62,7 +62,7 @@ from gymnasium import spaces
 
 from nonholonomic_envs.envs.goal import GOAL_OPTIONS, GoalMode, split_goal_options
 from nonholonomic_envs.envs.tasks import ORDER2_TASK_FIELDS, PointStabilization, TaskConfig
-from nonholonomic_envs.scalar import compile_function, twin_is_current
+from nonholonomic_envs.scalar import compile_function, provided_by, twin_is_current
 from nonholonomic_envs.systems.base import System, check_positive, check_range
 
 #: Largest accepted control period dt [s].
@@ -481,10 +481,7 @@ class NonholonomicEnv(gym.Env):
         or an instance attribute), call what it forwards to. Same functions, same results,
         fewer Python calls per step. Re-bound when an instance dict changes (`_scalar_usable`)."""
         task, system = self.task, self.system
-
-        def base(obj: Any, name: str, cls: type) -> bool:
-            return getattr(type(obj), name, None) is cls.__dict__[name] and name not in getattr(obj, "__dict__", {})
-
+        base = provided_by
         self._sc_clip = self._clip_action_fn if base(self, "clip_action_scalar", NonholonomicEnv) else self.clip_action_scalar
         self._sc_error = system.relative_scalar if base(task, "error_scalar", PointStabilization) else task.error_scalar
         fn = getattr(task, "_evaluate_fn", None)
@@ -627,7 +624,6 @@ class NonholonomicEnv(gym.Env):
             self._scalar_watch_sizes = sizes
             self._scalar_watch_ok = not any(name in d for d, names in self._scalar_watch for name in names)
             self._bind_scalar_calls()
-            self._scalar_watch_sizes = (len(d_env), len(d_sys), len(d_task))  # binding added attributes
         return self._scalar_watch_ok
 
     def _after_step(self) -> None:

@@ -28,28 +28,23 @@ issue 9's throughput target is stated for.
 
 from __future__ import annotations
 
-import importlib.util
 import math
 from typing import Any, Callable
 
 import numpy as np
 
-from nonholonomic_envs.scalar import _owner
+from nonholonomic_envs.batch import cos_sin
+from nonholonomic_envs.jit import compiled, numba_available
+from nonholonomic_envs.scalar import provided_by
 
-__all__ = ["fused_step_for", "numba_available"]
+__all__ = ["fused_step_for"]
 
 
 PI = math.pi
 TWO_PI = 2.0 * math.pi
 
 
-def numba_available() -> bool:
-    """numba compiles the kernels; without it the vector env uses the numpy methods. (Imported
-    on first use only: `import nonholonomic_envs` stays fast.)"""
-    return importlib.util.find_spec("numba") is not None
-
-
-def _unicycle_kernel(q, goal, cg, sg, gstride, a, c, state, f, b, obs):  # pragma: no cover - compiled
+def _unicycle_kernel(q, goal, cg, sg, a, c, state, f, b, obs):  # pragma: no cover - compiled
     """One control period of `UnicycleEnv` for every row; False if a row is not finite.
 
     Row i, with the operations of (in order) `NonholonomicEnv.clip_action`,
@@ -88,8 +83,8 @@ def _unicycle_kernel(q, goal, cg, sg, gstride, a, c, state, f, b, obs):  # pragm
         state[i, 2] = th1
         dx = x - goal[i, 0]
         dy = y - goal[i, 1]
-        cs = cg[i * gstride]
-        sn = sg[i * gstride]
+        cs = cg[i]
+        sn = sg[i]
         # cos/sin of the new heading theta + w dt = mid + half from the flow's own values
         # (angle addition; cos(half) >= 0 for |half| <= pi/2), then rotated by the goal heading
         ch = math.sqrt(1.0 - sh * sh) if abs(half) <= 1.5 else math.cos(half)
@@ -131,24 +126,6 @@ def _unicycle_kernel(q, goal, cg, sg, gstride, a, c, state, f, b, obs):  # pragm
     return True
 
 
-_COMPILED: dict[str, Callable[..., bool]] = {}
-
-
-def _compiled(name: str, fn: Callable[..., bool]) -> Callable[..., bool]:
-    """fn compiled once per process (numba caches the machine code on disk, next to this file)."""
-    if name not in _COMPILED:
-        import numba
-
-        _COMPILED[name] = numba.njit(cache=True, nogil=True)(fn)
-    return _COMPILED[name]
-
-
-def _owned_by(obj: object, expected: dict[str, type]) -> bool:
-    """Every method name is provided by the expected class (not a subclass, not the instance)."""
-    d = getattr(obj, "__dict__", {})
-    return all(_owner(type(obj), name) is cls and name not in d for name, cls in expected.items())
-
-
 def fused_step_for(env: Any) -> Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[dict[str, np.ndarray], np.ndarray] | None] | None:
     """A fused `step(state, goal, a)` for this prototype env, or None (use the numpy path).
 
@@ -172,12 +149,13 @@ def fused_step_for(env: Any) -> Callable[[np.ndarray, np.ndarray, np.ndarray], t
     env_methods = {k: NonholonomicEnv for k in ("transition", "observe_error", "clip_action", "_clip_obs")}
     sys_methods = {"step": System, "singular": System, "flow": Unicycle, "wrap": Unicycle, "relative": Unicycle}
     task_methods = {k: PointStabilization for k in ("error", "observe_error", "is_success", "out_of_bounds", "reward", "error_norm")}
-    if not (_owned_by(env, env_methods) and _owned_by(system, sys_methods) and _owned_by(task, task_methods)):
+    expected = [(env, env_methods), (system, sys_methods), (task, task_methods)]
+    if not all(provided_by(obj, name, cls) for obj, methods in expected for name, cls in methods.items()):
         return None
     lo, hi = env._obs_clip
     if not (lo[2] == -1.0 and hi[2] == 1.0 and lo[3] == -1.0 and hi[3] == 1.0):
         return None  # the kernel writes cos/sin unclipped (their clip is then the identity)
-    kernel = _compiled("unicycle", _unicycle_kernel)
+    kernel = compiled(_unicycle_kernel)
     u_lo, u_hi = env._u_lo, env._u_hi
     if any(-a != b for a, b in zip(u_lo, u_hi)):
         return None  # the reward normalizes by u_max = the upper bound
@@ -191,19 +169,13 @@ def fused_step_for(env: Any) -> Callable[[np.ndarray, np.ndarray, np.ndarray], t
 
     def step(state: np.ndarray, goal: np.ndarray, a: np.ndarray):
         N = state.shape[0]
-        g2 = goal[:, 2]
-        if N > 1 and (g2 == g2[0]).all():  # one goal heading (a fixed goal): its cos/sin once
-            cg, sg = np.cos(g2[:1]), np.sin(g2[:1])
-            stride = 0
-        else:
-            cg, sg = np.cos(g2), np.sin(g2)
-            stride = 1
+        cg, sg = cos_sin(goal[:, 2])  # computed once when every goal heading is the same
         state_new = np.empty((N, 3))
         f = np.empty((2, N))
         b = np.empty((3, N), dtype=bool)
         obs = np.empty((N, 4), dtype=np.float32)
         ok = kernel(
-            np.ascontiguousarray(state, dtype=float), np.ascontiguousarray(goal, dtype=float), cg, sg, stride,
+            np.ascontiguousarray(state, dtype=float), np.ascontiguousarray(goal, dtype=float), cg, sg,
             np.ascontiguousarray(a, dtype=float), consts, state_new, f, b, obs,
         )
         if not ok:

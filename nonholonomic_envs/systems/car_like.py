@@ -35,6 +35,8 @@ from typing import Any, Callable
 import numpy as np
 import sympy as sp
 
+from nonholonomic_envs.jit import numba_available
+from nonholonomic_envs.scalar import provided_by
 from nonholonomic_envs.systems import car_like_kernels
 from nonholonomic_envs.systems.base import Params, SymbolicModel, System, param
 from nonholonomic_envs.systems.se2 import se2_compose, se2_relative
@@ -197,7 +199,7 @@ class CarLike(System):
         """ZOH step with the steering stop (`flow_with_steering_stop`); with numba, its
         compiled twin (`car_like_kernels.car_flow`: the same operations, bitwise equal), unless
         `free_qdot` is overridden (by a subclass or on the instance)."""
-        if type(self).free_qdot is CarLike.free_qdot and "free_qdot" not in self.__dict__ and car_like_kernels.available():
+        if provided_by(self, "free_qdot", CarLike) and numba_available():
             return car_like_kernels.car_flow(q, u, dt, float(self.params.l), float(self.params.phi_max), self.substeps, self.drive == "rear")
         return flow_with_steering_stop(self.free_qdot, q, u, dt, 3, float(self.params.phi_max), self.substeps)
 

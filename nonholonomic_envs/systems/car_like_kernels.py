@@ -13,19 +13,14 @@ flow's (tests/test_car_like_kernels.py compares them bitwise, and test_systems.p
 
 from __future__ import annotations
 
-import functools
-import importlib.util
 import math
 from typing import Callable
 
 import numpy as np
 
-__all__ = ["car_flow", "available"]
+from nonholonomic_envs.jit import compiled
 
-
-@functools.cache
-def available() -> bool:
-    return importlib.util.find_spec("numba") is not None
+__all__ = ["car_flow"]
 
 
 def _rhs_py(th, ph, u1, u2, l, rear):
@@ -89,17 +84,13 @@ def _kernel(q, u, dt, l, phi_max, substeps, rear, out):  # pragma: no cover - co
         out[i, 3] = x3
 
 
-_COMPILED: dict[str, Callable[..., None]] = {}
-
-
 def _compiled() -> Callable[..., None]:
-    if "flow" not in _COMPILED:
+    global _rhs
+    if _rhs is _rhs_py:  # the kernel is compiled against the compiled (inlined) right-hand side
         import numba
 
-        global _rhs
         _rhs = numba.njit(cache=True, inline="always")(_rhs_py)
-        _COMPILED["flow"] = numba.njit(cache=True, nogil=True)(_kernel)
-    return _COMPILED["flow"]
+    return compiled(_kernel)
 
 
 def car_flow(q: np.ndarray, u: np.ndarray, dt: float, l: float, phi_max: float, substeps: int, rear: bool) -> np.ndarray:

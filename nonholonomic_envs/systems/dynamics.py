@@ -65,6 +65,7 @@ from __future__ import annotations
 
 from abc import abstractmethod
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Callable, ClassVar, Sequence
 
 import numpy as np
@@ -134,10 +135,8 @@ def fused_lambdify(
         vals = fn(*comps) if fn is not None else []
         out = []
         for e, entries, const, full in zip(exprs, slots, consts, dense):
-            if full:  # every entry is an expression: no constant fill needed
-                res = np.empty(batch + e.shape)
-            else:
-                res = np.empty(batch + e.shape)
+            res = np.empty(batch + e.shape)
+            if not full:  # some entries are constants (when every one is an expression: no fill)
                 res[...] = const
             for i, j, k in entries:
                 res[..., i, j] = vals[k]
@@ -489,12 +488,10 @@ class ReducedKernels:
     #: instead of the terms, a batched solve and two einsums per call.
     FUSED_XDOT_MAX_DOF: ClassVar[int] = 3
 
-    @property
+    @cached_property
     def _xdot_fused(self) -> Callable[[np.ndarray, np.ndarray], np.ndarray] | None:
         """xdot(x, tau) as one lambdified expression of the components (None: too large)."""
-        if "_xdot_fn" not in self.__dict__:
-            self.__dict__["_xdot_fn"] = self._build_xdot() if self.model.dof <= self.FUSED_XDOT_MAX_DOF else None
-        return self.__dict__["_xdot_fn"]
+        return self._build_xdot() if self.model.dof <= self.FUSED_XDOT_MAX_DOF else None
 
     def _build_xdot(self) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
         red = self.model

@@ -40,6 +40,7 @@ pymunk rigid-body twin (`nonholonomic_envs.physics`).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any, Callable, ClassVar
@@ -48,6 +49,8 @@ import numpy as np
 import sympy as sp
 
 from nonholonomic_envs.integrators import rk4_step
+from nonholonomic_envs.jit import numba_available
+from nonholonomic_envs.scalar import provided_by
 from nonholonomic_envs.systems.base import Params, SymbolicModel
 from nonholonomic_envs.systems.second_order import SecondOrder
 from nonholonomic_envs.systems.space_robot import SpaceRobot, SpaceRobotParams, _exact
@@ -335,9 +338,8 @@ class SpaceRobotDynamic(SecondOrder):
         k = _row_kernels()
         if k is None:
             return None
-        mine = type(self).qdot is SpaceRobotDynamic.qdot and "qdot" not in self.__dict__
         dyn = self.dynamics
-        if not (mine and type(dyn).xdot is SpaceRobotDynamics.xdot and not {"xdot", "M"} & set(vars(dyn))):
+        if not (provided_by(self, "qdot", SpaceRobotDynamic) and provided_by(dyn, "xdot", SpaceRobotDynamics) and "M" not in vars(dyn)):
             return None
         return k
 
@@ -426,18 +428,14 @@ def _cse_lambdify(expr: sp.Matrix, q: tuple[sp.Symbol, ...]) -> Callable[[np.nda
     return evaluate
 
 
-_ROW_KERNELS: list = []
-
-
+@functools.cache
 def _row_kernels():
     """`space_robot_kernels` (imported, hence numba-compiled, on first use), or None without numba."""
-    if not _ROW_KERNELS:
-        try:
-            from nonholonomic_envs.systems import space_robot_kernels
-        except ImportError:  # numba missing: the numpy kernels
-            space_robot_kernels = None
-        _ROW_KERNELS.append(space_robot_kernels)
-    return _ROW_KERNELS[0]
+    if not numba_available():
+        return None
+    from nonholonomic_envs.systems import space_robot_kernels
+
+    return space_robot_kernels
 
 
 _SYMBOLIC_CACHE: dict = {}

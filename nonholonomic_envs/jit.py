@@ -22,7 +22,11 @@ def numba_available() -> bool:
 
 @functools.cache
 def compiled(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """fn compiled by numba (no fast-math: the IEEE operations as written), once per process."""
+    """fn compiled by numba (no fast-math: the IEEE operations as written), once per process.
+
+    Division follows numpy's error model (x / 0 is inf or nan, as in the numpy methods each
+    kernel reproduces) instead of Python's ZeroDivisionError check, which is also what lets
+    LLVM vectorize a loop that divides (a loop with an exception exit cannot be)."""
     import numba
 
-    return numba.njit(cache=True, nogil=True)(fn)
+    return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)

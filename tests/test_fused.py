@@ -98,6 +98,67 @@ def test_fused_step_falls_back_on_nonfinite_rows():
     assert i1["numerical_fault"][0] and te1[0] and np.all(np.isfinite(o1))
 
 
+def _assert_step_equals_numpy(env, step, q, goal, a):
+    N = len(q)
+    out = step(q, goal, a)
+    assert out is not None
+    fields, obs = out
+    ref = env.transition(q, goal, np.zeros(N), env.clip_action(a))
+    for name in ("state", "reward", "error", "success", "out_of_bounds", "terminated"):
+        got, want = np.asarray(fields[name]), np.asarray(getattr(ref, name))
+        assert np.array_equal(got, want), name
+        if got.dtype.kind == "f":  # also the sign of every zero
+            assert np.array_equal(np.signbit(got), np.signbit(want)), name
+    ref_obs = env.observe_error(ref.e, np.zeros(N), ref.state)
+    assert np.array_equal(obs[:, :2], ref_obs[:, :2]) and np.array_equal(np.signbit(obs[:, :2]), np.signbit(ref_obs[:, :2]))
+    np.testing.assert_allclose(obs, ref_obs, rtol=0, atol=F32_ULP_AT_1)
+
+
+def test_fused_branch_free_wrap_equals_numpy_mod_on_its_whole_range():
+    """The kernel's second loop wraps by one +-2 pi instead of `%`: the same values for
+    every angle it accepts (theta + w dt + pi in [-2 pi, 4 pi)), checked at both ends of
+    that range, at the multiples of 2 pi and at random headings over it; a heading beyond
+    it is handed to the numpy path (None)."""
+    env = gym.make("Unicycle-v0", goal_low=[-1.0, -1.0, -math.pi], goal_high=[1.0, 1.0, math.pi]).unwrapped
+    step = fused_step_for(env)
+    rng = np.random.default_rng(3)
+    two_pi = 2.0 * math.pi
+    edges = []
+    for x in (-two_pi, 0.0, two_pi, 2.0 * two_pi):
+        edges += [x, np.nextafter(x, -np.inf), np.nextafter(x, np.inf), x + 1e-12, x - 1e-12]
+    xw = np.array([e for e in edges if -two_pi <= e < 2.0 * two_pi] + list(rng.uniform(-two_pi, 2.0 * two_pi, 4000)))
+    N = len(xw)
+    a = np.zeros((N, 2))
+    a[:, 0] = rng.uniform(-1.0, 1.0, N)
+    q = np.column_stack([rng.uniform(-2, 2, N), rng.uniform(-2, 2, N), xw - math.pi])  # w = 0: the wrapped value is xw - pi
+    goal = np.column_stack([rng.uniform(-1, 1, N), rng.uniform(-1, 1, N), rng.uniform(-math.pi, math.pi, N)])
+    _assert_step_equals_numpy(env, step, q, goal, a)
+    a[:, 1] = rng.uniform(-1.0, 1.0, N) * env.u_max[1]  # and turning
+    q[:, 2] = rng.uniform(-3.0 * math.pi + 0.2, 3.0 * math.pi - 0.2, N)
+    _assert_step_equals_numpy(env, step, q, goal, a)
+    for far in (-3.0 * math.pi - 0.1, 3.0 * math.pi + 0.1, 1e6, -1e17):
+        q_far = q.copy()
+        q_far[5, 2] = far
+        a_far = a.copy()
+        a_far[5, 1] = 0.0
+        assert step(q_far, goal, a_far) is None, far
+
+
+def test_fused_goal_heading_zeros_keep_their_sign():
+    """The kernel reuses the goal heading's cos/sin while it repeats; +0.0 and -0.0 are
+    different inputs to sin (and to the observation's sign of zero) and are not reused."""
+    env = gym.make("Unicycle-v0").unwrapped
+    step = fused_step_for(env)
+    N = 64
+    q = np.zeros((N, 3))
+    q[::3, 1] = 1.0  # dy != 0 with cos = 1: ey = -sin(goal) dy + ...
+    goal = np.zeros((N, 3))
+    goal[1::2, 2] = -0.0
+    goal[10:14, 2] = 0.3
+    a = np.zeros((N, 2))
+    _assert_step_equals_numpy(env, step, q, goal, a)
+
+
 class _OtherReward(PointStabilization):
     def reward(self, e, u, u_max, dt, out_of_bounds):
         return super().reward(e, u, u_max, dt, out_of_bounds) - 1.0

@@ -33,7 +33,6 @@ from typing import Any, Callable
 
 import numpy as np
 
-from nonholonomic_envs.batch import cos_sin
 from nonholonomic_envs.jit import compiled, numba_available
 from nonholonomic_envs.scalar import provided_by
 
@@ -44,57 +43,89 @@ PI = math.pi
 TWO_PI = 2.0 * math.pi
 
 
-def _unicycle_kernel(q, goal, cg, sg, a, c, state, f, b, obs):  # pragma: no cover - compiled
-    """One control period of `UnicycleEnv` for every row; False if a row is not finite.
+def _unicycle_kernel(q, goal, a, c, state, reward, error, success, oob, terminated, obs, trig):  # pragma: no cover - compiled
+    """One control period of `UnicycleEnv` for every row; False if a row needs the numpy path.
 
     Row i, with the operations of (in order) `NonholonomicEnv.clip_action`,
     `integrators.unicycle_flow` (the exact ZOH flow of (7.26)), `Unicycle.wrap`,
     `se2_relative`, `PointStabilization.{is_success, out_of_bounds, reward, error_norm}`,
-    `encode_angles` and `NonholonomicEnv._clip_obs`."""
+    `encode_angles` and `NonholonomicEnv._clip_obs`.
+
+    Two loops, because the first holds every libm call (sin of the half turn, sin/cos of the
+    mean heading and of the goal heading, which LLVM pairs into one `sincos`) and a loop
+    with calls cannot be vectorized; the second is call- and branch-free, so LLVM runs it
+    4 rows per instruction. Vector IEEE add/mul/div/sqrt round exactly like the scalar ones
+    (no fast-math, no FMA contraction), so this changes no bit. To stay branch-free the
+    second loop wraps angles by one +-2 pi, which equals Python's/numpy's `%` when the angle
+    lies in [-2 pi, 4 pi) (fmod is exact there, and x - 2 pi is exact by Sterbenz's lemma);
+    a row outside that range (a user-assigned heading far from [-pi, pi)) or not finite (a
+    numerical fault, see `NonholonomicEnv.transition`) makes the kernel return False, and the
+    caller recomputes the batch with the numpy methods, which handle it. Arrays are indexed
+    flat (row-major offsets with constant strides) so that LLVM sees the rows' independence.
+    """
     dt, lo0, hi0, lo1, hi1, w0, w1, w2, iw, pen, pos_tol, ang_tol = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11]
     b0, b1, olo0, ohi0, olo1, ohi1 = c[12], c[13], c[14], c[15], c[16], c[17]
     stop_on_success = c[18] != 0.0
-    reward, error = f[0], f[1]
-    success, oob, terminated = b[0], b[1], b[2]
     n = q.shape[0]
+    qf, gf, af, sf, of = q.reshape(-1), goal.reshape(-1), a.reshape(-1), state.reshape(-1), obs.reshape(-1)
+    SH, CM, SM, CH, CG, SG = trig[0], trig[1], trig[2], trig[3], trig[4], trig[5]
+    g_last = math.nan
+    cg = sg = math.nan
     for i in range(n):
-        v = a[i, 0]
-        v = hi0 if v > hi0 else (lo0 if v < lo0 else v)
-        w = a[i, 1]
+        w = af[2 * i + 1]
         w = hi1 if w > hi1 else (lo1 if w < lo1 else w)
-        th = q[i, 2]
         half = 0.5 * w * dt
-        sh = math.sin(half)
+        SH[i] = math.sin(half)
+        mid = qf[3 * i + 2] + half
+        CM[i] = math.cos(mid)
+        SM[i] = math.sin(mid)
+        if abs(half) > 1.5:
+            CH[i] = math.cos(half)
+        # the goal heading is usually the task's fixed one: its cos/sin once (same bits,
+        # also for the sign of a zero)
+        gth = gf[3 * i + 2]
+        if gth != g_last or math.copysign(1.0, gth) != math.copysign(1.0, g_last):
+            cg = math.cos(gth)
+            sg = math.sin(gth)
+            g_last = gth
+        CG[i] = cg
+        SG[i] = sg
+    slow = 0
+    for i in range(n):
+        v = af[2 * i]
+        v = hi0 if v > hi0 else (lo0 if v < lo0 else v)
+        w = af[2 * i + 1]
+        w = hi1 if w > hi1 else (lo1 if w < lo1 else w)
+        th = qf[3 * i + 2]
+        half = 0.5 * w * dt
+        sh = SH[i]
         s = sh / half if half != 0.0 else 1.0
         chord = v * dt * s
-        mid = th + half
-        cm = math.cos(mid)
-        sm = math.sin(mid)
-        x = q[i, 0] + chord * cm
-        y = q[i, 1] + chord * sm
+        cm = CM[i]
+        sm = SM[i]
+        x = qf[3 * i] + chord * cm
+        y = qf[3 * i + 1] + chord * sm
         xw = th + w * dt + PI
-        if xw < 0.0 or xw >= TWO_PI:
-            xw = xw % TWO_PI
+        far = not (xw >= -TWO_PI and xw < 2.0 * TWO_PI)
+        xw = xw + TWO_PI if xw < 0.0 else (xw - TWO_PI if xw >= TWO_PI else xw)
         th1 = xw - PI
-        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th1)):
-            return False
-        state[i, 0] = x
-        state[i, 1] = y
-        state[i, 2] = th1
-        dx = x - goal[i, 0]
-        dy = y - goal[i, 1]
-        cs = cg[i]
-        sn = sg[i]
+        sf[3 * i] = x
+        sf[3 * i + 1] = y
+        sf[3 * i + 2] = th1
+        dx = x - gf[3 * i]
+        dy = y - gf[3 * i + 1]
+        cs = CG[i]
+        sn = SG[i]
         # cos/sin of the new heading theta + w dt = mid + half from the flow's own values
         # (angle addition; cos(half) >= 0 for |half| <= pi/2), then rotated by the goal heading
-        ch = math.sqrt(1.0 - sh * sh) if abs(half) <= 1.5 else math.cos(half)
+        ch = math.sqrt(1.0 - sh * sh) if abs(half) <= 1.5 else CH[i]
         c1 = cm * ch - sm * sh
         s1 = sm * ch + cm * sh
         ex = cs * dx + sn * dy
         ey = -sn * dx + cs * dy
-        xw = th1 - goal[i, 2] + PI
-        if xw < 0.0 or xw >= TWO_PI:
-            xw = xw % TWO_PI
+        xw = th1 - gf[3 * i + 2] + PI
+        far = far or not (xw >= -TWO_PI and xw < 2.0 * TWO_PI)
+        xw = xw + TWO_PI if xw < 0.0 else (xw - TWO_PI if xw >= TWO_PI else xw)
         et = xw - PI
         x2 = ex * ex
         y2 = ey * ey
@@ -112,18 +143,18 @@ def _unicycle_kernel(q, goal, cg, sg, a, c, state, f, b, obs):  # pragma: no cov
         cost = cost + iw * uc
         rew = -dt * cost - pen * (1.0 if out else 0.0)
         err = math.sqrt(lin + t2)
-        if not (math.isfinite(rew) and math.isfinite(err)):
-            return False
+        finite = math.isfinite(x) and math.isfinite(y) and math.isfinite(th1) and math.isfinite(rew) and math.isfinite(err)
+        slow += 1 if far or not finite else 0
         reward[i] = rew
         error[i] = err
         success[i] = ok
         oob[i] = out
         terminated[i] = out or (stop_on_success and ok)
-        obs[i, 0] = min(max(ex, olo0), ohi0)
-        obs[i, 1] = min(max(ey, olo1), ohi1)
-        obs[i, 2] = c1 * cs + s1 * sn
-        obs[i, 3] = s1 * cs - c1 * sn
-    return True
+        of[4 * i] = min(max(ex, olo0), ohi0)
+        of[4 * i + 1] = min(max(ey, olo1), ohi1)
+        of[4 * i + 2] = c1 * cs + s1 * sn
+        of[4 * i + 3] = s1 * cs - c1 * sn
+    return slow == 0
 
 
 def fused_step_for(env: Any) -> Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[dict[str, np.ndarray], np.ndarray] | None] | None:
@@ -167,16 +198,20 @@ def fused_step_for(env: Any) -> Callable[[np.ndarray, np.ndarray, np.ndarray], t
         float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]), float(bool(env.terminate_on_success)),
     ])
 
+    trig: dict[int, np.ndarray] = {}  # the kernel's scratch rows, per batch size
+
     def step(state: np.ndarray, goal: np.ndarray, a: np.ndarray):
         N = state.shape[0]
-        cg, sg = cos_sin(goal[:, 2])  # computed once when every goal heading is the same
+        scratch = trig.get(N)
+        if scratch is None:
+            scratch = trig[N] = np.empty((6, N))
         state_new = np.empty((N, 3))
         f = np.empty((2, N))
         b = np.empty((3, N), dtype=bool)
         obs = np.empty((N, 4), dtype=np.float32)
         ok = kernel(
-            np.ascontiguousarray(state, dtype=float), np.ascontiguousarray(goal, dtype=float), cg, sg,
-            np.ascontiguousarray(a, dtype=float), consts, state_new, f, b, obs,
+            np.ascontiguousarray(state, dtype=float), np.ascontiguousarray(goal, dtype=float),
+            np.ascontiguousarray(a, dtype=float), consts, state_new, f[0], f[1], b[0], b[1], b[2], obs, scratch,
         )
         if not ok:
             return None

@@ -64,6 +64,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from nonholonomic_envs.envs.core import NonholonomicEnv, Transition, validate_action
+from nonholonomic_envs.envs.draws import RowDraws
 from nonholonomic_envs.envs.fused import fused_step_for
 from nonholonomic_envs.envs.tasks import PointStabilization
 from nonholonomic_envs.scalar import twin_is_current
@@ -231,6 +232,7 @@ class NonholonomicVectorEnv(VectorEnv):
             and type(task).observe is PointStabilization.observe  # observe = observe_error(error(q, goal), q)
         )
         self._all_seeded = False
+        self._draws = RowDraws(N)
         # resets sampled for all rows at once when the env and task use the base distributions
         env_cls, task_cls = type(self.env), type(task) if task is not None else None
         self._batched_reset = (
@@ -320,17 +322,18 @@ class NonholonomicVectorEnv(VectorEnv):
         Each row draws from its own generator exactly as the single env does (goal box
         first, if any, then the start box: `uniform` = lo + (hi - lo) * rng.random(n)); the
         affine map and the wrap are elementwise, so doing them on the stacked draws gives the
-        same values (tests/test_vector.py compares with single envs)."""
+        same values (tests/test_vector.py compares with single envs). The draws of all rows
+        are made in one compiled call (`envs.draws.RowDraws`: the same values, and the
+        generators advance as `random` advances them)."""
         task = self.env.task
         n = task.start_low.shape[0]
         if task.goal_low is None:
             self.goal[idx] = task.goal
-            draws = np.stack([rngs[i].random(n) for i in idx])
+            draws = self._draws.random(rngs, idx, n)
         else:
-            both = [(rngs[i].random(n), rngs[i].random(n)) for i in idx]
-            g = np.stack([b[0] for b in both])
-            self.goal[idx] = task.system.wrap(task.goal_low + (task.goal_high - task.goal_low) * g)
-            draws = np.stack([b[1] for b in both])
+            both = self._draws.random(rngs, idx, 2 * n)  # per row: the goal's n draws, then the start's
+            self.goal[idx] = task.system.wrap(task.goal_low + (task.goal_high - task.goal_low) * both[:, :n])
+            draws = both[:, n:]
         self.state[idx] = task.system.wrap(task.start_low + (task.start_high - task.start_low) * draws)
 
     def _sample_rows_one_by_one(self, idx: np.ndarray, rngs: list, options: dict[str, Any], per_env: dict[str, Any]) -> None:

@@ -159,6 +159,34 @@ def test_fused_goal_heading_zeros_keep_their_sign():
     _assert_step_equals_numpy(env, step, q, goal, a)
 
 
+@pytest.mark.parametrize("goal_box", [False, True], ids=["fixed-goal", "goal-box"])
+def test_fused_reset_rows_equal_numpy_methods(goal_box):
+    """The autoreset rows' observation, error and success (`FusedStep.reset_rows`) against
+    `error`, `error_norm`, `is_success` and `observe_error`; other rows untouched; a heading
+    far outside [-pi, pi) is handed back (False)."""
+    kw = {"goal_low": [-1.0, -1.0, -math.pi], "goal_high": [1.0, 1.0, math.pi]} if goal_box else {}
+    env = gym.make("Unicycle-v0", **kw).unwrapped
+    fused = fused_step_for(env)
+    rng = np.random.default_rng(5)
+    N = 300
+    q, goal, _ = _batch(env, N, rng, goal_box)
+    idx = np.sort(rng.choice(N, size=120, replace=False))
+    idx = np.union1d(idx, np.arange(24))  # the wrap headings and the rows at the goal
+    error, success = np.full(N, -7.0), np.zeros(N, dtype=bool)
+    obs = np.full((N, 4), 9.0, dtype=np.float32)
+    assert fused.reset_rows(q, goal, idx, error, success, obs)
+    e = env.task.error(q[idx], goal[idx])
+    assert np.array_equal(error[idx], env.task.error_norm(e))
+    assert np.array_equal(success[idx], env.task.is_success(e)) and success[idx].any()
+    ref_obs = env.observe_error(e, np.zeros(len(idx)), q[idx])
+    assert obs.dtype == ref_obs.dtype and np.array_equal(obs[idx], ref_obs)
+    assert np.array_equal(np.signbit(obs[idx]), np.signbit(ref_obs))
+    rest = np.setdiff1d(np.arange(N), idx)
+    assert np.all(error[rest] == -7.0) and not success[rest].any() and np.all(obs[rest] == 9.0)
+    q[idx[3], 2] = 40.0
+    assert not fused.reset_rows(q, goal, idx, error, success, obs)
+
+
 class _OtherReward(PointStabilization):
     def reward(self, e, u, u_max, dt, out_of_bounds):
         return super().reward(e, u, u_max, dt, out_of_bounds) - 1.0

@@ -406,13 +406,16 @@ class NonholonomicVectorEnv(VectorEnv):
             reward[idx] = 0.0
             terminated[idx] = False
             truncated[idx] = False
-            e_new = env.task.error(self._config(self.state[idx]), self.goal[idx])
-            error[idx] = env.task.error_norm(e_new)
-            success[idx] = self._success(self.state[idx], e_new)
+            # their first observation, error and success: compiled when the step was
+            reset_fused = fused_out is not None and fused.reset_rows(self.state, self.goal, idx, error, success, obs_fused)
+            if not reset_fused:
+                e_new = env.task.error(self._config(self.state[idx]), self.goal[idx])
+                error[idx] = env.task.error_norm(e_new)
+                success[idx] = self._success(self.state[idx], e_new)
 
         if fused_out is not None:
             obs = obs_fused
-            if any_reset:
+            if any_reset and not reset_fused:
                 obs[idx] = env.observe_error(e_new, self.t[idx], self.state[idx])
         elif self._obs_from_error and tr.e is not None:
             e = tr.e

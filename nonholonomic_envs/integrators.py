@@ -12,7 +12,7 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["rk4_step", "unicycle_flow", "unicycle_flow_scalar", "sinc", "sinc_scalar"]
+__all__ = ["rk4_step", "unicycle_flow", "unicycle_flow_scalar", "sinc", "sinc_poly", "sinc_scalar", "SINC_POLY_MAX", "SINC_COEFFS"]
 
 
 def rk4_step(rhs: Callable[[np.ndarray], np.ndarray], x: np.ndarray, dt: float, substeps: int = 1) -> np.ndarray:
@@ -27,27 +27,57 @@ def rk4_step(rhs: Callable[[np.ndarray], np.ndarray], x: np.ndarray, dt: float, 
     return x
 
 
+#: |x| below which `sinc` is its Taylor polynomial (and above which it is sin(x) / x)
+SINC_POLY_MAX = 0.25
+#: Taylor coefficients (-1)^k / (2k + 1)! of x^2k in sin(x)/x, k = 1..6: the next term is
+#: below 1e-17 relative for |x| < SINC_POLY_MAX
+SINC_COEFFS = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(1, 7))
+
+
 def sinc(x: np.ndarray) -> np.ndarray:
     """sin(x)/x with the removable singularity at 0 filled (unnormalized sinc).
 
-    Computed as sin(x) / x directly (np.sinc(x / pi) would round-trip through pi and costs
-    a `where` and several temporaries); 1 at x == 0, where sin(x)/x -> 1 is exact in floats
-    for |x| < 1e-8 anyway.
+    For |x| < SINC_POLY_MAX (every step of the default envs: |w dt / 2| <= 0.1) it is the
+    Taylor polynomial in x^2 to x^12 by Horner's rule (`sinc_poly`), else sin(x) / x. The
+    polynomial is the more accurate of the two: against 200-bit mpmath over |x| < 0.25 both
+    err by at most 1 ulp, the polynomial by 0.003 ulp on average and sin(x) / x by 0.34
+    (tests/test_unicycle.py). It also needs no libm call, so a compiled kernel vectorizes it
+    (`envs.fused_kernels`), and it is 1 at x = 0 without a special case. np.sinc(x / pi)
+    would round-trip through pi.
     """
     x = np.asarray(x, dtype=float)
     if x.ndim == 0:
         return np.float64(sinc_scalar(float(x)))
-    zero = x == 0.0
-    if not zero.any():
-        return np.sin(x) / x
-    out = np.sin(x) / np.where(zero, 1.0, x)
-    out[zero] = 1.0
+    small = np.abs(x) < SINC_POLY_MAX
+    if small.all():
+        return sinc_poly(x)
+    out = np.empty(x.shape)
+    big = ~small  # also NaN (sin(nan)/nan is nan); |x| >= SINC_POLY_MAX > 0 there
+    out[big] = np.sin(x[big]) / x[big]
+    out[small] = sinc_poly(x[small])
     return out
 
 
+def sinc_poly(x: np.ndarray) -> np.ndarray:
+    """The Taylor polynomial of `sinc` (for |x| < SINC_POLY_MAX), batched; the operations of
+    `sinc_scalar` in the same order."""
+    x2 = x * x
+    a1, a2, a3, a4, a5, a6 = SINC_COEFFS
+    t = x2 * a6
+    for a in (a5, a4, a3, a2, a1):
+        t += a
+        t *= x2
+    t += 1.0
+    return t
+
+
 def sinc_scalar(x: float) -> float:
-    """Scalar twin of `sinc`."""
-    return math.sin(x) / x if x != 0.0 else 1.0
+    """Scalar twin of `sinc` (the same operations in the same order)."""
+    if abs(x) < SINC_POLY_MAX:
+        a1, a2, a3, a4, a5, a6 = SINC_COEFFS
+        x2 = x * x
+        return (((((x2 * a6 + a5) * x2 + a4) * x2 + a3) * x2 + a2) * x2 + a1) * x2 + 1.0
+    return math.sin(x) / x
 
 
 def unicycle_flow_scalar(q: list[float], v: float, w: float, dt: float) -> list[float]:

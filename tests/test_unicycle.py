@@ -26,6 +26,34 @@ def test_exact_flow_matches_solve_ivp(w):
             assert np.allclose(exact, ref, rtol=1e-10, atol=1e-10), (q0, v, w, dt, exact - ref)
 
 
+def test_sinc_is_within_an_ulp_of_the_exact_value_on_both_branches():
+    """`integrators.sinc` (Taylor polynomial below SINC_POLY_MAX, sin(x)/x above) against
+    sin(x)/x in 200-bit arithmetic (mpmath): at most 1 ulp everywhere, and the polynomial on
+    average far below the 0.34 ulp of float sin(x)/x; batched, scalar and 0-d values agree
+    bitwise, including at the branch point, 0, -0, subnormals and non-finite inputs."""
+    import math
+
+    import mpmath
+
+    from nonholonomic_envs.integrators import SINC_POLY_MAX, sinc, sinc_scalar
+
+    rng = np.random.default_rng(3)
+    edge = [SINC_POLY_MAX, -SINC_POLY_MAX, np.nextafter(SINC_POLY_MAX, 0), np.nextafter(-SINC_POLY_MAX, 0), 0.0, -0.0, 5e-324, 1e-300, 1e-8]
+    x = np.concatenate([edge, rng.uniform(-SINC_POLY_MAX, SINC_POLY_MAX, 3000), rng.uniform(-1e-4, 1e-4, 500), rng.uniform(-4.0, 4.0, 1000)])
+    got = sinc(x)
+    assert np.array_equal(got, [sinc_scalar(float(v)) for v in x])
+    assert all(sinc(v) == sinc_scalar(float(v)) for v in x[:50])
+    with mpmath.workprec(200):
+        exact = [float(mpmath.sin(mpmath.mpf(float(v))) / mpmath.mpf(float(v))) if v != 0 else 1.0 for v in x]
+    ulps = np.abs(got - exact) / np.array([math.ulp(e) for e in exact])
+    small = np.abs(x) < SINC_POLY_MAX
+    assert ulps.max() <= 1.0 and np.mean(ulps[small]) < 0.05
+    assert sinc(np.array([0.0, -0.0]))[0] == 1.0 and sinc_scalar(0.0) == 1.0
+    with np.errstate(invalid="ignore"):  # sin(inf) is nan, with numpy's warning
+        bad = sinc(np.array([np.nan, np.inf, -np.inf, 0.1]))
+    assert np.all(np.isnan(bad[:3])) and bad[3] == sinc_scalar(0.1)
+
+
 def test_batched_flow_equals_rowwise():
     rng = np.random.default_rng(1)
     q = rng.normal(size=(16, 3))

@@ -14,10 +14,13 @@ import math
 
 import numba
 
+from nonholonomic_envs.integrators import SINC_COEFFS, SINC_POLY_MAX
+
 __all__ = ["unicycle_step", "unicycle_reset_rows"]
 
 PI = math.pi
 TWO_PI = 2.0 * math.pi
+A1, A2, A3, A4, A5, A6 = SINC_COEFFS
 
 #: the numpy error model: x / 0 is inf/nan as in the numpy methods, and no exception exit
 #: (a loop with one cannot be vectorized)
@@ -60,8 +63,9 @@ def unicycle_step(q, goal, a, c, state, reward, error, success, oob, terminated,
     `se2_relative`, `PointStabilization.{is_success, out_of_bounds, reward, error_norm}`,
     `encode_angles` and `NonholonomicEnv._clip_obs`.
 
-    Two loops, because the first holds every libm call (sin of the half turn, sin/cos of the
-    mean heading and of the goal heading, which LLVM pairs into one `sincos`) and a loop
+    Two loops, because the first holds every libm call (sin/cos of the mean heading and of
+    the goal heading, which LLVM pairs into one `sincos`; sin of the half turn only where
+    `integrators.sinc` uses it, |w dt / 2| >= SINC_POLY_MAX) and a loop
     with calls cannot be vectorized; the second is call- and branch-free, so LLVM runs it
     4 rows per instruction. Vector IEEE add/mul/div/sqrt round exactly like the scalar ones
     (no fast-math, no FMA contraction), so this changes no bit. To stay branch-free the
@@ -83,7 +87,8 @@ def unicycle_step(q, goal, a, c, state, reward, error, success, oob, terminated,
         w = af[2 * i + 1]
         w = hi1 if w > hi1 else (lo1 if w < lo1 else w)
         half = 0.5 * w * dt
-        SH[i] = math.sin(half)
+        if not abs(half) < SINC_POLY_MAX:
+            SH[i] = math.sin(half)
         mid = qf[3 * i + 2] + half
         CM[i] = math.cos(mid)
         SM[i] = math.sin(mid)
@@ -106,8 +111,12 @@ def unicycle_step(q, goal, a, c, state, reward, error, success, oob, terminated,
         w = hi1 if w > hi1 else (lo1 if w < lo1 else w)
         th = qf[3 * i + 2]
         half = 0.5 * w * dt
-        sh = SH[i]
-        s = sh / half if half != 0.0 else 1.0
+        # integrators.sinc: its Taylor polynomial (sinc_scalar's operations), else sin / x
+        x2 = half * half
+        poly = (((((x2 * A6 + A5) * x2 + A4) * x2 + A3) * x2 + A2) * x2 + A1) * x2 + 1.0
+        small = abs(half) < SINC_POLY_MAX
+        s = poly if small else SH[i] / half
+        sh = half * poly if small else SH[i]  # sin(half) to an ulp, for the observation only
         chord = v * dt * s
         cm = CM[i]
         sm = SM[i]

@@ -18,7 +18,7 @@ import sympy as sp
 
 from typing import Sequence
 
-from nonholonomic_envs.integrators import unicycle_flow
+from nonholonomic_envs.integrators import sinc_scalar, unicycle_flow
 from nonholonomic_envs.scalar import TWO_PI
 from nonholonomic_envs.systems.base import Params, SymbolicModel, System, wrap_angle
 from nonholonomic_envs.systems.se2 import se2_compose, se2_relative
@@ -98,7 +98,7 @@ class Unicycle(System):
         # unicycle_flow_scalar + wrap_angle_scalar written out (the same operations)
         w = u[1]
         half = 0.5 * w * dt
-        chord = u[0] * dt * (math.sin(half) / half if half != 0.0 else 1.0)
+        chord = u[0] * dt * sinc_scalar(half)
         th = q[2]
         mid = th + half
         return [q[0] + chord * math.cos(mid), q[1] + chord * math.sin(mid), (th + w * dt + math.pi) % TWO_PI - math.pi]

@@ -41,8 +41,13 @@ def _batch(env, N, rng, goal_box):
 
 @pytest.mark.parametrize("goal_box", [False, True], ids=["fixed-goal", "goal-box"])
 @pytest.mark.parametrize("stop", [False, True], ids=["continue", "terminate-on-success"])
-def test_fused_unicycle_step_equals_numpy_methods(goal_box, stop):
+@pytest.mark.parametrize("dt", [None, 0.2, 1.0], ids=["dt-default", "dt-0.2", "dt-1"])
+def test_fused_unicycle_step_equals_numpy_methods(goal_box, stop, dt):
+    """dt 0.2 and 1 reach the half turns |w dt / 2| >= 0.25 (sinc's sin(x)/x branch) and
+    > 1.5 (the observation's cos of the half turn from libm)."""
     kw = {"goal_low": [-1.0, -1.0, -math.pi], "goal_high": [1.0, 1.0, math.pi]} if goal_box else {}
+    if dt is not None:
+        kw["dt"] = dt
     env = gym.make("Unicycle-v0", terminate_on_success=stop, **kw).unwrapped
     step = fused_step_for(env)
     assert step is not None

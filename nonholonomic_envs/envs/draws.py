@@ -11,7 +11,8 @@ values are the same and every generator is left in the state `random` would leav
 A generator is taken by identity: the function and state address of sub-env i are looked up
 when sub-env i's generator changes (a seeded reset makes a new one, a user may assign one),
 and the generator is referenced while its address is used, so it cannot be freed under it.
-Without numba the draws are the `rng.random(n)` calls themselves.
+The generators' locks are not taken (a vector env is stepped by one thread). Without numba
+the draws are the `rng.random(n)` calls themselves.
 """
 
 from __future__ import annotations
@@ -33,17 +34,17 @@ class RowDraws:
         self._owner: list[np.random.Generator | None] = [None] * num_envs
         self._fn = np.zeros(num_envs, dtype=np.uintp)
         self._state = np.zeros(num_envs, dtype=np.uintp)
-        self._kernel = None
-        if numba_available():
-            from nonholonomic_envs.envs.draws_kernel import random_rows
-
-            self._kernel = random_rows
+        self._kernel = None  # imported (numba) on the first draw
 
     def random(self, rngs: Sequence[np.random.Generator], idx: np.ndarray, k: int) -> np.ndarray:
         """(len(idx), k) doubles in [0, 1): row j is `rngs[idx[j]].random(k)`, in that order."""
         idx = np.asarray(idx, dtype=np.intp)
         if self._kernel is None:
-            return np.stack([rngs[i].random(k) for i in idx]) if len(idx) else np.empty((0, k))
+            if not numba_available():
+                return np.stack([rngs[i].random(k) for i in idx]) if len(idx) else np.empty((0, k))
+            from nonholonomic_envs.envs.draws_kernel import random_rows
+
+            self._kernel = random_rows
         owner = self._owner
         for i in idx.tolist():
             rng = rngs[i]

@@ -42,3 +42,15 @@ def test_row_draws_follow_a_replaced_generator_and_repeated_rows():
     twin5.random(3)
     assert np.array_equal(got[2], twin5.random(2))
     assert draws.random(rngs, np.array([], dtype=int), 3).shape == (0, 3)
+
+
+def test_row_draws_without_numba_are_the_random_calls(monkeypatch):
+    import nonholonomic_envs.envs.draws as draws_mod
+
+    monkeypatch.setattr(draws_mod, "numba_available", lambda: False)
+    rngs = [np.random.default_rng(i) for i in range(6)]
+    ref = [np.random.default_rng(i) for i in range(6)]
+    draws = RowDraws(6)
+    got = draws.random(rngs, np.array([4, 1]), 3)
+    assert draws._kernel is None and np.array_equal(got, np.stack([ref[4].random(3), ref[1].random(3)]))
+    assert draws.random(rngs, np.array([], dtype=int), 2).shape == (0, 2)

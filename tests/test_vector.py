@@ -18,7 +18,8 @@ from nonholonomic_envs.systems.base import System
 
 
 def _goal_conditioned(variant) -> bool:
-    """Goal-conditioned (Dict observation) variants use the documented SyncVectorEnv fallback."""
+    """Goal-conditioned (Dict observation) variants: their native vector env is tested in
+    tests/test_vector_goal.py (against gymnasium's SyncVectorEnv, all autoreset modes)."""
     env_id, kw = variant
     return bool({**gym.spec(env_id).kwargs, **kw}.get("goal_conditioned", False))
 
@@ -221,8 +222,6 @@ def _native(env_id):
     cls = gym.spec(env_id).entry_point
     from gymnasium.envs.registration import load_env_creator
 
-    if gym.spec(env_id).kwargs.get("goal_conditioned", False):
-        return False  # Dict observations: the documented SyncVectorEnv fallback
     return getattr(load_env_creator(cls), "native_vector", True)
 
 

@@ -29,15 +29,19 @@ vector envs (`CartPoleVectorEnv`): the step that ends an episode returns its las
 observation; the next `step` call resets that sub-env (its action is ignored, reward 0,
 terminated = truncated = False) and returns the first observation of the new episode.
 `autoreset_mode=AutoresetMode.SAME_STEP` (used by the SB3 adapter) resets in the same step
-and puts the last observation and info in `info["final_obs"]` / `info["final_info"]`;
-`DISABLED` never resets by itself (use `reset(options={"reset_mask": mask})`).
+and puts the last observation and info in `info["final_obs"]` / `info["final_info"]`; as in
+gymnasium's SyncVectorEnv, the info entries of a sub-env reset in that step are then those
+of its reset (`error`, `is_success`, `t`), the step's others (`out_of_bounds`, `u`, ...)
+being in `final_info` only. `DISABLED` never resets by itself (use
+`reset(options={"reset_mask": mask})`).
 
 Truncation: `max_episode_steps` (`gym.make_vec` passes the registered value), counted per
 sub-env, truncated = steps >= max_episode_steps as gymnasium's `TimeLimit` does.
 
 Infos: dicts of arrays with gymnasium's `_key` masks: `error`, `is_success`, `t` for every
 sub-env, `out_of_bounds` for the sub-envs that stepped, and the singular reason (e.g.
-`jackknife`) / `numerical_fault` only where they fired, as in the single env's info.
+`jackknife`) / `numerical_fault` only where they fired, as in the single env's info;
+goal-conditioned envs add the applied input `u` (N, m) for the sub-envs that stepped.
 
 Rendering: `render_mode="rgb_array"` renders sub-env 0 (its goal, pose and trail), a frame of
 the prototype's `render_size`.
@@ -48,8 +52,22 @@ so `gym.make_vec(ID, num_envs=N)` returns this class. The pymunk twin `SpaceRobo
 batches too (its plant keeps one pymunk simulation per row and continues it while the row's
 state is the one it returned; tests/test_vector.py checks it against single envs). An env
 class that cannot be batched may declare `native_vector = False`: its factory then returns
-gymnasium's `SyncVectorEnv` over `gym.make` copies with the same autoreset mode. The same
-fallback serves goal-conditioned envs (`goal_conditioned=True`, `*Goal-v0`: Dict observations).
+gymnasium's `SyncVectorEnv` over `gym.make` copies with the same autoreset mode (no
+registered env needs it today).
+
+Goal-conditioned envs (`goal_conditioned=True`, the `*Goal-v0` IDs; `envs.goal`) batch
+natively too. Observations are the batched Dict of the prototype's `GoalMode.observe`
+({observation, achieved_goal, desired_goal}, float32 arrays (N, dim)), and
+`observation_space` is `batch_space` of the single Dict space. As in the single env, the
+reward of a step *is* `compute_reward(achieved_goal, desired_goal, info)` of the step's own
+observation, computed for the whole batch in one call with the applied (clipped) inputs
+`info["u"]` (N, m) (the dense reward's input term; the sparse reward ignores them), so HER's
+relabelling (`env.compute_reward` of the prototype on stacked goals with a list of infos)
+reproduces it. Each autoreset draws a new random goal (and start) from the sub-env's own
+generator, exactly as the single env's `reset`; SAME_STEP's `final_obs[i]` is sub-env i's
+last observation as a Dict (gymnasium's SyncVectorEnv convention). tests/test_vector_goal.py
+compares every goal-conditioned variant with gymnasium's SyncVectorEnv over `gym.make`
+copies in all three autoreset modes.
 """
 
 from __future__ import annotations
@@ -108,13 +126,12 @@ def make_vector_env(
     render_mode: str | None = None,
     **kwargs: Any,
 ) -> VectorEnv:
-    """`NonholonomicVectorEnv` for `env_id`, or the documented SyncVectorEnv fallback."""
+    """`NonholonomicVectorEnv` for `env_id` (Box and goal-conditioned Dict observations alike),
+    or the documented SyncVectorEnv fallback for an env class that declares
+    `native_vector = False` or lacks the batched methods."""
     spec = gym.spec(env_id)
     env_cls = _env_class(spec)
-    goal_conditioned = bool({**spec.kwargs, **kwargs}.get("goal_conditioned", False))
-    # Goal-conditioned (Dict observation) envs use the SyncVectorEnv fallback for now: the
-    # native batch path covers Box observations.
-    if getattr(env_cls, "native_vector", True) and _is_batched(env_cls) and not goal_conditioned:
+    if getattr(env_cls, "native_vector", True) and _is_batched(env_cls):
         return NonholonomicVectorEnv(
             env_id, num_envs, max_episode_steps=max_episode_steps, autoreset_mode=autoreset_mode,
             render_mode=render_mode, **kwargs,
@@ -156,11 +173,31 @@ def _rows(obs: Any, index: Any) -> Any:
 
 
 def _set_rows(obs: Any, mask: np.ndarray, value: Any) -> None:
+    """obs[mask] = value for an array or a dict of arrays (value: the rows of mask)."""
     if isinstance(obs, dict):
         for k in obs:
             _set_rows(obs[k], mask, value[k])
     else:
         obs[mask] = value
+
+
+#: the info keys of a reset (`NonholonomicEnv.reset`'s info), which every sub-env reports
+_RESET_INFO_KEYS = ("error", "is_success", "t")
+
+
+def _masked_info(info: dict[str, Any], keep: np.ndarray, copy: bool = False) -> dict[str, Any]:
+    """The entries of a vector info for the sub-envs in `keep`: each `_key` mask and-ed with
+    keep, keys left with no sub-env dropped (gymnasium's `_add_info` only creates a key that
+    some sub-env reported)."""
+    out: dict[str, Any] = {}
+    for k, v in info.items():
+        if k.startswith("_"):
+            continue
+        mask = info["_" + k] & keep
+        if mask.any():
+            out[k] = v.copy() if copy else v
+            out["_" + k] = mask
+    return out
 
 
 class NonholonomicVectorEnv(VectorEnv):
@@ -427,10 +464,13 @@ class NonholonomicVectorEnv(VectorEnv):
             "out_of_bounds": oob & stepped if any_reset else oob, "_out_of_bounds": stepped,
         }
         if getattr(env, "goal_mode", None) is not None:
-            # goal-conditioned envs: the reward is compute_reward of the observation, as in the
-            # single env (which also reports the applied input u in its info)
-            r = np.asarray(env.compute_reward(obs["achieved_goal"], obs["desired_goal"], {"u": u}), dtype=float)
-            reward = np.where(stepped, r, 0.0)
+            # goal-conditioned envs (envs.goal): as in the single env's step, the reward *is*
+            # compute_reward of the step's own observation, with the applied input u (which
+            # the info reports) for the dense reward's input term; one batched call
+            if u is None:  # no fused kernel covers goal mode today; never rely on that
+                u = env.clip_action(a)
+            r = np.asarray(env.compute_reward(obs["achieved_goal"], obs["desired_goal"], {"u": u}), dtype=np.float64)
+            reward = np.where(stepped, r, 0.0) if any_reset else r
             info["u"], info["_u"] = u, stepped.copy()
         singular = np.asarray(tr.singular, dtype=bool)
         if singular.any():
@@ -451,13 +491,12 @@ class NonholonomicVectorEnv(VectorEnv):
             final_obs = np.full(N, None, dtype=object)
             for i in idx:
                 final_obs[i] = _rows(obs, i)
-            final_info = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in info.items()}
-            for k in list(final_info):
-                if k.startswith("_"):
-                    final_info[k] = final_info[k] & done
+            final_info = _masked_info(info, done, copy=True)
             self._reset_rows(idx, {})
             _set_rows(obs, done, env.observe(self.state[idx], self.goal[idx], self.t[idx]))
-            info.update(self._reset_info_rows(idx, done, info))
+            # as in gymnasium's SyncVectorEnv, a sub-env reset in this step reports its reset
+            # info only (its step's u, out_of_bounds, ... are in final_info)
+            info = {**_masked_info(info, ~done), **self._reset_info_rows(idx, done, info)}
             info["final_obs"], info["_final_obs"] = final_obs, done.copy()
             info["final_info"], info["_final_info"] = final_info, done.copy()
 
@@ -496,10 +535,12 @@ class NonholonomicVectorEnv(VectorEnv):
         """The info entries of the sub-envs reset in this step (SAME_STEP): reset values."""
         task = self.env.task
         e = task.error(self._config(self.state[idx]), self.goal[idx])
-        out = {k: info[k].copy() for k in ("error", "is_success", "t")}
+        out = {k: info[k].copy() for k in _RESET_INFO_KEYS}
         out["error"][idx] = task.error_norm(e)
         out["is_success"][idx] = self._success(self.state[idx], e)
         out["t"][idx] = self.t[idx]
+        for k in _RESET_INFO_KEYS:
+            out["_" + k] = info["_" + k] | mask
         return out
 
     # ----- rendering ------------------------------------------------------------------------

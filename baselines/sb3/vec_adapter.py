@@ -21,12 +21,22 @@ presents it with SB3's semantics, exactly those of `DummyVecEnv` over `gym.make`
 * `get_images` renders each sub-env (with `render_mode="rgb_array"`), so SB3's tiled
   `render()` works; `env_is_wrapped` is False (no gymnasium wrappers in a native batch).
 
+Goal-conditioned envs (Dict observations, `envs.goal`): the observations are SB3's dict of
+arrays, an `OrderedDict` in the observation space's key order as DummyVecEnv returns it
+(`achieved_goal`, `desired_goal`, `observation`), each (n_envs, dim) float32;
+`terminal_observation` is the sub-env's last observation as a dict; each info carries the
+applied input `u` as the single env's does. HER (`HerReplayBuffer`) relabels through
+`env_method("compute_reward", achieved (B, g), desired (B, g), infos, indices=[0])`: the
+prototype's batched `compute_reward`, the very function whose values the batch's step
+rewards are (tests/test_sb3_adapter.py compares with DummyVecEnv, HER+SAC included).
+
 Works under `VecNormalize` and `VecMonitor` (tested); use `VecMonitor` rather than the
 per-env `Monitor` wrapper.
 """
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from typing import Any, Iterable, Sequence
 
 import gymnasium as gym
@@ -58,7 +68,18 @@ class NativeVecEnv(VecEnv):
             venv = NonholonomicVectorEnv(env_id, n_envs, autoreset_mode=AutoresetMode.SAME_STEP, **env_kwargs)
         self.venv = venv
         self._actions: np.ndarray | None = None
-        super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
+        space = venv.single_observation_space
+        #: Dict observations: the key order of SB3's dict observations (that of the space)
+        self._obs_keys: tuple[str, ...] | None = tuple(space.spaces) if isinstance(space, gym.spaces.Dict) else None
+        super().__init__(venv.num_envs, space, venv.single_action_space)
+
+    def _sb3_obs(self, obs: Any) -> Any:
+        """The native batch's observation as SB3's VecEnv gives it: the array, or for Dict
+        observations an OrderedDict of (n_envs, dim) arrays in the space's key order (as
+        DummyVecEnv's `dict_to_obs`). The arrays are fresh each step: no copies needed."""
+        if self._obs_keys is None:
+            return obs
+        return OrderedDict((k, obs[k]) for k in self._obs_keys)
 
     # ----- reset / step ------------------------------------------------------------------------
     def reset(self):
@@ -67,7 +88,7 @@ class NativeVecEnv(VecEnv):
         self.reset_infos = self._split_infos(info, range(self.num_envs))
         self._reset_seeds()
         self._reset_options()
-        return obs
+        return self._sb3_obs(obs)
 
     def _batched_options(self) -> dict[str, Any] | None:
         opts = self._options
@@ -105,7 +126,7 @@ class NativeVecEnv(VecEnv):
         time_limit = (truncated & ~terminated).tolist()
         for d, tl in zip(infos, time_limit):
             d["TimeLimit.truncated"] = tl
-        return obs, reward.astype(np.float32), dones, infos
+        return self._sb3_obs(obs), reward.astype(np.float32), dones, infos
 
     @staticmethod
     def _split_infos(info: dict[str, Any], idx: Iterable[int]) -> list[dict[str, Any]]:

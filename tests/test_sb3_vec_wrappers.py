@@ -105,11 +105,19 @@ def test_wrapper_without_batched_twin_is_refused_natively():
         T.make_train_env("Unicycle-v0", 2, 0, {}, [], vec="subproc")
 
 
-def test_goal_env_falls_back_to_dummy():
-    """Dict-observation envs are outside the native batch (make_vector_env's documented fallback)."""
-    venv = T.make_train_env("UnicycleGoal-v0", 2, 0, {}, WRAPPERS[:1], vec="native")
-    assert type(venv.unwrapped).__name__ == "DummyVecEnv"
-    venv.close()
+def test_goal_env_trains_natively():
+    """Dict-observation (HER) envs use the native adapter by default, DummyVecEnv on request;
+    both give the same first transitions (the full comparison: tests/test_sb3_adapter.py)."""
+    venvs = [T.make_train_env("UnicycleGoal-v0", 2, 0, {}, WRAPPERS[:1], vec=vec) for vec in ("native", "dummy")]
+    assert [type(v.unwrapped).__name__ for v in venvs] == ["NativeVecEnv", "DummyVecEnv"]
+    assert venvs[0].has_attr("compute_reward")
+    obs = [v.reset() for v in venvs]
+    assert list(obs[0]) == list(obs[1]) and all(np.array_equal(obs[0][k], obs[1][k]) for k in obs[1])
+    act = np.array([[0.5, -1.0], [1.0, 0.3]], dtype=np.float32)
+    (o1, r1, d1, _), (o2, r2, d2, _) = (v.step(act) for v in venvs)
+    assert all(np.array_equal(o1[k], o2[k]) for k in o2) and np.array_equal(r1, r2) and np.array_equal(d1, d2)
+    for v in venvs:
+        v.close()
 
 
 def test_shaping_arguments_validated():

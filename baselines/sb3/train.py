@@ -17,8 +17,10 @@ env (`baselines.sb3.vec_adapter.NativeVecEnv`: one batched numpy env, one proces
 config wrapper replaced by its batched twin (`baselines.sb3.vec_wrappers`); `--vec dummy` is
 SB3's DummyVecEnv over `gym.make` copies with the per-env wrappers, what rl-zoo3 builds. Both
 give the same transitions for the same seeds (tests/test_sb3_vec_wrappers.py). Goal-conditioned
-(Dict-observation) envs always use DummyVecEnv (HER needs per-env `compute_reward`; the native
-batch covers Box observations).
+(Dict-observation) envs train natively too: HER relabels through the adapter's
+`env_method("compute_reward", ...)`, the prototype's batched `compute_reward`, which returns the
+rewards the single envs give (tests/test_sb3_adapter.py: HER's call through this chain vs
+DummyVecEnv, and SAC+HER steps identical through either).
 
 A run directory (`--out`, default `runs/<algo>/<env_id>_s<seed>`) receives
     model.zip, vecnormalize.pkl (if normalize), config.yml (the effective hyperparameters,
@@ -301,9 +303,10 @@ def make_train_env(
       `Monitor` and then the per-env wrappers (what rl-zoo3 builds).
 
     Both give the same transitions for the same seeds and actions (tests/test_sb3_vec_wrappers.py);
-    the monitors record the env's own reward (inside the wrappers) either way. An env the
-    native batch does not cover (goal-conditioned, Dict observations: `make_vector_env`'s
-    documented SyncVectorEnv fallback) is built with "dummy".
+    the monitors record the env's own reward (inside the wrappers) either way. Goal-conditioned
+    envs (Dict observations, HER) use "native" as well. An env the native batch does not
+    cover (a class declaring `native_vector = False`: `make_vector_env`'s documented
+    SyncVectorEnv fallback) is built with "dummy".
     """
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor

@@ -321,3 +321,30 @@ def test_her_sac_through_adapter_equals_dummy_vec_env():
     assert np.array_equal(mn.replay_buffer.rewards, md.replay_buffer.rewards)
     for pn, pd in zip(mn.policy.parameters(), md.policy.parameters()):
         assert torch.equal(pn, pd)
+
+
+def test_goal_adapter_under_vec_monitor_and_vec_normalize():
+    """VecMonitor's episodes and VecNormalize's per-key statistics of Dict observations (the
+    terminal observation normalized too) equal those over DummyVecEnv."""
+    n = 3
+    native, dummy = _pair("UnicycleGoal-v0", {"state_bound": 2.5}, n, max_steps=15)
+    mons = [VecNormalize(VecMonitor(v, info_keywords=("is_success",)), gamma=0.9) for v in (native, dummy)]
+    for v in (native, dummy):
+        v.seed(2)
+    o1, o2 = (m.reset() for m in mons)
+    assert list(o1) == list(o2) and all(np.array_equal(o1[k], o2[k]) for k in o2)
+    rng = np.random.default_rng(2)
+    episodes = 0
+    for _ in range(40):
+        act = _actions(rng, n, native.action_space.high)
+        (o1, r1, d1, i1), (o2, r2, d2, i2) = (m.step(act) for m in mons)
+        assert all(np.array_equal(o1[k], o2[k]) for k in o2) and np.array_equal(r1, r2) and np.array_equal(d1, d2)
+        for a, b in zip(i1, i2):
+            if "episode" in a:
+                episodes += 1
+                assert a["episode"]["r"] == b["episode"]["r"] and a["episode"]["l"] == b["episode"]["l"]
+                assert all(np.array_equal(a["terminal_observation"][k], b["terminal_observation"][k]) for k in o2)
+    assert episodes >= n
+    for k in o2:
+        assert np.array_equal(mons[0].obs_rms[k].mean, mons[1].obs_rms[k].mean)
+    assert np.array_equal(mons[0].ret_rms.var, mons[1].ret_rms.var)

@@ -72,7 +72,10 @@ def _same_info(a, b, exact, what, n):
             continue
         if k == "final_obs":
             for i in np.flatnonzero(mb):
-                _same_obs(a[k][i], b[k][i], exact, f"{what} final_obs[{i}]")
+                if isinstance(b[k][i], dict):
+                    _same_obs(a[k][i], b[k][i], exact, f"{what} final_obs[{i}]")
+                else:  # Box envs (the fused kernel's obs: within one float32 rounding)
+                    np.testing.assert_allclose(a[k][i], b[k][i], rtol=0, atol=2.0**-23, err_msg=what)
         elif k == "final_info":
             _same_info(a[k], b[k], exact, f"{what} final_info", n)
         else:
@@ -89,7 +92,15 @@ def _actions(rng, n, hi):
     return act
 
 
-def _run(env_id, kw, mode, n=4, steps=120, seed=9, max_steps=40):
+def _reversing(rng, n, hi):
+    """`_actions` with row 2 reversing at full steering (jackknifes a trailer train)."""
+    act = _actions(rng, n, hi)
+    act[2] = 1.3 * hi
+    act[2, 0] = -1.3 * hi[0]
+    return act
+
+
+def _run(env_id, kw, mode, n=4, steps=120, seed=9, max_steps=40, actions=_actions):
     """Yield (native step result, SyncVectorEnv step result, native venv, sync venv) per step
     (the reset first), stepping both with the same actions. In DISABLED mode the ended
     sub-envs are reset by `reset(options={"reset_mask": done})` after the step (yielded too)."""
@@ -102,7 +113,7 @@ def _run(env_id, kw, mode, n=4, steps=120, seed=9, max_steps=40):
     rng = np.random.default_rng(seed)
     hi = native.single_action_space.high
     for _ in range(steps):
-        act = _actions(rng, n, hi)
+        act = actions(rng, n, hi)
         rn, rs = native.step(act), sync.step(act)
         yield "step", rn, rs, native, sync
         done = rs[2] | rs[3]
@@ -275,3 +286,28 @@ def test_goal_vector_render_is_sub_env_zero():
         single.step(a[0])
     assert np.array_equal(venv.render(), single.render())
     venv.close()
+
+
+@pytest.mark.parametrize("mode", MODES, ids=MODE_IDS)
+@pytest.mark.parametrize("env_id", ["Unicycle-v0", "NTrailer-v0", "UnicycleDynamic-v0"])
+def test_box_env_infos_equal_sync_vector_env(env_id, mode):
+    """The info convention above (keys, `_key` masks, final_info, a SAME_STEP reset row with
+    its reset info only) holds for Box-observation envs too (the fused Unicycle-v0 kernel, the
+    jackknife key of NTrailer-v0, a dynamic plant); their observations and rewards are compared
+    in tests/test_vector.py."""
+    n = 4
+    kw = _small_arena(env_id, {})
+    seen = set()
+    for kind, rn, rs, native, sync in _run(env_id, kw, mode, n=n, steps=80, max_steps=25, actions=_reversing):
+        if kind == "reset":
+            _same_info(rn[1], rs[1], False, "reset info", n)
+            continue
+        assert np.array_equal(rn[2], rs[2]) and np.array_equal(rn[3], rs[3])
+        np.testing.assert_allclose(rn[1], rs[1], rtol=1e-12, atol=1e-12)
+        _same_info(rn[4], rs[4], False, "info", n)
+        seen |= {k for k in rs[4] if not k.startswith("_")} | {f"final_info.{k}" for k in rs[4].get("final_info", {})}
+    assert "out_of_bounds" in seen
+    if mode is AutoresetMode.SAME_STEP:
+        assert {"final_obs", "final_info.out_of_bounds"} <= seen
+    if env_id == "NTrailer-v0":
+        assert "jackknife" in seen or "final_info.jackknife" in seen

@@ -215,7 +215,26 @@ def test_cli_train_parses_and_runs(tmp_path):
     assert main(["train", env_id, "--algo", "td3", "--config", str(tmp_path / "missing.yml")]) == 2
 
 
-def test_rl_zoo3_parses_our_wrappers():
+@pytest.fixture
+def gymnasium_time_limit_restored():
+    """Importing rl_zoo3 replaces gymnasium's TimeLimit process-wide (rl_zoo3.gym_patches: its
+    PatchedTimeLimit adds info["TimeLimit.truncated"] to every `gym.make(..., max_episode_steps)`
+    env); put gymnasium's back afterwards, so that later tests see the `gym.make` users get."""
+    import gymnasium.envs.registration as registration
+    import gymnasium.wrappers as wrappers
+    import gymnasium.wrappers.common as common
+
+    missing = object()
+    saved = [(m, m.__dict__.get("TimeLimit", missing)) for m in (wrappers, common, registration)]
+    yield
+    for module, value in saved:
+        if value is missing:
+            module.__dict__.pop("TimeLimit", None)
+        else:
+            module.TimeLimit = value
+
+
+def test_rl_zoo3_parses_our_wrappers(gymnasium_time_limit_restored):
     """Fast variant: rl-zoo3's own env_wrapper parser resolves every config's wrappers."""
     pytest.importorskip("rl_zoo3")
     from rl_zoo3.utils import get_wrapper_class

@@ -14,9 +14,12 @@ or a Dict observation is whatever the prototype's methods return.
 
 Fused step. Where `envs.fused` has a compiled kernel for the prototype (today
 `Unicycle-v0` under its own task; any override falls back), clip, transition and observation
-run in one numba loop over the rows instead (`fused_step_for`): the same state, reward,
-flags and info bitwise, the observation's cos/sin entries within one float32 rounding
-(tests/test_fused.py). `use_fused = False` on an instance forces the numpy methods.
+run in one numba call instead (`fused_step_for`), and a second one gives the autoreset rows'
+first observation, error and success: the same state, reward, flags and info bitwise, the
+stepped rows' observation cos/sin within one float32 rounding (tests/test_fused.py).
+`use_fused = False` on an instance forces the numpy methods. The autoreset draws of all rows
+are one compiled call for every env (`envs.draws.RowDraws`: each sub-env's own generator, the
+values of `rng.random`).
 
 Equivalence with single envs. `reset(seed=s)` seeds sub-env i with s + i (gymnasium's
 convention for vector envs), or with seed[i] when a list is given. Sub-env i then produces

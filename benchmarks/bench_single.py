@@ -41,6 +41,7 @@ def main(argv=None) -> dict:
     p.add_argument("--ids", nargs="+", default=[e.id for e in ENVS])
     p.add_argument("--rounds", type=int, default=7)
     p.add_argument("--min-time", type=float, default=0.3)
+    p.add_argument("--save-as", default="single", help="results/<name>.json to write (default single)")
     args = p.parse_args(argv)
     refs = {name: stepper(gym.make(name)) for name in ("CartPole-v1", "Pendulum-v1")}
     rows = []
@@ -58,7 +59,7 @@ def main(argv=None) -> dict:
               f"[{pd['ratio_min']:.2f}, {pd['ratio_max']:.2f}]   fast path: {row['scalar_fast_path']}", flush=True)
         env.close()
     payload = {"machine": machine_info(), "rows": rows}
-    print("saved", save("single", payload))
+    print("saved", save(args.save_as, payload))
     return payload
 
 

@@ -33,22 +33,21 @@ def stepper(venv, steps: int):
 
 
 def trig_floor(n: int, steps: int):
-    """Only the transcendental calls one Unicycle-v0 vector step needs, as a rate: sin of the
-    small half-angle (sinc of the exact flow), cos/sin of the mean heading, cos/sin of the
-    heading error (observation), on n float64 values. No implementation of the env that
-    computes these (numpy's float64 sin/cos are libm's, bitwise `math.sin`) can be faster."""
+    """Only the transcendental calls one Unicycle-v0 vector step needs, as a rate: cos and sin
+    of the mean heading (the exact flow's chord direction) on n float64 values. The goal
+    heading's are computed once for the task's fixed goal, the half turn's sinc is a
+    polynomial and the observation's cos/sin come from these by angle addition. No
+    implementation of the env with exact float64 trigonometry (numpy's float64 sin/cos are
+    libm's, bitwise `math.sin`) can be faster; the fused kernel calls libm's `sincos`, one
+    call for both, so it can beat this floor by a little."""
     import numpy as np
 
     rng = np.random.default_rng(0)
     heading = rng.uniform(-np.pi, np.pi, n)
-    half = rng.uniform(-0.025, 0.025, n)
     out = np.empty(n)
 
     def run() -> int:
         for _ in range(steps):
-            np.sin(half, out=out)
-            np.cos(heading, out=out)
-            np.sin(heading, out=out)
             np.cos(heading, out=out)
             np.sin(heading, out=out)
         return steps * n
@@ -67,7 +66,8 @@ def main(argv=None) -> dict:
     p.add_argument("--ids", nargs="+", default=[e.id for e in ENVS])
     p.add_argument("--rounds", type=int, default=7)
     p.add_argument("--min-time", type=float, default=0.4)
-    p.add_argument("--trig-floor", action="store_true", help="also time the 5 trig calls of a Unicycle-v0 step alone")
+    p.add_argument("--trig-floor", action="store_true", help="also time the trig calls of a Unicycle-v0 step alone")
+    p.add_argument("--save-as", default="vector", help="results/<name>.json to write (default vector)")
     args = p.parse_args(argv)
     rows = []
     for n in args.sizes:
@@ -77,7 +77,7 @@ def main(argv=None) -> dict:
         if args.trig_floor:
             res = interleaved(trig_floor(n, steps), ref_run, args.rounds, args.min_time)
             rows.append({"id": "trig-floor(Unicycle-v0)", "num_envs": n, **res})
-            print(f"{'trig floor (Unicycle-v0)':28s} N={n:6d} {'5 x np.sin/np.cos':24s} {res['candidate_per_s']:12.0f} steps/s   "
+            print(f"{'trig floor (Unicycle-v0)':28s} N={n:6d} {'np.cos + np.sin':24s} {res['candidate_per_s']:12.0f} steps/s   "
                   f"CartPoleVectorEnv {res['reference_per_s']:12.0f} steps/s   ratio {res['ratio']:.2f} "
                   f"[{res['ratio_min']:.2f}, {res['ratio_max']:.2f}]", flush=True)
         for env_id in args.ids:
@@ -92,7 +92,7 @@ def main(argv=None) -> dict:
             venv.close()
         ref.close()
     payload = {"machine": machine_info(), "rows": rows}
-    print("saved", save("vector", payload))
+    print("saved", save(args.save_as, payload))
     return payload
 
 

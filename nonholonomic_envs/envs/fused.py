@@ -46,9 +46,12 @@ __all__ = ["FusedStep", "fused_step_for"]
 class FusedStep:
     """The compiled step of one prototype env (see `fused_step_for`)."""
 
+    #: buckets of the mean heading in which the step kernel orders its libm calls
+    BUCKETS = 128
+
     def __init__(self, step_kernel: Any, reset_kernel: Any, consts: np.ndarray) -> None:
         self._step, self._reset, self._consts = step_kernel, reset_kernel, consts
-        self._scratch: dict[int, np.ndarray] = {}  # the step kernel's trig rows, per batch size
+        self._scratch: dict[int, tuple[np.ndarray, ...]] = {}  # the step kernel's work arrays, per batch size
 
     def __call__(self, state: np.ndarray, goal: np.ndarray, a: np.ndarray) -> tuple[dict[str, Any], np.ndarray] | None:
         """(fields, obs): the `Transition` fields of `env.transition(state, goal, t,
@@ -58,14 +61,14 @@ class FusedStep:
         N = state.shape[0]
         scratch = self._scratch.get(N)
         if scratch is None:
-            scratch = self._scratch[N] = np.empty((6, N))
+            scratch = self._scratch[N] = (np.empty((7, N)), np.empty((2, N), dtype=np.intp), np.empty(self.BUCKETS + 1, dtype=np.intp))
         state_new = np.empty((N, 3))
         f = np.empty((2, N))
         b = np.empty((3, N), dtype=bool)
         obs = np.empty((N, 4), dtype=np.float32)
         ok = self._step(
             np.ascontiguousarray(state, dtype=float), np.ascontiguousarray(goal, dtype=float),
-            np.ascontiguousarray(a, dtype=float), self._consts, state_new, f[0], f[1], b[0], b[1], b[2], obs, scratch,
+            np.ascontiguousarray(a, dtype=float), self._consts, state_new, f[0], f[1], b[0], b[1], b[2], obs, *scratch,
         )
         if not ok:
             return None

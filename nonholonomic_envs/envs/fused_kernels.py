@@ -55,7 +55,7 @@ def _goal_error(x, y, th, gx, gy, gth, cs, sn, pos_tol, ang_tol):  # pragma: no 
 
 
 @numba.njit(**_JIT)
-def unicycle_step(q, goal, a, c, state, reward, error, success, oob, terminated, obs, trig):  # pragma: no cover - compiled
+def unicycle_step(q, goal, a, c, state, reward, error, success, oob, terminated, obs, trig, ibuf, counts):  # pragma: no cover - compiled
     """One control period of `UnicycleEnv` for every row; False if a row needs the numpy path.
 
     Row i, with the operations of (in order) `NonholonomicEnv.clip_action`,
@@ -80,7 +80,12 @@ def unicycle_step(q, goal, a, c, state, reward, error, success, oob, terminated,
     stop_on_success = c[18] != 0.0
     n = q.shape[0]
     qf, gf, af, sf, of = q.reshape(-1), goal.reshape(-1), a.reshape(-1), state.reshape(-1), obs.reshape(-1)
-    SH, CM, SM, CH, CG, SG = trig[0], trig[1], trig[2], trig[3], trig[4], trig[5]
+    SH, CM, SM, CH, CG, SG, MID = trig[0], trig[1], trig[2], trig[3], trig[4], trig[5], trig[6]
+    KEY, ORDER = ibuf[0], ibuf[1]
+    nb = counts.shape[0] - 1
+    scale = nb / TWO_PI
+    for b in range(nb + 1):
+        counts[b] = 0
     g_last = math.nan
     cg = sg = math.nan
     for i in range(n):
@@ -89,11 +94,15 @@ def unicycle_step(q, goal, a, c, state, reward, error, success, oob, terminated,
         half = 0.5 * w * dt
         if not abs(half) < SINC_POLY_MAX:
             SH[i] = math.sin(half)
-        mid = qf[3 * i + 2] + half
-        CM[i] = math.cos(mid)
-        SM[i] = math.sin(mid)
         if abs(half) > 1.5:
             CH[i] = math.cos(half)
+        mid = qf[3 * i + 2] + half
+        MID[i] = mid
+        # the mean heading's bucket of width 2 pi / nb (NaN and far angles: an end bucket)
+        t = (mid + PI) * scale
+        k = int(t) if (t >= 0.0 and t < nb) else (nb - 1 if t >= nb else 0)
+        KEY[i] = k
+        counts[k + 1] += 1
         # the goal heading is usually the task's fixed one: its cos/sin once (same bits,
         # also for the sign of a zero)
         gth = gf[3 * i + 2]
@@ -103,6 +112,20 @@ def unicycle_step(q, goal, a, c, state, reward, error, success, oob, terminated,
             g_last = gth
         CG[i] = cg
         SG[i] = sg
+    # libm's sin/cos branch on the argument's range (and octant): in row order those branches
+    # are unpredictable and cost as much as the arithmetic, so the calls are made in the order
+    # of the mean heading's bucket (a counting sort). The same call per row, other order.
+    for b in range(nb):
+        counts[b + 1] += counts[b]
+    for i in range(n):
+        k = KEY[i]
+        ORDER[counts[k]] = i
+        counts[k] += 1
+    for j in range(n):
+        i = ORDER[j]
+        mid = MID[i]
+        CM[i] = math.cos(mid)
+        SM[i] = math.sin(mid)
     slow = 0
     for i in range(n):
         v = af[2 * i]

@@ -401,8 +401,9 @@ def test_seed_list_and_seed_offsets():
         v1.reset(seed=[1, 2])
 
 
-@pytest.mark.parametrize("env_id", sorted({v[0] for v in NATIVE_VARIANTS}))
+@pytest.mark.parametrize("env_id", sorted({v[0] for v in NATIVE_VARIANTS} | {e.id for e in ENVS}))
 def test_vector_bad_actions_raise_and_env_stays_usable(env_id):
+    """Every registered ID, the goal-conditioned (Dict observation) ones included."""
     n = 3
     venv = gym.make_vec(env_id, num_envs=n)
     venv.reset(seed=0)
@@ -412,9 +413,11 @@ def test_vector_bad_actions_raise_and_env_stays_usable(env_id):
     nan[1, 0] = np.nan
     inf = good.copy()
     inf[2, -1] = np.inf
+    state = venv.state.copy()
     for bad in (nan, inf, np.zeros((n + 1, m)), np.zeros((n, m + 1)), np.zeros(m), "go", None):
         with pytest.raises(ValueError, match="action"):
             venv.step(bad)
+    assert np.array_equal(venv.state, state)  # nothing moved
     obs, r, term, trunc, info = venv.step(good)
     assert np.all(np.isfinite(_flat(obs))) and np.all(np.isfinite(r))
 
@@ -447,10 +450,11 @@ def test_reset_options_and_reset_mask():
         venv.reset(options={"state": np.full(3, np.nan)})
 
 
-def test_vector_render_is_sub_env_zero():
+@pytest.mark.parametrize("env_id", ["Unicycle-v0", "UnicycleGoal-v0"])
+def test_vector_render_is_sub_env_zero(env_id):
     """The frame equals the single env's frame after the same steps (same trail)."""
-    venv = gym.make_vec("Unicycle-v0", num_envs=3, render_mode="rgb_array")
-    single = gym.make("Unicycle-v0", render_mode="rgb_array")
+    venv = gym.make_vec(env_id, num_envs=3, render_mode="rgb_array")
+    single = gym.make(env_id, render_mode="rgb_array")
     venv.reset(seed=4)
     single.reset(seed=4)
     rng = np.random.default_rng(0)

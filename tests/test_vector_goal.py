@@ -254,40 +254,6 @@ def test_goal_reset_options_per_sub_env():
             assert np.array_equal(obs[k][i], ref[k]), k
 
 
-@pytest.mark.parametrize("env_id", ["UnicycleGoal-v0", "CarLikeGoal-v0", "SpaceRobotGoal-v0"])
-def test_goal_vector_bad_actions_raise_and_env_stays_usable(env_id):
-    n = 3
-    venv = gym.make_vec(env_id, num_envs=n)
-    venv.reset(seed=0)
-    m = venv.single_action_space.shape[0]
-    good = np.zeros((n, m), dtype=np.float32)
-    nan = good.copy()
-    nan[1, 0] = np.nan
-    inf = good.copy()
-    inf[2, -1] = -np.inf
-    state = venv.state.copy()
-    for bad in (nan, inf, np.zeros((n + 1, m)), np.zeros((n, m + 1)), np.zeros(m), "go", None):
-        with pytest.raises(ValueError, match="action"):
-            venv.step(bad)
-    assert np.array_equal(venv.state, state)  # nothing moved
-    obs, r, term, trunc, info = venv.step(good)
-    assert all(np.all(np.isfinite(v)) for v in obs.values()) and np.all(np.isfinite(r))
-
-
-def test_goal_vector_render_is_sub_env_zero():
-    venv = gym.make_vec("UnicycleGoal-v0", num_envs=2, render_mode="rgb_array")
-    single = gym.make("UnicycleGoal-v0", render_mode="rgb_array")
-    venv.reset(seed=4)
-    single.reset(seed=4)
-    rng = np.random.default_rng(0)
-    for _ in range(10):
-        a = rng.uniform(-1, 1, (2, 2)).astype(np.float32)
-        venv.step(a)
-        single.step(a[0])
-    assert np.array_equal(venv.render(), single.render())
-    venv.close()
-
-
 @pytest.mark.parametrize("mode", MODES, ids=MODE_IDS)
 @pytest.mark.parametrize("env_id", ["Unicycle-v0", "NTrailer-v0", "UnicycleDynamic-v0"])
 def test_box_env_infos_equal_sync_vector_env(env_id, mode):

@@ -1,8 +1,9 @@
 """numba for the compiled kernels: whether it is installed, and compiling a kernel once.
 
-The kernels (`envs.fused`, `systems.car_like_kernels`, `systems.space_robot_kernels`) are
-plain Python functions of rows and scalars; numba compiles them on first use and keeps the
-machine code in its on-disk cache next to the source. numba is imported only then, so
+The kernels (`envs.fused_kernels`, `envs.draws_kernel`, `systems.car_like_kernels`,
+`systems.space_robot_kernels`) are functions of rows and scalars, all compiled with
+`KERNEL_OPTIONS`; numba compiles them on first use and keeps the machine code in its on-disk
+cache next to the source. The kernel modules (or `compiled`) are imported only then, so
 `import nonholonomic_envs` stays fast, and without numba every caller keeps its numpy path.
 """
 
@@ -12,7 +13,15 @@ import functools
 import importlib.util
 from typing import Any, Callable
 
-__all__ = ["numba_available", "compiled"]
+__all__ = ["numba_available", "compiled", "KERNEL_OPTIONS", "INLINE_OPTIONS"]
+
+#: numba options of every kernel: on-disk cache, no GIL, and numpy's error model (x / 0 is
+#: inf or nan, as in the numpy methods each kernel reproduces, instead of Python's
+#: ZeroDivisionError check, which is also what lets LLVM vectorize a loop that divides: a
+#: loop with an exception exit cannot be). No fast-math: the IEEE operations as written.
+KERNEL_OPTIONS: dict[str, Any] = dict(cache=True, nogil=True, error_model="numpy")
+#: helpers inlined into the kernels (numba IR inlining: no call, the caller stays vectorizable)
+INLINE_OPTIONS: dict[str, Any] = dict(KERNEL_OPTIONS, inline="always")
 
 
 @functools.cache
@@ -22,11 +31,7 @@ def numba_available() -> bool:
 
 @functools.cache
 def compiled(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """fn compiled by numba (no fast-math: the IEEE operations as written), once per process.
-
-    Division follows numpy's error model (x / 0 is inf or nan, as in the numpy methods each
-    kernel reproduces) instead of Python's ZeroDivisionError check, which is also what lets
-    LLVM vectorize a loop that divides (a loop with an exception exit cannot be)."""
+    """fn compiled by numba with `KERNEL_OPTIONS`, once per process."""
     import numba
 
-    return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
+    return numba.njit(**KERNEL_OPTIONS)(fn)

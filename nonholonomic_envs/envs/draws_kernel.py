@@ -15,6 +15,8 @@ from llvmlite import ir
 from numba import types
 from numba.core.extending import intrinsic
 
+from nonholonomic_envs.jit import KERNEL_OPTIONS
+
 __all__ = ["random_rows"]
 
 
@@ -35,7 +37,7 @@ def _next_double(typingctx, fn, state):  # pragma: no cover - compiled
     return sig, codegen
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(**KERNEL_OPTIONS)
 def random_rows(fns: np.ndarray, states: np.ndarray, idx: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
     """out[j, :] = the next out.shape[1] doubles of generator idx[j] (function fns[i], state states[i])."""
     k = out.shape[1]

@@ -15,6 +15,7 @@ import math
 import numba
 
 from nonholonomic_envs.integrators import SINC_COEFFS, SINC_POLY_MAX
+from nonholonomic_envs.jit import INLINE_OPTIONS, KERNEL_OPTIONS
 
 __all__ = ["unicycle_step", "unicycle_reset_rows"]
 
@@ -22,13 +23,8 @@ PI = math.pi
 TWO_PI = 2.0 * math.pi
 A1, A2, A3, A4, A5, A6 = SINC_COEFFS
 
-#: the numpy error model: x / 0 is inf/nan as in the numpy methods, and no exception exit
-#: (a loop with one cannot be vectorized)
-_JIT = dict(cache=True, nogil=True, error_model="numpy")
-_INLINE = dict(_JIT, inline="always")
 
-
-@numba.njit(**_INLINE)
+@numba.njit(**INLINE_OPTIONS)
 def _wrap_near(xw: float) -> tuple[float, bool]:  # pragma: no cover - compiled
     """(x % 2 pi, far) without a branch: one +-2 pi, equal to Python's/numpy's `%` for x in
     [-2 pi, 4 pi) (there fmod is exact and x - 2 pi is exact by Sterbenz's lemma); far says
@@ -37,7 +33,7 @@ def _wrap_near(xw: float) -> tuple[float, bool]:  # pragma: no cover - compiled
     return (xw + TWO_PI if xw < 0.0 else (xw - TWO_PI if xw >= TWO_PI else xw)), far
 
 
-@numba.njit(**_INLINE)
+@numba.njit(**INLINE_OPTIONS)
 def _goal_error(x, y, th, gx, gy, gth, cs, sn, pos_tol, ang_tol):  # pragma: no cover - compiled
     """`se2_relative` (cs, sn = cos, sin of the goal heading), `is_success` and the squares
     `error_norm` sums: (ex, ey, et, lin = ex^2 + ey^2, et^2, success, far)."""
@@ -54,7 +50,7 @@ def _goal_error(x, y, th, gx, gy, gth, cs, sn, pos_tol, ang_tol):  # pragma: no 
     return ex, ey, et, x2, y2, lin, et * et, ok, far
 
 
-@numba.njit(**_JIT)
+@numba.njit(**KERNEL_OPTIONS)
 def unicycle_step(q, goal, a, c, state, reward, error, success, oob, terminated, obs, trig, ibuf, counts):  # pragma: no cover - compiled
     """One control period of `UnicycleEnv` for every row; False if a row needs the numpy path.
 
@@ -184,7 +180,7 @@ def unicycle_step(q, goal, a, c, state, reward, error, success, oob, terminated,
     return slow == 0
 
 
-@numba.njit(**_JIT)
+@numba.njit(**KERNEL_OPTIONS)
 def unicycle_reset_rows(q, goal, idx, c, error, success, obs):  # pragma: no cover - compiled
     """Rows idx just reset: error[i], success[i], obs[i] of pose q[i] and goal[i] without a
     step (`PointStabilization.{error, error_norm, is_success}`, `observe_error` with the

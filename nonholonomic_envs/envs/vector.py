@@ -476,8 +476,6 @@ class NonholonomicVectorEnv(VectorEnv):
             # goal-conditioned envs (envs.goal): as in the single env's step, the reward *is*
             # compute_reward of the step's own observation, with the applied input u (which
             # the info reports) for the dense reward's input term; one batched call
-            if u is None:  # no fused kernel covers goal mode today; never rely on that
-                u = env.clip_action(a)
             r = np.asarray(env.compute_reward(obs["achieved_goal"], obs["desired_goal"], {"u": u}), dtype=np.float64)
             reward = np.where(stepped, r, 0.0) if any_reset else r
             info["u"], info["_u"] = u, stepped.copy()

@@ -39,14 +39,12 @@ import math
 import numba
 import numpy as np
 
+from nonholonomic_envs.jit import INLINE_OPTIONS, KERNEL_OPTIONS
+
 __all__ = ["flow_rows", "flow_rows3", "computed_torque_rows"]
 
-_JIT = dict(cache=True, nogil=True)
-#: helpers are inlined into the kernels (numba IR inlining): no call or array refcounting per use
-_INLINE = dict(cache=True, nogil=True, inline="always")
 
-
-@numba.njit(**_INLINE)
+@numba.njit(**INLINE_OPTIONS)
 def _inertia(phi, H, D, B, S):  # pragma: no cover - compiled
     """B(phi) (7.31) into B, S_ij = sin(theta_i - theta_j) into S (both n x n)."""
     n = len(D)
@@ -64,7 +62,7 @@ def _inertia(phi, H, D, B, S):  # pragma: no cover - compiled
             S[j, i] = -s
 
 
-@numba.njit(**_INLINE)
+@numba.njit(**INLINE_OPTIONS)
 def _theta1dot(B, v, D):  # pragma: no cover - compiled
     """theta_1dot = s(phi) . v (7.33) from the column sums w_j of B and their tail sums."""
     n = len(D)
@@ -82,7 +80,7 @@ def _theta1dot(B, v, D):  # pragma: no cover - compiled
     return -num / (tail + w0)
 
 
-@numba.njit(**_INLINE)
+@numba.njit(**INLINE_OPTIONS)
 def _velocity_terms(th1, v, H, S, td, nv, D):  # pragma: no cover - compiled
     """n_k = sum_h H_kh sin(theta_k - theta_h) thetadot_h^2 into nv; thetadot into td."""
     n = len(D)
@@ -97,7 +95,7 @@ def _velocity_terms(th1, v, H, S, td, nv, D):  # pragma: no cover - compiled
         nv[k] = acc
 
 
-@numba.njit(**_INLINE)
+@numba.njit(**INLINE_OPTIONS)
 def _ldl(B, L, d, n):  # pragma: no cover - compiled
     """B = L diag(d) L^T (L unit lower triangular) for symmetric positive definite B (n x n)."""
     for j in range(n):
@@ -113,7 +111,7 @@ def _ldl(B, L, d, n):  # pragma: no cover - compiled
             L[i, j] = acc / d[j]
 
 
-@numba.njit(**_INLINE)
+@numba.njit(**INLINE_OPTIONS)
 def _ldl_solve(L, d, r, y, n):  # pragma: no cover - compiled
     """y = (L diag(d) L^T)^{-1} r (y may be r)."""
     for i in range(n):
@@ -128,7 +126,7 @@ def _ldl_solve(L, d, r, y, n):  # pragma: no cover - compiled
         y[i] = acc
 
 
-@numba.njit(**_INLINE)
+@numba.njit(**INLINE_OPTIONS)
 def _rhs(phi, v, pt, H, D, P, B, S, L, d, td, nv, vdot):  # pragma: no cover - compiled
     """(theta_1dot, vdot) of the reduced model at (phi, v) under the torques with P^T tau = pt."""
     n = len(D)
@@ -147,7 +145,21 @@ def _rhs(phi, v, pt, H, D, P, B, S, L, d, td, nv, vdot):  # pragma: no cover - c
     return th1
 
 
-@numba.njit(**_JIT)
+@numba.njit(**INLINE_OPTIONS)
+def _rhs_workspace(n):  # pragma: no cover - compiled
+    """The right-hand side's work arrays for n bodies: B, S, L (n x n) and d, td, nv (n)."""
+    return np.empty((n, n)), np.empty((n, n)), np.empty((n, n)), np.empty(n), np.empty(n), np.empty(n)
+
+
+@numba.njit(**INLINE_OPTIONS)
+def _load_row(x, r, n, phi, v):  # pragma: no cover - compiled
+    """phi, v <- the joint angles and velocities of state row x[r] = (theta_1, phi, v)."""
+    for k in range(n - 1):
+        phi[k] = x[r, 1 + k]
+        v[k] = x[r, n + k]
+
+
+@numba.njit(**KERNEL_OPTIONS)
 def flow_rows(x, tau, dt, substeps, H, D, P, out):  # pragma: no cover - compiled
     """RK4 (`integrators.rk4_step`'s stages and update) of the reduced model, row by row.
 
@@ -159,12 +171,7 @@ def flow_rows(x, tau, dt, substeps, H, D, P, out):  # pragma: no cover - compile
     h = dt / substeps
     ha = 0.5 * h
     c6 = h / 6.0
-    B = np.empty((n, n))
-    S = np.empty((n, n))
-    L = np.empty((n, n))
-    d = np.empty(n)
-    td = np.empty(n)
-    nv = np.empty(n)
+    B, S, L, d, td, nv = _rhs_workspace(n)
     pt = np.empty(n)
     phi = np.empty(m)
     v = np.empty(m)
@@ -184,9 +191,7 @@ def flow_rows(x, tau, dt, substeps, H, D, P, out):  # pragma: no cover - compile
                 acc += P[j, k] * tau[r, j]
             pt[k] = acc
         th = x[r, 0]
-        for k in range(m):
-            phi[k] = x[r, 1 + k]
-            v[k] = x[r, n + k]
+        _load_row(x, r, n, phi, v)
         for _ in range(substeps):
             k1 = _rhs(phi, v, pt, H, D, P, B, S, L, d, td, nv, kv1)
             for k in range(m):
@@ -211,7 +216,7 @@ def flow_rows(x, tau, dt, substeps, H, D, P, out):  # pragma: no cover - compile
             out[r, n + k] = v[k]
 
 
-@numba.njit(**_INLINE)
+@numba.njit(**INLINE_OPTIONS)
 def _rhs3(p1, p2, v1, v2, pt0, pt1, pt2, h10, h20, h21, d0, d1, d2):  # pragma: no cover - compiled
     """`_rhs` written out for n = 3 on scalars: (theta_1dot, vdot_1, vdot_2).
 
@@ -261,7 +266,7 @@ def _rhs3(p1, p2, v1, v2, pt0, pt1, pt2, h10, h20, h21, d0, d1, d2):  # pragma: 
     return th1, y1 - y0, y2 - y1
 
 
-@numba.njit(**_JIT)
+@numba.njit(**KERNEL_OPTIONS)
 def flow_rows3(x, tau, dt, substeps, H, D, P, out):  # pragma: no cover - compiled
     """`flow_rows` for n = 3 (the chapter's robot, every SpaceRobotDynamic-v0 default) with
     `_rhs3`; the same RK4 stages and update. P must be the chain's P (7.32): P^T tau =
@@ -305,7 +310,7 @@ def flow_rows3(x, tau, dt, substeps, H, D, P, out):  # pragma: no cover - compil
         out[r, 4] = v2
 
 
-@numba.njit(**_JIT)
+@numba.njit(**KERNEL_OPTIONS)
 def computed_torque_rows(x, acc, H, D, P, out):  # pragma: no cover - compiled
     """tau = M(phi) (a - vdot_0) (7.42), M = (P B^{-1} P^T)^{-1}, vdot_0 = the torque-free vdot.
 
@@ -313,12 +318,7 @@ def computed_torque_rows(x, acc, H, D, P, out):  # pragma: no cover - compiled
     chapter equals M (a - vdot_0) since vdot_0 = -M^{-1} m."""
     n = len(D)
     m = n - 1
-    B = np.empty((n, n))
-    S = np.empty((n, n))
-    L = np.empty((n, n))
-    d = np.empty(n)
-    td = np.empty(n)
-    nv = np.empty(n)
+    B, S, L, d, td, nv = _rhs_workspace(n)
     col = np.empty(n)
     K = np.empty((m, m))
     Lk = np.empty((m, m))
@@ -327,9 +327,7 @@ def computed_torque_rows(x, acc, H, D, P, out):  # pragma: no cover - compiled
     phi = np.empty(m)
     v = np.empty(m)
     for r in range(x.shape[0]):
-        for k in range(m):
-            phi[k] = x[r, 1 + k]
-            v[k] = x[r, n + k]
+        _load_row(x, r, n, phi, v)
         _inertia(phi, H, D, B, S)
         th1 = _theta1dot(B, v, D)
         _velocity_terms(th1, v, H, S, td, nv, D)

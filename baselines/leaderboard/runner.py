@@ -62,6 +62,8 @@ __all__ = [
     "agent_version",
     "plan_cells",
     "run_leaderboard",
+    "triage_cell",
+    "store_cell",
     "CELL_FORMAT",
 ]
 
@@ -688,8 +690,23 @@ def run_leaderboard(
     progress: bool = True,
     force: bool = False,
     log: Callable[[str], None] | None = None,
+    ray_address: str | None | bool = False,
+    plugins: Iterable[str] = (),
 ) -> tuple[list[CellResult], RunStats]:
-    """Evaluate (or reuse) every planned cell; return the cells in plan order and statistics."""
+    """Evaluate (or reuse) every planned cell; return the cells in plan order and statistics.
+
+    ray_address: False (default) runs the cells one after another in this process; None
+    runs each cell as a Ray task on a local Ray instance (or on the one this process is
+    already connected to); an address ("auto", "host:port") joins that cluster. `plugins`
+    (MODULE or MODULE:FUNCTION) are what the workers import before evaluating a cell; see
+    `baselines.leaderboard.distributed`.
+    """
+    if ray_address is not False:
+        from baselines.leaderboard.distributed import run_leaderboard_ray
+
+        return run_leaderboard_ray(config, out, env_ids=env_ids, agent_names=agent_names, suites=suites, episodes=episodes,
+                                   include_builtins=include_builtins, progress=progress, force=force, log=log,
+                                   address=ray_address, plugins=plugins)
     t0 = time.perf_counter()
     cells, notes = plan_cells(config, env_ids, agent_names, suites, include_builtins)
     stats = RunStats(notes=notes)
@@ -701,31 +718,16 @@ def run_leaderboard(
     bar = _Progress(len(cells), progress)
     try:
         for c in cells:
-            key = (c.env_id, c.agent, c.suite)
-            spec = specs.get((c.env_id, c.suite))
-            if spec is None:
-                spec = specs[(c.env_id, c.suite)] = resolve(config, c.env_id, c.suite, episodes)
+            spec, version, cached = triage_cell(c, config, episodes, store, stats, versions, force, log)
             label = f"{c.env_id} {c.agent} {c.suite}"
-            version = _agent_version_for(c, spec, versions)
-            if not force:
-                cached, why = store.load(c.env_id, c.agent, c.suite, spec.hash, version)
-                if cached is not None:
-                    results.append(cached)
-                    stats.reused.append(key)
-                    bar.finish_cell(None, label, "cached")
-                    continue
-                if why != "missing":
-                    stats.recomputed[key] = why
-                    if log:
-                        log(f"{label}: {why}; recomputing")
+            if cached is not None:
+                results.append(cached)
+                bar.finish_cell(None, label, "cached")
+                continue
             cbar = bar.cell(label, spec.horizon, spec.episodes)
             payload, built = evaluate_cell(spec, c.agent, c.entry, c.variant, cbar.update if cbar is not None else None)
-            if built != version:  # the agent's code changed during the run: keep the new one
-                version = built
-            cell = CellResult(c.env_id, c.agent, c.suite, spec.hash, version, payload)
-            store.save(cell)
+            cell = store_cell(store, stats, c, spec, version, payload, built)
             results.append(cell)
-            stats.computed.append(key)
             bar.finish_cell(cbar, label, f"{payload['row']['wall_time']:.2f} s" if cell.ok else "agent error")
             if not cell.ok and log:
                 log(f"{label}: the agent failed: {payload['message'].splitlines()[0]}")
@@ -733,6 +735,38 @@ def run_leaderboard(
         bar.close()
     stats.wall_time = time.perf_counter() - t0
     return results, stats
+
+
+def triage_cell(
+    c: PlannedCell, config: LeaderboardConfig, episodes: int | None, store: CellStore, stats: RunStats,
+    versions: dict[tuple[str, str, str], str], force: bool, log: Callable[[str], None] | None,
+) -> tuple[CellSpec, str, CellResult | None]:
+    """(spec, agent version, the reusable cell or None) of a planned cell; records reuse in stats."""
+    key = (c.env_id, c.agent, c.suite)
+    spec = stats.specs.get((c.env_id, c.suite))
+    if spec is None:
+        spec = stats.specs[(c.env_id, c.suite)] = resolve(config, c.env_id, c.suite, episodes)
+    version = _agent_version_for(c, spec, versions)
+    if not force:
+        cached, why = store.load(c.env_id, c.agent, c.suite, spec.hash, version)
+        if cached is not None:
+            stats.reused.append(key)
+            return spec, version, cached
+        if why != "missing":
+            stats.recomputed[key] = why
+            if log:
+                log(f"{c.env_id} {c.agent} {c.suite}: {why}; recomputing")
+    return spec, version, None
+
+
+def store_cell(store: CellStore, stats: RunStats, c: PlannedCell, spec: CellSpec, version: str, payload: dict[str, Any], built: str) -> CellResult:
+    """Write a computed cell atomically and record it in stats; returns it."""
+    if built != version:  # the agent's code changed during the run: keep the new one
+        version = built
+    cell = CellResult(c.env_id, c.agent, c.suite, spec.hash, version, payload)
+    store.save(cell)
+    stats.computed.append((c.env_id, c.agent, c.suite))
+    return cell
 
 
 def _agent_version_for(c: PlannedCell, spec: CellSpec, cache: dict[tuple[str, str, str], str]) -> str:

@@ -2,12 +2,16 @@
 
     nonholonomic-envs leaderboard [--suite NAME ...] [--envs ID ...] [--agents NAME ...]
                                   [--episodes N] [--out DIR] [--config FILE] [--plugin MODULE ...]
+                                  [--ray [ADDRESS]]
 
 Defaults: every suite of `configs/leaderboard.yaml`, every registered env that has an
 applicable non-builtin agent, every applicable classical and learned agent (the builtin `zero`
 and `random` only with `--agents` or `--include-builtins`), output in `leaderboard/`.
 Finished cells are reused (the run resumes after an interruption); see
-`baselines/leaderboard/runner.py`.
+`baselines/leaderboard/runner.py`. With `--ray` every cell is a Ray task: on a new local Ray
+instance with the machine's CPUs, or with `--ray ADDRESS` (`auto`, or the HOST:PORT that
+`ray start --head` prints) on that cluster; same results and files as the serial run
+(`baselines/leaderboard/distributed.py`; needs the `distributed` extra).
 """
 
 from __future__ import annotations
@@ -33,6 +37,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="recompute every cell even if a valid one exists")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
+                   help="run each cell as a Ray task: alone, on a new local Ray instance with this machine's CPUs; with "
+                        "ADDRESS ('auto' or HOST:PORT of `ray start --head`), on that cluster (needs the distributed extra)")
     return p
 
 
@@ -77,12 +84,26 @@ def run(args: argparse.Namespace) -> int:
         load_plugin(spec)
     if args.episodes is not None and args.episodes < 0:
         raise ValueError(f"--episodes must be >= 0, got {args.episodes}")
+    ray_address: str | None | bool = False if args.ray is None else (args.ray or None)
+    if ray_address is not False:
+        from baselines.leaderboard.distributed import require_ray
+
+        require_ray()  # a clear error before any work when the extra is not installed
     config = load_config(args.config)
     log = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
-    cells, stats = run_leaderboard(
-        config, args.out, env_ids=args.envs, agent_names=args.agents, suites=args.suite, episodes=args.episodes,
-        include_builtins=args.include_builtins, progress=not args.no_progress, force=args.force, log=log,
-    )
+    try:
+        cells, stats = run_leaderboard(
+            config, args.out, env_ids=args.envs, agent_names=args.agents, suites=args.suite, episodes=args.episodes,
+            include_builtins=args.include_builtins, progress=not args.no_progress, force=args.force, log=log,
+            ray_address=ray_address, plugins=args.plugin,
+        )
+    except RuntimeError as exc:
+        from baselines.leaderboard.distributed import ClusterError
+
+        if not isinstance(exc, ClusterError):
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     for note in stats.notes:
         log(f"note: {note}")
     if not cells:

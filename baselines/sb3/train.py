@@ -375,13 +375,16 @@ def train(
     verbose: int = 0,
     command: str | None = None,
     vec: str = "native",
+    after_eval: Any = None,
 ) -> TrainResult:
     """Train `algo` on `env_id`; see the module docstring for what the run directory holds.
 
     eval_freq / checkpoint_freq are in environment steps (default: n_timesteps / 20 and
     n_timesteps / 10). vec: "native" (the SB3 adapter over the native vector env, the
     config's wrappers as their batched twins) or "dummy" (DummyVecEnv over gym.make copies
-    with the per-env wrappers); see `make_train_env`.
+    with the per-env wrappers); see `make_train_env`. after_eval: an SB3 `BaseCallback` run
+    after each evaluation on the fixed set (EvalCallback's `callback_after_eval`: its `parent`
+    holds the evaluation history; returning False stops training), e.g. a sweep's reporter.
     """
     if vec not in VEC_KINDS:
         raise ValueError(f"vec must be one of {list(VEC_KINDS)}, got {vec!r}")
@@ -499,7 +502,8 @@ def train(
             return super()._on_step()
 
     eval_cb = FixedSetEval(eval_env, n_eval_episodes=n_eval_episodes, eval_freq=max(eval_freq // prep.n_envs, 1),
-                           log_path=str(out), best_model_save_path=str(out / "best"), deterministic=True, verbose=verbose)
+                           log_path=str(out), best_model_save_path=str(out / "best"), deterministic=True, verbose=verbose,
+                           callback_after_eval=after_eval)
     prev = out / "evaluations.npz"
     if resume and prev.exists():
         # carry the evaluation history over so the curve continues

@@ -246,8 +246,9 @@ def run_leaderboard_ray(
                     label = " ".join(key)
                     try:
                         payload, built, _where = ray.get(ref)
-                    except ray.exceptions.RayError as exc:  # the cell's retries are exhausted
-                        failed.append(f"{label}: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}")
+                    except ray.exceptions.RayError as exc:  # retries exhausted, or the task itself raised
+                        lines = [ln for ln in str(exc).strip().splitlines() if ln.strip()]
+                        failed.append(f"{label}: {type(exc).__name__}: {lines[-1] if lines else ''}")
                         bar.update(1, len(inflight), f"{label}: lost")
                         continue
                     if key in by_key:  # one result per key, whatever Ray retried

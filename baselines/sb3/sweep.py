@@ -239,14 +239,13 @@ class SweepResult:
 
 
 def _check_definition(out: Path, spec: SweepSpec) -> None:
+    """Refuse to resume a different sweep in the same directory."""
     f = out / "sweep.json"
     if f.exists():
         old = json.loads(f.read_text())
         if old != spec.to_json():
             diff = sorted(k for k in set(old) | set(spec.to_json()) if old.get(k) != spec.to_json().get(k))
             raise ValueError(f"{out} holds a different sweep (differs in {diff}); choose another --out")
-    out.mkdir(parents=True, exist_ok=True)
-    f.write_text(json.dumps(spec.to_json(), indent=1))
 
 
 def sweep(
@@ -299,7 +298,8 @@ def sweep(
     out = Path(out) if out is not None else Path("runs") / "sweeps" / algo / env_id
     out = out.resolve()
     _check_definition(out, spec)
-    trials = _trials(spec, out)
+    trials = _trials(spec, out)  # checks every variant before anything is recorded
+    (out / "sweep.json").write_text(json.dumps(spec.to_json(), indent=1))
     budget = max(t["n_timesteps"] for t in trials)
 
     owned = connect(address, num_cpus)

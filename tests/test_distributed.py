@@ -12,11 +12,12 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
 import sys
-import textwrap
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -240,6 +241,8 @@ def _stop(proc: subprocess.Popen) -> None:
 def two_nodes(tmp_path_factory):
     """A head node and a second node joined to it, 1 CPU each, on loopback (no token auth there)."""
     tmp = tmp_path_factory.mktemp("raycluster")
+    # Ray's socket paths live under the temp dir and must stay below 108 bytes (AF_UNIX)
+    short = Path(tempfile.mkdtemp(prefix="rt", dir="/tmp"))
     port = _free_port()
     env = {**os.environ, "RAY_AUTH_MODE": "disabled", "RAY_USAGE_STATS_ENABLED": "0",
            "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests"), os.environ.get("PYTHONPATH", "")])}
@@ -248,7 +251,7 @@ def two_nodes(tmp_path_factory):
     procs = []
     log = open(tmp / "ray.log", "w")
     try:
-        procs.append(subprocess.Popen(ray_bin + ["start", "--head", f"--port={port}", f"--temp-dir={tmp / 'ray'}",
+        procs.append(subprocess.Popen(ray_bin + ["start", "--head", f"--port={port}", f"--temp-dir={short}",
                                                  "--include-dashboard=false", *common], env=env, stdout=log, stderr=subprocess.STDOUT))
         address = f"127.0.0.1:{port}"
         deadline = time.time() + 180
@@ -264,13 +267,21 @@ def two_nodes(tmp_path_factory):
                  "t = time.time() + 180\n"
                  "while time.time() < t and sum(n['Alive'] for n in ray.nodes()) < 2: time.sleep(0.5)\n"
                  "print(sum(n['Alive'] for n in ray.nodes()), ray.cluster_resources().get('CPU'))\n")
-        r = subprocess.run([sys.executable, "-c", probe, address], env=env, capture_output=True, text=True, timeout=300)
-        assert r.stdout.split() == ["2", "2.0"], r.stdout + r.stderr[-2000:] + (tmp / "ray.log").read_text()[-3000:]
+        pr = subprocess.Popen([sys.executable, "-c", probe, address], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        while pr.poll() is None:  # a node that fails to start ends the wait at once
+            if any(p.poll() is not None for p in procs):
+                pr.kill()
+                break
+            time.sleep(0.5)
+        stdout, stderr = pr.communicate(timeout=60)
+        log.flush()
+        assert stdout.split() == ["2", "2.0"], stdout + stderr[-2000:] + (tmp / "ray.log").read_text()[-3000:]
         yield address, env
     finally:
         for p in reversed(procs):
             _stop(p)
         log.close()
+        shutil.rmtree(short, ignore_errors=True)
 
 
 def _cli(args: list[str], env: dict, cwd: Path) -> subprocess.Popen:

@@ -11,11 +11,13 @@ Backend of `nonholonomic-envs sweep ENV_ID --algo ALGO --seeds 0-4 [--grid KEY=V
 * Every (variant, seed) is one Ray Tune trial (1 CPU, `grid_search`) that calls
   `baselines.sb3.train.train` on `OUT/runs/<variant>/s<seed>`: the same run directory
   `nonholonomic-envs train` writes (model, config.yml, evaluations on the fixed set,
-  checkpoints, TensorBoard, summary.json). After each evaluation the trial reports
-  `eval_success_rate` (the fixed evaluation set, deterministic policy) at `timesteps` to Tune.
-* `--asha`: Tune's ASHA scheduler stops the weaker trials early on `eval_success_rate`
-  (time attribute: training steps; grace period a quarter of the budget, reduction factor 2).
-  A stopped trial keeps its run directory up to its last evaluation, without a final model.
+  checkpoints, TensorBoard, summary.json). After each evaluation the trial reports to Tune,
+  at `timesteps`, the fixed evaluation set's `eval_mean_return` (the training reward, as
+  EvalCallback measures it) and `eval_success_rate` (deterministic policy).
+* `--asha`: Tune's ASHA scheduler stops the weaker trials early on `eval_mean_return` (a
+  success rate is often 0 for every trial at the first rungs and would rank nothing; time
+  attribute: training steps; grace period a quarter of the budget, reduction factor 2). A
+  stopped trial keeps its run directory up to its last evaluation, without a final model.
 * Resume: the Tune experiment lives in `OUT/tune`. Running the same sweep again restores it
   (`Tuner.restore`): finished trials are kept, unfinished and errored ones are started again,
   and a trial whose run directory has a checkpoint continues from it (`train(resume=True)`).
@@ -47,7 +49,7 @@ import yaml
 
 __all__ = ["parse_seeds", "parse_grid", "variants", "variant_label", "SweepSpec", "sweep", "summarize", "run_trial"]
 
-METRIC = "eval_success_rate"
+METRIC = "eval_mean_return"
 TIME_ATTR = "timesteps"
 
 
@@ -192,9 +194,11 @@ def _trials(spec: SweepSpec, out: Path) -> list[dict[str, Any]]:
 
 
 # ----- one trial (runs in a Ray worker) ---------------------------------------------------------
-def _final_metrics(summary: dict[str, Any]) -> dict[str, Any]:
-    return {METRIC: summary["final_success_rate"], TIME_ATTR: int(summary["timesteps"]),
-            "final_success_rate": summary["final_success_rate"], "wall_time_s": summary["wall_time_s"], "finished": True}
+def _final_metrics(summary: dict[str, Any], run_dir: Path) -> dict[str, Any]:
+    d = np.load(run_dir / "evaluations.npz")
+    last = {METRIC: float(np.mean(d["results"][-1])), "eval_success_rate": float(np.mean(d["successes"][-1]))} if len(d["timesteps"]) else {}
+    return {**last, TIME_ATTR: int(summary["timesteps"]), "final_success_rate": summary["final_success_rate"],
+            "wall_time_s": summary["wall_time_s"], "finished": True}
 
 
 def run_trial(config: dict[str, Any], trials: Sequence[dict[str, Any]] = ()) -> None:
@@ -210,15 +214,18 @@ def run_trial(config: dict[str, Any], trials: Sequence[dict[str, Any]] = ()) -> 
     run_dir = Path(t["run_dir"])
     done = run_dir / "summary.json"
     if done.exists():  # finished before the sweep was interrupted: report it, do not retrain
-        tune.report(_final_metrics(json.loads(done.read_text())))
+        tune.report(_final_metrics(json.loads(done.read_text()), run_dir))
         return
 
     class Report(BaseCallback):
         def _on_step(self) -> bool:
+            if self.num_timesteps >= int(t["n_timesteps"]):
+                return True  # the last evaluation: reported with the final one, after the run is saved
             ev = self.parent
             succ = getattr(ev, "evaluations_successes", None)
             rate = float(np.mean(succ[-1])) if succ else float("nan")
-            tune.report({METRIC: rate, TIME_ATTR: int(self.num_timesteps), "finished": False})
+            tune.report({METRIC: float(ev.last_mean_reward), "eval_success_rate": rate, TIME_ATTR: int(self.num_timesteps),
+                         "finished": False})
             return True
 
     resume = _latest_checkpoint(run_dir / "checkpoints") is not None
@@ -227,7 +234,7 @@ def run_trial(config: dict[str, Any], trials: Sequence[dict[str, Any]] = ()) -> 
                 eval_freq=t["eval_freq"], n_eval_episodes=int(t["eval_episodes"]),
                 n_final_eval_episodes=int(t["final_eval_episodes"]), checkpoint_freq=t["checkpoint_freq"],
                 progress_bar=False, command=cmd, vec=t["vec"], after_eval=Report())
-    tune.report(_final_metrics(res.summary))
+    tune.report(_final_metrics(res.summary, run_dir))
 
 
 # ----- the driver -------------------------------------------------------------------------------
@@ -316,7 +323,9 @@ def sweep(
             if asha:
                 from ray.tune.schedulers import ASHAScheduler
 
-                scheduler = ASHAScheduler(time_attr=TIME_ATTR, max_t=budget, grace_period=max(budget // 4, 1), reduction_factor=2)
+                # max_t past the budget: the scheduler never stops a trial that reached it (its
+                # final evaluation and summary come after the last training step)
+                scheduler = ASHAScheduler(time_attr=TIME_ATTR, max_t=budget + 1, grace_period=max(budget // 4, 1), reduction_factor=2)
             tuner = tune.Tuner(
                 trainable,
                 param_space={"trial": tune.grid_search(list(range(len(trials))))},
@@ -418,7 +427,7 @@ def _markdown(spec: dict[str, Any], rows: list[dict[str, Any]], per_variant: lis
                              for x in pv["runs"])
         lines.append(f"| `{r['variant']}` | {r['finished']} / {r['seeds']} | {_fmt(r['success_mean'], True)} ± {_fmt(r['success_std'], True)} "
                      f"[{_fmt(r['success_min'], True)}–{_fmt(r['success_max'], True)}] | {_fmt(r['wall_time_s_mean'])} ± {_fmt(r['wall_time_s_std'])} | {per_seed} |")
-    lines += ["", "Learning curves (fixed-set success rate over training steps, every seed and the mean): `learning_curves.png`.", ""]
+    lines += ["", "Learning curves (fixed-set success rate over training steps, every seed and their mean at each step): `learning_curves.png`.", ""]
     return "\n".join(lines)
 
 
@@ -436,11 +445,11 @@ def _plot(png: Path, spec: dict[str, Any], per_variant: list[dict[str, Any]]) ->
         for steps, rate in curves:
             ax.plot(steps, 100 * np.asarray(rate), color=color, alpha=0.3, lw=0.8)
         if curves:
-            # mean over the seeds at the evaluation steps every seed reached
-            common = sorted(set.intersection(*(set(s) for s, _ in curves)))
-            if common:
-                m = [np.mean([r[s.index(c)] for s, r in curves]) for c in common]
-                ax.plot(common, 100 * np.asarray(m), "o-", color=color, ms=3, lw=1.8, label=f"{pv['variant']} (mean of {len(curves)})")
+            # mean at each evaluation step over the seeds that reached it (ASHA stops some early)
+            steps_all = sorted(set().union(*(set(s) for s, _ in curves)))
+            m = [np.mean([r[s.index(c)] for s, r in curves if c in s]) for c in steps_all]
+            ax.plot(steps_all, 100 * np.asarray(m), "o-", color=color, ms=3, lw=1.8,
+                    label=f"{pv['variant']} (mean of {len(curves)} seeds)")
     ax.set_xlabel("training steps")
     ax.set_ylabel("success on the fixed set [%]")
     ax.set_ylim(-3, 103)

@@ -69,3 +69,37 @@ def test_summary_statistics_and_files(tmp_path):
     md = (tmp_path / "SUMMARY.md").read_text()
     assert "| `learning_rate=0.0003` | 2 / 3 |" in md and "s2: stopped at 50 steps" in md
     assert (tmp_path / "learning_curves.png").stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_train_calls_after_eval_once_per_fixed_set_evaluation(tmp_path):
+    """The hook a sweep reports through: called after every evaluation with the history in
+    its parent (checked against evaluations.npz); returning False stops training."""
+    pytest.importorskip("stable_baselines3")
+    import yaml
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from baselines.sb3.train import train
+
+    hp = {"n_envs": 2, "n_timesteps": 256, "policy": "MlpPolicy", "n_steps": 32, "batch_size": 32, "n_epochs": 1,
+          "policy_kwargs": "dict(net_arch=[8])", "env_kwargs": {"max_episode_steps": 20}}
+    cfg = tmp_path / "ppo.yml"
+    cfg.write_text(yaml.safe_dump({"Unicycle-v0": hp}))
+
+    class Record(BaseCallback):
+        def __init__(self, stop_after: int | None = None) -> None:
+            super().__init__()
+            self.seen: list[tuple[int, float]] = []
+            self.stop_after = stop_after
+
+        def _on_step(self) -> bool:
+            self.seen.append((int(self.num_timesteps), float(np.mean(self.parent.evaluations_successes[-1]))))
+            return self.stop_after is None or len(self.seen) < self.stop_after
+
+    rec = Record(stop_after=3)
+    res = train("Unicycle-v0", "ppo", config=cfg, out=tmp_path / "a", eval_freq=64, n_eval_episodes=10, n_final_eval_episodes=10,
+                progress_bar=False, after_eval=rec)
+    d = np.load(tmp_path / "a" / "evaluations.npz")
+    assert [t for t, _ in rec.seen] == [int(t) for t in d["timesteps"]] == [64, 128, 192]
+    assert [r for _, r in rec.seen] == pytest.approx(list(np.mean(d["successes"], axis=1)))
+    assert res.summary["timesteps"] < 256  # stopped after the third evaluation

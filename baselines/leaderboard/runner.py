@@ -28,6 +28,10 @@ one (learned agents: the SHA-256 of their model file; an agent with a `model_pat
 that is a file gets that file hashed automatically), and the simulation code the cell ran on
 (`simulation_version`: every .py file of the `nonholonomic_envs` package), so that a change to
 an env, system or task also makes its old cells stale.
+
+Distributed runs (`run_leaderboard(ray_address=...)`, `leaderboard --ray`) plan, reuse and
+write cells with the same functions (`triage_cell`, `store_cell`) and evaluate each remaining
+cell as a Ray task with `evaluate_cell` (`distributed.py`).
 """
 
 from __future__ import annotations

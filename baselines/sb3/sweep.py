@@ -29,6 +29,12 @@ Backend of `nonholonomic-envs sweep ENV_ID --algo ALGO --seeds 0-4 [--grid KEY=V
 
 On a cluster of several machines every node writes its trials' run directories at the same
 absolute path: give OUT on a filesystem all nodes share (as Tune's own storage_path needs).
+
+Side by side: rl-zoo3's own Optuna search runs on the same config files,
+`python -m rl_zoo3.train --algo ppo --env Unicycle-v0 --gym-packages nonholonomic_envs
+--conf-file configs/ppo.yml -optimize --n-trials N --sampler tpe --pruner median -n STEPS`;
+it samples rl-zoo3's search space for the algorithm and ranks trials by mean evaluation reward,
+where a sweep trains an explicit grid over seeds and compares fixed-set success rates.
 """
 
 from __future__ import annotations

@@ -176,6 +176,18 @@ def test_cli_ray_composes_with_selection_and_plugins(tmp_path, session_ray):
 
 
 @pytest.mark.slow
+def test_learned_zoo_agents_equal_serial(tmp_path, session_ray):
+    """The zoo's torch policies in Ray workers (one thread each there) give the serial cells."""
+    pytest.importorskip("stable_baselines3")
+    cfg = load_config(small_config(tmp_path, horizon=60, episodes=2))
+    kw = dict(env_ids=["Unicycle-v0"], agent_names=["sac", "ppo-stochastic"], suites=["nominal", "obs_noise"])
+    run_leaderboard(cfg, tmp_path / "serial", progress=False, **kw)
+    _, stats = run_leaderboard(cfg, tmp_path / "ray", progress=False, ray_address=None, **kw)
+    assert len(stats.computed) == 4
+    assert cell_payloads(tmp_path / "ray") == cell_payloads(tmp_path / "serial")
+
+
+@pytest.mark.slow
 def test_killed_worker_loses_no_cell_and_counts_none_twice(tmp_path, session_ray):
     """SIGKILL of the worker process evaluating a cell: Ray retries the task, every cell is
     written once, and the results equal the serial run's."""

@@ -215,26 +215,26 @@ def run_leaderboard_ray(
     store.clean_temporaries()
     versions: dict[tuple[str, str, str], str] = {}
     by_key: dict[tuple[str, str, str], CellResult] = {}
-    todo: deque[tuple[PlannedCell, CellSpec, str]] = deque()
+    pending: deque[tuple[PlannedCell, CellSpec, str]] = deque()
     for c in cells:
         spec, version, cached = triage_cell(c, config, episodes, store, stats, versions, force, log)
         if cached is not None:
             by_key[(c.env_id, c.agent, c.suite)] = cached
         else:
-            todo.append((c, spec, version))
+            pending.append((c, spec, version))
     bar = _RayProgress(len(cells), progress)
     bar.update(len(by_key), 0, "reused" if by_key else "")
     failed: list[str] = []
     owned = False
     inflight: dict[Any, tuple[PlannedCell, CellSpec, str]] = {}
     try:
-        if todo:
+        if pending:
             owned = connect(address, num_cpus)
             task = ray.remote(num_cpus=1, max_retries=MAX_RETRIES, retry_exceptions=False)(evaluate_in_worker)
             cap = _capacity(ray)
-            while todo or inflight:
-                while todo and len(inflight) < cap:
-                    c, spec, version = todo.popleft()
+            while pending or inflight:
+                while pending and len(inflight) < cap:
+                    c, spec, version = pending.popleft()
                     ref = task.options(name=f"cell {c.env_id} {c.agent} {c.suite}").remote(
                         spec, c.agent, c.kind, c.entry.description, dict(c.variant), plugins, paths)
                     inflight[ref] = (c, spec, version)

@@ -62,6 +62,7 @@ from gymnasium import spaces
 
 from nonholonomic_envs.envs.goal import GOAL_OPTIONS, GoalMode, split_goal_options
 from nonholonomic_envs.envs.tasks import ORDER2_TASK_FIELDS, PointStabilization, TaskConfig
+from nonholonomic_envs.pickling import Rebuildable
 from nonholonomic_envs.scalar import compile_function, provided_by, twin_is_current
 from nonholonomic_envs.systems.base import System, check_positive, check_range
 
@@ -144,7 +145,7 @@ def _as_bool(name: str, value: Any) -> bool:
     raise ValueError(f"{name} must be True or False, got {value!r}")
 
 
-class NonholonomicEnv(gym.Env):
+class NonholonomicEnv(Rebuildable, gym.Env):
     """Generic env: state x of a plant (a `System` or its order-2 lift), goal and reward from a task.
 
     See the module docstring.
@@ -166,6 +167,9 @@ class NonholonomicEnv(gym.Env):
     plant_cls: ClassVar[type[System] | None] = None
     #: The model orders this env supports; the first is the default.
     orders: ClassVar[tuple[int, ...]] = (1, 2)
+    #: Left out of a pickle or deep copy (`pickling.Rebuildable`) and rebuilt: the scalar
+    #: path's watch of the instance dicts (by identity) and the renderer's pygame objects.
+    _derived: ClassVar[tuple[str, ...]] = ("_scalar_watch", "_canvas", "_window", "_clock_obj")
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
         super().__init__()
@@ -243,6 +247,12 @@ class NonholonomicEnv(gym.Env):
         self._canvas = None
         self._window = None
         self._clock_obj = None
+        self._init_scalar_path()
+
+    def _rebuild(self) -> None:
+        """After unpickling (or a deep copy): the scalar path again from this env's own
+        configuration; a new window and canvas on the next `render`."""
+        self._canvas = self._window = self._clock_obj = None
         self._init_scalar_path()
 
     # ----- construction hooks ----------------------------------------------------------

@@ -23,14 +23,25 @@ from typing import Sequence
 import numpy as np
 
 from nonholonomic_envs.jit import numba_available
+from nonholonomic_envs.pickling import Rebuildable
 
 __all__ = ["RowDraws"]
 
 
-class RowDraws:
-    """`random(rngs, idx, k)` = np.stack([rngs[i].random(k) for i in idx]), batched."""
+class RowDraws(Rebuildable):
+    """`random(rngs, idx, k)` = np.stack([rngs[i].random(k) for i in idx]), batched.
+
+    Pickled or deep-copied without its address cache (`_derived`): the copy's generators
+    live elsewhere, so it looks their addresses up again on its first draw."""
+
+    _derived = ("_owner", "_fn", "_state", "_kernel")
 
     def __init__(self, num_envs: int) -> None:
+        self.num_envs = num_envs
+        self._rebuild()
+
+    def _rebuild(self) -> None:
+        num_envs = self.num_envs
         self._owner: list[np.random.Generator | None] = [None] * num_envs
         self._fn = np.zeros(num_envs, dtype=np.uintp)
         self._state = np.zeros(num_envs, dtype=np.uintp)

@@ -26,6 +26,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from nonholonomic_envs.batch import sum_last, sum_sq_last
+from nonholonomic_envs.pickling import Rebuildable
 from nonholonomic_envs.scalar import compile_function, np_sum
 from nonholonomic_envs.systems.base import System, check_positive
 
@@ -139,7 +140,7 @@ class TaskConfig:
         return tuple(f.name for f in fields(cls))
 
 
-class PointStabilization:
+class PointStabilization(Rebuildable):
     """Drive the configuration q to a goal configuration q_f (section 7.8's regulation problem).
 
     Reward per step: r = -dt * (e^T W e + c_u |u / u_max|^2), a discretized integral cost, so
@@ -204,8 +205,12 @@ class PointStabilization:
         self._bound_lin = tuple(float(self.state_bound[i]) for i in self._lin_idx)
         self._w_t = tuple(float(w) for w in self.error_weights)
         self._bound_t = tuple(float(b) for b in self.state_bound)
+        self._rebuild()
+
+    def _rebuild(self) -> None:
+        """The unrolled scalar kernels of this task's constants (also after unpickling)."""
         self._encode_fn = _compile_encoder(self._mask_t)
-        self._evaluate_fn = _compile_evaluate(self) if n < 8 else None
+        self._evaluate_fn = _compile_evaluate(self) if len(self._mask_t) < 8 else None
 
     @classmethod
     def defaults_for(cls, system: System) -> dict[str, Any]:

@@ -88,6 +88,7 @@ from nonholonomic_envs.envs.core import NonholonomicEnv, Transition, validate_ac
 from nonholonomic_envs.envs.draws import RowDraws
 from nonholonomic_envs.envs.fused import fused_step_for
 from nonholonomic_envs.envs.tasks import PointStabilization
+from nonholonomic_envs.pickling import Rebuildable
 from nonholonomic_envs.scalar import twin_is_current
 
 __all__ = ["NonholonomicVectorEnv", "make_vector_env", "vector_entry_point"]
@@ -204,7 +205,7 @@ def _masked_info(info: dict[str, Any], keep: np.ndarray, copy: bool = False) -> 
     return out
 
 
-class NonholonomicVectorEnv(VectorEnv):
+class NonholonomicVectorEnv(Rebuildable, VectorEnv):
     """N sub-envs of one registered env in numpy arrays; see the module docstring."""
 
     #: Up to this many sub-envs, an env with scalar twins (`NonholonomicEnv._scalar_ok`)
@@ -213,6 +214,8 @@ class NonholonomicVectorEnv(VectorEnv):
     #: scalar steps for small N (benchmarks/RESULTS.md). The twins equal the batched kernels
     #: (bitwise where `_exact_twins`, tests/test_vector.py), so this changes no result.
     SCALAR_ROWS_MAX: ClassVar[int] = 32
+    #: the fused kernel handle: left out of a pickle or deep copy, looked up again lazily
+    _derived: ClassVar[tuple[str, ...]] = ("_fused",)
 
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"], "render_fps": 20}
 
@@ -512,6 +515,10 @@ class NonholonomicVectorEnv(VectorEnv):
             if len(self._trail) > 2000:
                 del self._trail[:1000]
         return obs, reward, terminated, truncated, info
+
+    def _rebuild(self) -> None:
+        self._fused = None
+        self._fused_sizes = ()  # `_fused_step` decides again on the next step
 
     def _fused_step(self):
         """The prototype's fused compiled step (`envs.fused`), or None (the numpy methods).

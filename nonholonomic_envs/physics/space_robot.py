@@ -30,6 +30,14 @@ Under the torque drive the same staggering makes the scheme symplectic Euler: th
 position update uses v(0) instead of v(h/2), so the angles converge to the Lagrangian model
 at first order in h (the difference halves when h halves).
 
+Copies. chipmunk keeps solver state that pymunk neither exposes nor restores (the joints'
+accumulated impulses, which warm-start the next substep), so a pymunk space copied body by
+body does not continue like the original. A `PymunkSpaceRobot` is therefore pickled (and
+deep-copied) as its recipe: the construction arguments and the log of everything applied
+since (`set_state` calls, the torques or motor rates of every substep); loading rebuilds the
+space and replays the log. chipmunk is deterministic, so the copy is bitwise the original
+(tests/test_pickle.py), at the cost of re-simulating the episode so far.
+
 Measured accuracy (tests/test_space_robot.py, tests/test_space_robot_dynamics.py,
 docs/space_robot_validation.md), substep h = 1e-3 s, 5 s of simulated time:
 * velocity drive vs the kinematic model (7.33): |theta_1 difference| ~3e-5 rad, first order
@@ -47,6 +55,7 @@ from typing import Callable
 import numpy as np
 import pymunk
 
+from nonholonomic_envs.pickling import Rebuildable
 from nonholonomic_envs.systems.base import Params, param
 from nonholonomic_envs.systems.space_robot import SpaceRobot
 from nonholonomic_envs.systems.space_robot_dynamics import SpaceRobotDynamic
@@ -57,14 +66,17 @@ DEFAULT_SUBSTEP = 1e-3
 DEFAULT_ITERATIONS = 50
 
 
-class PymunkSpaceRobot:
+class PymunkSpaceRobot(Rebuildable):
     """The n-body chain in a pymunk space, started at configuration q with joint rates v.
 
     q = (theta_1, phi_1, ..., phi_{n-1}); v = phidot (n-1 joint velocities). The initial
     body velocities are those of zero linear and angular momentum (the chapter's setting):
     thetadot = [1 S] G(q) v, rdot_i = sum_j k_ij thetadot_j e_j^perp. The system centre of
-    mass is at the origin.
+    mass is at the origin. Pickled as its recipe and replayed (module docstring, Copies).
     """
+
+    #: the pymunk objects: rebuilt from `_recipe` and `_log` on loading
+    _derived = ("space", "bodies", "joints", "motors")
 
     def __init__(
         self,
@@ -82,11 +94,20 @@ class PymunkSpaceRobot:
             raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
         self.system = system
         self.n = system.n_bodies
-        self.substep = float(substep)
         q = np.asarray(q, dtype=float)
         v = np.zeros(self.n - 1) if v is None else np.asarray(v, dtype=float)
         if q.shape != (self.n,) or v.shape != (self.n - 1,):
             raise ValueError(f"q must have shape ({self.n},) and v shape ({self.n - 1},), got {q.shape}, {v.shape}")
+        self._recipe = (q.copy(), v.copy(), float(substep), int(iterations), bool(motors))
+        self._build()
+
+    def _build(self) -> None:
+        """The space, bodies and joints of `_recipe`, at time 0 with an empty log."""
+        q, v, substep, iterations, motors = self._recipe
+        system = self.system
+        self.substep = substep
+        #: what was applied since construction, replayed by `_rebuild`
+        self._log: list[tuple] = []
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
         self.space.damping = 1.0
@@ -96,12 +117,32 @@ class PymunkSpaceRobot:
             b = pymunk.Body(float(system.masses[i]), float(system.inertias[i]))
             self.space.add(b)
             self.bodies.append(b)
-        self.set_state(q, v, build_constraints=True, motors=motors)
+        self._place(q, v, build_constraints=True, motors=motors)
         self.t = 0.0
 
+    def _rebuild(self) -> None:
+        """Rebuild the space from the recipe and replay the log (bitwise the original)."""
+        log = self._log
+        self._build()
+        for kind, h, data in log:
+            self.substep = h
+            if kind == "state":
+                self.set_state(*data)
+            elif kind == "torque":
+                self._run_torque(*data)
+            else:
+                self._run_velocity(data)
+        self.substep = log[-1][1] if log else self._recipe[2]
+        self._log = log
+
     # ----- state -----------------------------------------------------------------------------
-    def set_state(self, q: np.ndarray, v: np.ndarray, *, build_constraints: bool = False, motors: bool = False) -> None:
+    def set_state(self, q: np.ndarray, v: np.ndarray) -> None:
         """Place the bodies at q with zero-momentum velocities of joint rates v."""
+        q, v = np.array(q, dtype=float), np.array(v, dtype=float)
+        self._place(q, v)
+        self._log.append(("state", self.substep, (q, v)))
+
+    def _place(self, q: np.ndarray, v: np.ndarray, *, build_constraints: bool = False, motors: bool = False) -> None:
         sysm = self.system
         q = np.asarray(q, dtype=float)
         v = np.asarray(v, dtype=float)
@@ -181,7 +222,12 @@ class PymunkSpaceRobot:
         body_torque = np.zeros(self.n)
         body_torque[1:] += tau  # +tau_i on body i+1
         body_torque[:-1] -= tau  # -tau_i on body i
-        for _ in range(self._substeps(duration)):
+        k = self._substeps(duration)
+        self._log.append(("torque", self.substep, (body_torque, k)))
+        self._run_torque(body_torque, k)
+
+    def _run_torque(self, body_torque: np.ndarray, k: int) -> None:
+        for _ in range(k):
             for b, tq in zip(self.bodies, body_torque):
                 b.torque = float(tq)
             self.space.step(self.substep)
@@ -197,8 +243,17 @@ class PymunkSpaceRobot:
         if not self.motors:
             raise ValueError("step_velocity needs a PymunkSpaceRobot built with motors=True")
         h = self.substep
+        rates = []
         for _ in range(self._substeps(duration)):
-            rate = np.asarray(phidot(self.t + 1.5 * h), dtype=float)
+            rate = np.array(phidot(self.t + 1.5 * h), dtype=float)
+            rates.append(rate)
+            self._run_velocity([rate])
+        self._log.append(("velocity", h, rates))
+
+    def _run_velocity(self, rates: list[np.ndarray]) -> None:
+        """One substep per row of motor rates."""
+        h = self.substep
+        for rate in rates:
             for mo, r in zip(self.motors, rate):
                 mo.rate = -float(r)
             self.space.step(h)

@@ -32,6 +32,7 @@ import numpy as np
 import sympy as sp
 
 from nonholonomic_envs.integrators import rk4_step
+from nonholonomic_envs.pickling import Rebuildable
 from nonholonomic_envs.scalar import compile_function, wrap_angle_scalar
 
 __all__ = ["Params", "param", "SymbolicModel", "System", "wrap_angle", "check_positive", "check_range"]
@@ -189,7 +190,7 @@ def batched_lambdify(expr: sp.Matrix, q: Sequence[sp.Symbol]) -> Callable[[np.nd
     return evaluate
 
 
-class System(ABC):
+class System(Rebuildable, ABC):
     """A kinematic (first-order) model of a nonholonomic mechanical system.
 
     Class attributes set by subclasses:

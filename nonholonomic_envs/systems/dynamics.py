@@ -71,6 +71,7 @@ from typing import Any, Callable, ClassVar, Sequence
 import numpy as np
 import sympy as sp
 
+from nonholonomic_envs.pickling import Rebuildable
 from nonholonomic_envs.systems.base import Params, SymbolicModel, System
 from nonholonomic_envs.systems.second_order import SecondOrder, velocity_names
 
@@ -436,7 +437,7 @@ def reduce(
     )
 
 
-class ReducedKernels:
+class ReducedKernels(Rebuildable):
     """Batched numpy kernels of a `ReducedModel` (leading axes (...), one code path).
 
     q (..., n), v (..., m), tau (..., p), a (..., m), x = (q, v) (..., n + m).
@@ -445,9 +446,20 @@ class ReducedKernels:
     def __init__(self, red: ReducedModel) -> None:
         self.model = red
         self.n, self.dof, self.p = red.n, red.dof, red.GtS.shape[1]
-        self._terms = fused_lambdify([red.G, red.M, red.GtS, red.m], [red.q, red.v])
-        self._B = fused_lambdify([red.lagrangian.B], [red.q])
-        self._U = fused_lambdify([sp.Matrix([red.lagrangian.U])], [red.q])
+
+    # lambdified lazily (and again after unpickling, `pickling.Rebuildable`)
+    @cached_property
+    def _terms(self) -> Callable[..., list[np.ndarray]]:
+        red = self.model
+        return fused_lambdify([red.G, red.M, red.GtS, red.m], [red.q, red.v])
+
+    @cached_property
+    def _B(self) -> Callable[..., list[np.ndarray]]:
+        return fused_lambdify([self.model.lagrangian.B], [self.model.q])
+
+    @cached_property
+    def _U(self) -> Callable[..., list[np.ndarray]]:
+        return fused_lambdify([sp.Matrix([self.model.lagrangian.U])], [self.model.q])
 
     def terms(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(G (..., n, m), M (..., m, m), G^T S (..., m, p), m (..., m)) in one call."""

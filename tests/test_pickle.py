@@ -1,0 +1,143 @@
+"""Plain pickle and deep copy of every registered env and native vector env, mid-episode.
+
+Gymnasium's own `test_pickle_env` (tests/envs/test_envs.py) pickles `gym.make(ID)` and
+compares a step of the loaded env with the original's; here every registered ID and variant
+(single env through `gym.make`, native vector env through `gym.make_vec`) is pickled and
+deep-copied mid-episode, and the copies are stepped in lockstep with the original through
+episode ends and (auto)resets: observations, rewards, flags and infos must be bitwise equal
+(`data_equivalence(..., exact=True)`), and the original must continue exactly as an untouched
+twin does (a copy shares nothing with it, e.g. no generator addresses).
+"""
+
+from __future__ import annotations
+
+import copy
+import pickle
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import data_equivalence
+
+from conftest import registered_variants, variant_id
+from nonholonomic_envs.pickling import Rebuildable, is_generated_code
+from nonholonomic_envs.scalar import compile_function
+
+VARIANTS = registered_variants()
+#: a short episode cap so that the continued rollouts cross episode ends (and resets)
+CAP = 6
+
+
+def _actions(space: gym.Space, k: int, seed: int) -> list[np.ndarray]:
+    space.seed(seed)
+    return [space.sample() for _ in range(k)]
+
+
+def _rollout_single(env: gym.Env, actions) -> list:
+    out = []
+    for a in actions:
+        r = env.step(a)
+        out.append(r)
+        if r[2] or r[3]:
+            out.append(env.reset())  # unseeded: continues the env's own generator
+    return out
+
+
+def _rollout_vec(env, actions) -> list:
+    return [env.step(a) for a in actions]
+
+
+def _copies(env):
+    return [pickle.loads(pickle.dumps(env)), copy.deepcopy(env)]
+
+
+@pytest.mark.parametrize("env_id,kw", VARIANTS, ids=[variant_id(p) for p in VARIANTS])
+def test_single_env_pickle_and_deepcopy_continue_bitwise(env_id, kw):
+    envs = [gym.make(env_id, max_episode_steps=CAP, **kw) for _ in range(2)]  # original + untouched twin
+    acts = _actions(envs[0].action_space, 2 + 2 * CAP, 0)
+    for e in envs:
+        e.reset(seed=3)
+        _rollout_single(e, acts[:2])
+    original, twin = envs
+    copies = _copies(original)
+    expected = _rollout_single(twin, acts[2:])
+    for env in [original] + copies:
+        got = _rollout_single(env, acts[2:])
+        assert data_equivalence(got, expected, exact=True)
+    for e in envs + copies:
+        e.close()
+
+
+@pytest.mark.parametrize("env_id,kw", VARIANTS, ids=[variant_id(p) for p in VARIANTS])
+def test_vector_env_pickle_and_deepcopy_continue_bitwise(env_id, kw):
+    envs = [gym.make_vec(env_id, num_envs=3, max_episode_steps=CAP, **kw) for _ in range(2)]
+    acts = _actions(envs[0].action_space, 2 + 2 * CAP, 1)
+    for e in envs:
+        e.reset(seed=5)
+        _rollout_vec(e, acts[:2])
+    original, twin = envs
+    copies = _copies(original)
+    expected = _rollout_vec(twin, acts[2:])  # crosses the autoresets (RowDraws, fresh generators)
+    for env in [original] + copies:
+        assert data_equivalence(_rollout_vec(env, acts[2:]), expected, exact=True)
+    for e in envs + copies:
+        e.close()
+
+
+def test_fused_vector_env_pickles_and_uses_its_kernel_again():
+    """The fused compiled step (Unicycle-v0) is looked up again after loading, and a large
+    batch (the batched path, not the scalar rows) continues bitwise."""
+    envs = [gym.make_vec("Unicycle-v0", num_envs=64, max_episode_steps=CAP) for _ in range(2)]
+    assert envs[0]._fused_step() is not None
+    acts = _actions(envs[0].action_space, 2 + 2 * CAP, 2)
+    for e in envs:
+        e.reset(seed=9)
+        _rollout_vec(e, acts[:2])
+    loaded = pickle.loads(pickle.dumps(envs[0]))
+    assert "_fused" not in loaded.__getstate__()
+    expected = _rollout_vec(envs[1], acts[2:])
+    assert data_equivalence(_rollout_vec(loaded, acts[2:]), expected, exact=True)
+    assert loaded._fused_step() is not None
+
+
+def test_pickle_loads_in_a_fresh_process():
+    """The pickle names no run-time object: a new interpreter loads and steps it like the
+    original (what multiprocessing and checkpoint users do)."""
+    env = gym.make("NTrailer-v0")
+    env.reset(seed=0)
+    a = np.array([0.5, 0.2], dtype=np.float32)
+    env.step(a)
+    blob = pickle.dumps(env)
+    expected = env.step(a)[0]
+    code = (
+        "import pickle, sys, numpy as np; import nonholonomic_envs; "
+        "env = pickle.loads(sys.stdin.buffer.read()); "
+        "sys.stdout.buffer.write(env.step(np.array([0.5, 0.2], dtype=np.float32))[0].tobytes())"
+    )
+    out = subprocess.run([sys.executable, "-c", code], input=blob, capture_output=True, check=True, timeout=120)
+    assert out.stdout == expected.tobytes()
+
+
+def test_generated_code_detection():
+    gen = compile_function("def f(x):\n    return x\n", "f")
+    assert is_generated_code(gen) and is_generated_code((1, gen)) and is_generated_code([gen])
+    assert not is_generated_code(np.sin) and not is_generated_code(copy.deepcopy) and not is_generated_code(3.0)
+
+    def local():
+        return 0
+
+    assert is_generated_code(local)
+
+
+class Holder(Rebuildable):
+    """Holds generated code and (wrongly) does not say how to rebuild it."""
+
+    def __init__(self):
+        self.fn = compile_function("def g():\n    return 1\n", "g")
+
+
+def test_unrebuilt_generated_attribute_is_a_clear_error():
+    with pytest.raises(TypeError, match=r"Holder\.fn holds generated code"):
+        pickle.loads(pickle.dumps(Holder()))

@@ -141,3 +141,33 @@ class Holder(Rebuildable):
 def test_unrebuilt_generated_attribute_is_a_clear_error():
     with pytest.raises(TypeError, match=r"Holder\.fn holds generated code"):
         pickle.loads(pickle.dumps(Holder()))
+
+
+def test_space_robot_physics_deepcopy_continues_bitwise_over_many_steps():
+    """The pymunk twin: a copy made 40 periods (2000 pymunk substeps) into an episode
+    continues bitwise for 40 more (chipmunk's warm-start impulses are rebuilt by replay)."""
+    env = gym.make("SpaceRobotPhysics-v0")
+    env.reset(seed=0)
+    acts = _actions(env.action_space, 80, 4)
+    for a in acts[:40]:
+        env.step(a)
+    copies = _copies(env)
+    for a in acts[40:]:
+        r = [e.step(a) for e in [env] + copies]
+        assert all(data_equivalence(r[0], x, exact=True) for x in r[1:])
+    assert all(np.array_equal(env.unwrapped.state, c.unwrapped.state) for c in copies)
+
+
+def test_pymunk_chain_copy_replays_state_changes_and_motor_drive():
+    from nonholonomic_envs.physics.space_robot import PymunkSpaceRobot
+    from nonholonomic_envs.systems.space_robot import SpaceRobot
+
+    sim = PymunkSpaceRobot(SpaceRobot(), np.array([0.1, 0.4, -0.3]), np.array([0.2, -0.1]), motors=True)
+    sim.step_velocity(lambda t: np.array([np.sin(t), 0.5]), 0.05)
+    sim.set_state(np.array([0.0, 0.2, 0.1]), np.array([0.0, 0.3]))
+    sim.step_velocity(lambda t: np.array([0.1, np.cos(t)]), 0.02)
+    loaded = pickle.loads(pickle.dumps(sim))
+    assert loaded.t == sim.t and np.array_equal(loaded.x(), sim.x())
+    for s in (sim, loaded):
+        s.step_velocity(lambda t: np.array([0.3, -t]), 0.03)
+    assert np.array_equal(loaded.x(), sim.x()) and loaded.hinge_error() == sim.hinge_error()

@@ -44,10 +44,15 @@ sub-env, truncated = steps >= max_episode_steps as gymnasium's `TimeLimit` does.
 Infos: dicts of arrays with gymnasium's `_key` masks: `error`, `is_success`, `t` for every
 sub-env, `out_of_bounds` for the sub-envs that stepped, and the singular reason (e.g.
 `jackknife`) / `numerical_fault` only where they fired, as in the single env's info;
-goal-conditioned envs add the applied input `u` (N, m) for the sub-envs that stepped.
+goal-conditioned envs add the applied input `u` (N, m) for the sub-envs that stepped. They
+are exactly what gymnasium's `SyncVectorEnv` / `AsyncVectorEnv` build from the single envs'
+infos (`_add_info`): a key exists only if some sub-env reported it, and the entries behind a
+False mask are zero (tests/test_vector_equivalence.py, every registered variant, NEXT_STEP
+and SAME_STEP, `data_equivalence(..., exact=True)`).
 
 Rendering: `render_mode="rgb_array"` renders sub-env 0 (its goal, pose and trail), a frame of
-the prototype's `render_size`.
+the prototype's `render_size`: the frames of the first sub-env of SyncVectorEnv (a new
+episode's trail starts with its reset point only, in either autoreset mode).
 
 Registration: every row of the registry gets `vector_entry_point =
 "nonholonomic_envs.envs.vector:<ID>"` (this module resolves any registered ID to a factory),
@@ -190,18 +195,30 @@ def _set_rows(obs: Any, mask: np.ndarray, value: Any) -> None:
 _RESET_INFO_KEYS = ("error", "is_success", "t")
 
 
-def _masked_info(info: dict[str, Any], keep: np.ndarray, copy: bool = False) -> dict[str, Any]:
+def _masked(value: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """A copy of the info array `value` (N, ...) with the entries outside `mask` zero, as
+    gymnasium's `_add_info` leaves the sub-envs that did not report the key."""
+    out = np.array(value)
+    out[~mask] = 0
+    return out
+
+
+def _add_key(info: dict[str, Any], key: str, value: np.ndarray, mask: np.ndarray) -> None:
+    """info[key], info[_key] for the sub-envs in mask; no key when mask is all False (a key
+    exists only if some sub-env reported it, as in gymnasium's `_add_info`)."""
+    if mask.any():
+        info[key] = value if mask.all() else _masked(value, mask)
+        info["_" + key] = mask.copy()
+
+
+def _masked_info(info: dict[str, Any], keep: np.ndarray) -> dict[str, Any]:
     """The entries of a vector info for the sub-envs in `keep`: each `_key` mask and-ed with
-    keep, keys left with no sub-env dropped (gymnasium's `_add_info` only creates a key that
-    some sub-env reported)."""
+    keep, the other entries zero, keys left with no sub-env dropped (exactly what gymnasium's
+    `_add_info` builds from those sub-envs' infos)."""
     out: dict[str, Any] = {}
     for k, v in info.items():
-        if k.startswith("_"):
-            continue
-        mask = info["_" + k] & keep
-        if mask.any():
-            out[k] = v.copy() if copy else v
-            out["_" + k] = mask
+        if not k.startswith("_"):
+            _add_key(out, k, v, info["_" + k] & keep)
     return out
 
 
@@ -403,11 +420,11 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
     def _reset_info(self, mask: np.ndarray) -> dict[str, Any]:
         task = self.env.task
         e = task.error(self._config(self.state), self.goal)
-        return {
-            "error": np.asarray(task.error_norm(e), dtype=float), "_error": mask.copy(),
-            "is_success": self._success(self.state, e), "_is_success": mask.copy(),
-            "t": self.t.copy(), "_t": mask.copy(),
-        }
+        info: dict[str, Any] = {}
+        _add_key(info, "error", np.asarray(task.error_norm(e), dtype=float), mask)
+        _add_key(info, "is_success", self._success(self.state, e), mask)
+        _add_key(info, "t", self.t.copy(), mask)
+        return info
 
     def step(self, actions: Any):
         if self.state is None:
@@ -441,6 +458,8 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
         success = np.asarray(tr.success, dtype=bool)
         stepped = self._all_true
         any_reset = self.autoreset_mode is AutoresetMode.NEXT_STEP and self._autoreset.any()
+        #: sub-env 0 started a new episode in this call: its trail is the reset's one point
+        trail_reset = bool(any_reset and self._autoreset[0])
         if any_reset:
             stepped = ~self._autoreset
             # sub-envs whose episode ended at the previous step start a new one instead
@@ -469,29 +488,29 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
             obs = env.observe(self.state, self.goal, self.t)
         all_true = self._all_true
         oob = np.asarray(tr.out_of_bounds, dtype=bool)
+        # the keys of the single env's info, each for the sub-envs that reported it (a reset
+        # sub-env reports error, is_success, t only), other entries zero (gymnasium's _add_info)
         info: dict[str, Any] = {
             "error": error, "_error": all_true,
             "is_success": success, "_is_success": all_true,
             "t": self.t.copy(), "_t": all_true,
-            "out_of_bounds": oob & stepped if any_reset else oob, "_out_of_bounds": stepped,
         }
+        _add_key(info, "out_of_bounds", oob & stepped if any_reset else oob, stepped)
         if getattr(env, "goal_mode", None) is not None:
             # goal-conditioned envs (envs.goal): as in the single env's step, the reward *is*
             # compute_reward of the step's own observation, with the applied input u (which
             # the info reports) for the dense reward's input term; one batched call
             r = np.asarray(env.compute_reward(obs["achieved_goal"], obs["desired_goal"], {"u": u}), dtype=np.float64)
             reward = np.where(stepped, r, 0.0) if any_reset else r
-            info["u"], info["_u"] = u, stepped.copy()
+            _add_key(info, "u", u, stepped)
         singular = np.asarray(tr.singular, dtype=bool)
         if singular.any():
             singular = singular & stepped
-            if singular.any():
-                info[self._singular_key], info["_" + self._singular_key] = singular, singular.copy()
+            _add_key(info, self._singular_key, singular, singular)
         fault = np.asarray(tr.fault, dtype=bool)
         if fault.any():
             fault = fault & stepped
-            if fault.any():
-                info["numerical_fault"], info["_numerical_fault"] = fault, fault.copy()
+            _add_key(info, "numerical_fault", fault, fault)
 
         done = terminated | truncated
         if self.autoreset_mode is AutoresetMode.NEXT_STEP:
@@ -501,7 +520,8 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
             final_obs = np.full(N, None, dtype=object)
             for i in idx:
                 final_obs[i] = _rows(obs, i)
-            final_info = _masked_info(info, done, copy=True)
+            final_info = _masked_info(info, done)
+            trail_reset = trail_reset or bool(done[0])
             self._reset_rows(idx, {})
             _set_rows(obs, done, env.observe(self.state[idx], self.goal[idx], self.t[idx]))
             # as in gymnasium's SyncVectorEnv, a sub-env reset in this step reports its reset
@@ -510,7 +530,7 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
             info["final_obs"], info["_final_obs"] = final_obs, done.copy()
             info["final_info"], info["_final_info"] = final_info, done.copy()
 
-        if self.render_mode is not None:
+        if self.render_mode is not None and not trail_reset:
             self._trail.append(self._trail_point())
             if len(self._trail) > 2000:
                 del self._trail[:1000]

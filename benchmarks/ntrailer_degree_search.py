@@ -75,7 +75,7 @@ def s_level(gens, z: np.ndarray, k: int, words) -> float:
     return float(sv[gens.n - 1] / sv[0]) if len(sv) >= gens.n else 0.0
 
 
-def search(N: int, starts: int, seed: int, max_level: int, max_evals: int = 600, **lengths) -> dict:
+def search(N: int, starts: int, seed: int, max_level: int, max_evals: int = 600, progress=None, **lengths) -> dict:
     system, gens = scaled_generators(N, **lengths)
     n = gens.n
     words = lyndon_words(2, max_level + 1)
@@ -102,6 +102,8 @@ def search(N: int, starts: int, seed: int, max_level: int, max_evals: int = 600,
             "s_next_level": s_level(gens, zb, k + 1, words) if k + 1 <= max_level + 1 else None,
         }
         levels.append(entry)
+        if progress is not None:
+            progress({"N": N, "partial": True, "levels": levels})
         print(f"N={N} level {k}: min s = {best:.2e} (median {entry['median_s']:.1e}) at phi = {q[2]:.6f}, alpha = "
               f"{np.round(zb[1:], 6).tolist()}, dims there {pf.dims}", flush=True)
         # the next level starts from the points where this one drops (interior ones)
@@ -122,19 +124,25 @@ def main() -> None:
     ap.add_argument("--trailers", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--starts", type=int, default=24)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--max-evals", type=int, default=600, help="Nelder-Mead evaluations per start")
+    ap.add_argument("--max-level", type=int, default=None, help="highest level searched (default F_{N+4})")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results", "ntrailer_degree_search.json"))
     args = ap.parse_args()
-    results = []
+    results: list = []
+
+    def save(extra=None):
+        with open(args.out, "w") as f:
+            json.dump(results + ([extra] if extra else []), f, indent=1)
+
     for N in args.trailers:
         # levels up to F_{N+4} (the chapter's conjecture) + 1, enough to see a degree above it
         fib = [1, 1]
         while len(fib) < N + 4:
             fib.append(fib[-1] + fib[-2])
-        r = search(N, args.starts, args.seed + N, max_level=fib[N + 3])
+        r = search(N, args.starts, args.seed + N, max_level=args.max_level or fib[N + 3], max_evals=args.max_evals, progress=save)
         print(f"N={N}: maximum degree found {r['max_degree_found']} (generic {r['generic_degree']}), {r['cpu_s']:.0f} s CPU", flush=True)
         results.append(r)
-    with open(args.out, "w") as f:
-        json.dump(results, f, indent=1)
+        save()
 
 
 if __name__ == "__main__":

@@ -142,3 +142,29 @@ def test_two_trailers_degree_seven_at_the_points_of_the_report():
     rank = [sum(1 for s in level[:6] if s > mpmath.mpf("1e-30")) for level in sv]
     assert rank == [2, 3, 4, 5, 5, 5, 6]
     assert min(s for level in sv for s in level[:6] if s > mpmath.mpf("1e-30")) > 1e-3  # a clean gap
+
+
+def test_chained_form_spans_are_invariant_under_g1_plus_a_g2_and_beta_g2():
+    """The invariance argument of the §7.8.1 erratum, on the chained form (7.45) with n = 5:
+    with g1' = g1 + a g2, g2' = beta g2 (a, beta polynomials, beta != 0 at the point), the
+    spans of Delta_1, Delta_2 built from g1', g2' are those built from g1, g2, and the
+    condition holds with h1 = z1 (exact ranks at a rational point)."""
+    from errata_models import PointJets, ad_chain, exact_rank
+
+    z = sp.symbols("z1:6")
+    g1 = sp.Matrix([1, 0, z[1], z[2], z[3]])
+    g2 = sp.Matrix([0, 1, 0, 0, 0])
+    a = z[0] * z[2] + z[3] ** 2 - 3 * z[4]
+    beta = 2 + z[1] * z[4] + z[2] ** 2
+    point = {s: v for s, v in zip(z, [R(1, 3), R(-2, 5), R(3, 7), R(1, 2), R(-1, 4)])}
+    n = 5
+    old = PointJets([g1, g2], z, point, n - 1)
+    new = PointJets([g1 + a * g2, beta * g2], z, point, n - 1)
+    ads = [ad_chain(k) for k in range(n - 1)]
+    for D in (ads, ads[:-1]):  # Delta_1, Delta_2
+        vo, vn = [old.value(w) for w in D], [new.value(w) for w in D]
+        assert exact_rank(vo) == exact_rank(vn) == exact_rank(vo + vn) == len(D)
+        r = exact_rank(vn)
+        assert all(exact_rank(vn + [new.value((u, w))]) == r for i, u in enumerate(D) for w in D[i + 1:])
+        assert all(v[0] == 0 for v in vn)  # dz1 . Delta = 0
+    assert new.value(0)[0] == 1  # dz1 . g1' = 1

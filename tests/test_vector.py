@@ -327,7 +327,8 @@ def test_vector_env_equals_single_envs(variant, mode):
             ended += bool(te or tr)
             np.testing.assert_allclose(vinfo["error"][i], inf["error"], rtol=1e-12, atol=1e-12)
             assert vinfo["is_success"][i] == inf["is_success"]
-            assert bool(vinfo["_out_of_bounds"][i] and vinfo["out_of_bounds"][i]) == inf.get("out_of_bounds", False)
+            # a key no sub-env reported is absent (gymnasium's _add_info)
+            assert bool("out_of_bounds" in vinfo and vinfo["_out_of_bounds"][i] and vinfo["out_of_bounds"][i]) == inf.get("out_of_bounds", False)
     assert ended >= 4  # episode ends (and autoresets) were exercised
 
 
@@ -383,7 +384,8 @@ def test_next_step_autoreset_semantics():
     assert trunc.all() and not term.any()
     obs, r, term, trunc, info = venv.step(a)  # the reset step: action ignored
     assert np.array_equal(r, [0.0, 0.0]) and not term.any() and not trunc.any()
-    assert np.array_equal(info["t"], [0.0, 0.0]) and not info["_out_of_bounds"].any()
+    # every sub-env reset: only the reset's keys, as SyncVectorEnv reports them
+    assert np.array_equal(info["t"], [0.0, 0.0]) and "out_of_bounds" not in info and "_out_of_bounds" not in info
     single = gym.make("Unicycle-v0")
     single.reset(seed=0)
     assert np.array_equal(obs[0], single.reset()[0])  # the second episode of seed 0

@@ -86,11 +86,14 @@ def test_vector_env_pickle_and_deepcopy_continue_bitwise(env_id, kw):
         e.close()
 
 
-def test_fused_vector_env_pickles_and_uses_its_kernel_again():
-    """The fused compiled step (Unicycle-v0) is looked up again after loading, and a large
-    batch (the batched path, not the scalar rows) continues bitwise."""
-    envs = [gym.make_vec("Unicycle-v0", num_envs=64, max_episode_steps=CAP) for _ in range(2)]
-    assert envs[0]._fused_step() is not None
+@pytest.mark.parametrize("env_id", ["Unicycle-v0", "CarLike-v0", "SpaceRobot-v0"])
+def test_large_batch_vector_env_pickles_with_its_compiled_kernels(env_id):
+    """A batch above the scalar-rows size runs the compiled kernels (the fused step of
+    Unicycle-v0, the numba flows of CarLike-v0 and SpaceRobot-v0): the loaded env looks the
+    fused kernel up again and continues bitwise."""
+    envs = [gym.make_vec(env_id, num_envs=64, max_episode_steps=CAP) for _ in range(2)]
+    fused = envs[0]._fused_step() is not None
+    assert fused == (env_id == "Unicycle-v0")
     acts = _actions(envs[0].action_space, 2 + 2 * CAP, 2)
     for e in envs:
         e.reset(seed=9)
@@ -99,7 +102,7 @@ def test_fused_vector_env_pickles_and_uses_its_kernel_again():
     assert "_fused" not in loaded.__getstate__()
     expected = _rollout_vec(envs[1], acts[2:])
     assert data_equivalence(_rollout_vec(loaded, acts[2:]), expected, exact=True)
-    assert loaded._fused_step() is not None
+    assert (loaded._fused_step() is not None) == fused
 
 
 def test_pickle_loads_in_a_fresh_process():

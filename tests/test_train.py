@@ -258,3 +258,60 @@ def test_rl_zoo3_runs_our_config(tmp_path):
     r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=1200)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert list(tmp_path.rglob("Unicycle-v0.zip")), "rl-zoo3 saved no model"
+
+
+_RL_ZOO3_TRAIN_AND_ENJOY = """
+import sys
+from rl_zoo3.train import train
+from rl_zoo3.enjoy import enjoy
+
+conf, folder = sys.argv[1], sys.argv[2]
+common = ["--algo", "ppo", "--env", "Unicycle-v0", "--gym-packages", "nonholonomic_envs", "--num-threads", "1"]
+sys.argv = ["rl_zoo3.train", *common, "--conf-file", conf, "-n", "256", "-f", folder, "--eval-freq", "-1",
+            "--seed", "0", "--env-kwargs", "max_episode_steps:50",
+            "--hyperparams", "n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1"]
+train()
+print("ENJOY", flush=True)
+sys.argv = ["rl_zoo3.enjoy", *common, "-f", folder, "--exp-id", "1", "-n", "150", "--no-render", "--deterministic"]
+enjoy()
+"""
+
+
+def test_rl_zoo3_train_and_enjoy(tmp_path):
+    """The documented `python -m rl_zoo3.train ... --conf-file configs/ppo.yml`, then
+    `python -m rl_zoo3.enjoy` on the model it saved (256 steps; the entry points those module
+    commands call, in one interpreter to pay rl-zoo3's import once). In a subprocess: importing
+    rl_zoo3 patches gymnasium's TimeLimit process-wide. The first episode's return printed by
+    enjoy is recomputed here, without rl-zoo3, from the saved model on the config's wrappers."""
+    pytest.importorskip("rl_zoo3")
+    pytest.importorskip("requests")  # rl_zoo3.enjoy imports huggingface_sb3, which needs it
+    import re
+
+    from stable_baselines3 import PPO
+
+    from baselines.sb3.wrappers import ShapedReward, UnitActions
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+           "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    r = subprocess.run([sys.executable, "-c", _RL_ZOO3_TRAIN_AND_ENJOY, str(ROOT / "configs" / "ppo.yml"), str(tmp_path)],
+                       cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    run = tmp_path / "ppo" / "Unicycle-v0_1"
+    # rl-zoo3 writes its hyperparameters as a python OrderedDict tag (our own temporary file)
+    saved = dict(yaml.load((run / "Unicycle-v0" / "config.yml").read_text(), Loader=yaml.UnsafeLoader))
+    assert saved["n_steps"] == 64 and saved["n_envs"] == 2 and saved["policy_kwargs"] == "dict(net_arch=[64, 64], log_std_init=-0.5)"
+    enjoyed = r.stdout.split("ENJOY", 1)[1]
+    returns = [float(x) for x in re.findall(r"Episode Reward: (-?[0-9.]+)", enjoyed)]
+    lengths = [int(x) for x in re.findall(r"Episode Length (\d+)", enjoyed)]
+    assert len(returns) >= 2 and all(0 < n <= 50 for n in lengths) and sum(lengths) <= 150, enjoyed
+    assert "Success rate:" in enjoyed  # our info["is_success"] reached rl-zoo3 at every episode end
+
+    model = PPO.load(run / "Unicycle-v0.zip", device="cpu")
+    assert model.num_timesteps == 256
+    e = ShapedReward(UnitActions(gym.make("Unicycle-v0", max_episode_steps=50)), step_penalty=0.05)
+    obs, _ = e.reset(seed=0)  # enjoy's test env: seed 0 for its single sub-env
+    total, done = 0.0, False
+    while not done:
+        obs, rew, term, trunc, _ = e.step(model.predict(obs, deterministic=True)[0])
+        total, done = total + rew, term or trunc
+    assert abs(total - returns[0]) <= 0.006, (total, returns[0])

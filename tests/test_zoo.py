@@ -93,31 +93,53 @@ def test_make_agent_loads_zoo_model_and_predicts(entry):
     assert u0.shape == (m,) and np.allclose(u0, u[0], atol=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("entry", ENTRIES, ids=[f"{e.env_id}/{e.name}" for e in ENTRIES])
-def test_zoo_agent_reproduces_recorded_evaluation(entry):
-    """The first episodes of the fixed set, replayed through make_agent, end as recorded."""
-    from baselines.sb3.train import evaluate_fixed_set
-
+def test_zoo_model_remeasured_on_its_fixed_set(entry):
+    """Every model the manifest lists, re-run on its whole fixed evaluation set (deterministic
+    and stochastic, through the verified loader), ends every episode as its `eval.json`
+    records: success flags and lengths equal, final errors and returns to 1e-4; a
+    mismatch names the episodes. So the README's success rates are measured, not read."""
     ev = json.loads((zoo.ZOO_DIR / entry.dir / "eval.json").read_text())
-    env = gym.make(entry.env_id, **entry.env_kwargs)
-    agent = make_agent(entry.algo, env)
-    k = 10
-    res = evaluate_fixed_set(lambda o: agent.predict(o)[0], entry.env_id, entry.env_kwargs, n_episodes=k)
-    assert res["success"] == ev["success"][:k]
-    assert np.allclose(res["final_error"], ev["final_error"][:k], rtol=1e-4, atol=1e-6)
+    for key in zoo.PER_EPISODE:  # the record has the per-episode outcomes to compare with
+        assert len(ev[key]) == ev["n_episodes"], (entry.dir, key)
+    assert ev["success_rate"] == sum(ev["success"]) / ev["n_episodes"]
+    measured = zoo.evaluate_entry(entry, n_episodes=ev["n_episodes"])
+    diffs = zoo.compare_evaluations(ev, measured)
+    assert not diffs, f"{entry.dir}: {len(diffs)} differences from eval.json:\n" + "\n".join(diffs[:40])
 
 
-def test_stochastic_zoo_agent_is_seeded_and_matches_record():
-    from baselines.sb3.train import evaluate_fixed_set
+def test_compare_evaluations_names_the_episodes():
+    rec = {"success_rate": 0.5, "success": [True, False], "final_error": [0.01, 0.3], "length": [50, 400],
+           "return": [-1.0, -9.0], "stochastic": None}
+    assert zoo.compare_evaluations(rec, json.loads(json.dumps(rec))) == []
+    mea = rec | {"success_rate": 1.0, "success": [True, True], "final_error": [0.01, 0.04], "length": [50, 380]}
+    diffs = zoo.compare_evaluations(rec, mea)
+    assert any("success rate 1.0 measured, 0.5 recorded" in d for d in diffs)
+    for key in ("success", "final_error", "length"):
+        assert any(d.startswith(f"deterministic: episode 1 (seed 1000001): {key} ") for d in diffs), (key, diffs)
+    assert not any("episode 0" in d or "return" in d for d in diffs)
+    assert zoo.compare_evaluations(rec | {"length": None}, rec) == ["deterministic: per-episode 'length' not recorded"]
 
+
+def test_stochastic_zoo_agent_is_seeded_and_remeasured():
+    """The seeded stochastic PPO: two agents draw the same actions, different from the mean;
+    re-measured here on the whole fixed set (cheap: episodes end on success), it meets the
+    >= 95 % target and ends each episode as recorded."""
     e = next(x for x in ENTRIES if x.env_id == "Unicycle-v0" and x.name == "ppo")
     env = gym.make("Unicycle-v0")
     a1, a2 = make_agent("ppo-stochastic", env), make_agent("ppo-stochastic", env)
     obs = np.stack([env.reset(seed=s)[0] for s in range(4)])
     u1, u2 = a1.predict(obs)[0], a2.predict(obs)[0]  # deterministic=True is overridden
     assert np.array_equal(u1, u2) and not np.allclose(u1, make_agent("ppo", env).predict(obs)[0])
-    ev = json.loads((zoo.ZOO_DIR / e.dir / "eval.json").read_text())
-    assert ev["stochastic"]["success_rate"] >= 0.95  # the recorded >= 95 % target (stochastic policy)
+    from baselines.sb3.train import evaluate_fixed_set
+
+    rec = json.loads((zoo.ZOO_DIR / e.dir / "eval.json").read_text())["stochastic"]
+    a1.reset()
+    st = evaluate_fixed_set(lambda o: a1.predict(o)[0], e.env_id, e.env_kwargs, len(rec["success"]))
+    assert st["success_rate"] >= 0.95, st["success_rate"]
+    diffs = zoo.compare_evaluations(rec | {"stochastic": None}, st | {"stochastic": None})
+    assert not diffs, diffs
 
 
 def test_variant_selection_and_refusal():

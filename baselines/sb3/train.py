@@ -245,7 +245,9 @@ def evaluate_fixed_set(
 
     All n_episodes run side by side, episode k from `reset(seed=EVAL_SEED + k)` of the bare
     registered env (no training wrappers). Returns success rate (info["is_success"] at the
-    episode's end), final errors, lengths and returns.
+    episode's end) and, per episode k, its outcome: `success[k]`, `final_error[k]`,
+    `length[k]`, `return[k]` (so a re-run that differs names the episodes), with their
+    summaries.
     """
     import nonholonomic_envs  # noqa: F401
 
@@ -275,6 +277,7 @@ def evaluate_fixed_set(
     return {
         "n_episodes": n_episodes, "success_rate": float(success.mean()), "success": success.tolist(),
         "final_error": final_error.tolist(), "median_final_error": float(np.median(final_error)),
+        "length": length.tolist(), "return": ret.tolist(),
         "mean_length": float(length.mean()), "mean_return": float(ret.mean()), "env_kwargs": kw,
         "eval_seeds": f"{EVAL_SEED} + k, k < {n_episodes}",
     }

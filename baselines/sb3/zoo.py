@@ -21,6 +21,7 @@ Command line:
     python -m baselines.sb3.zoo add RUN_DIR --env ENV_ID --name NAME   # copy a run in, evaluate, re-hash
     python -m baselines.sb3.zoo verify                                  # check every hash
     python -m baselines.sb3.zoo table                                   # rewrite the README table
+    python -m baselines.sb3.zoo reevaluate [--write]                    # re-run every evaluation, compare
 """
 
 from __future__ import annotations
@@ -39,7 +40,8 @@ import numpy as np
 from baselines.agents import EnvConstants, register_agent
 
 __all__ = ["ZOO_DIR", "ZooIntegrityError", "ZooEntry", "sha256_file", "verify_file", "verify_all", "entries",
-           "find_entry", "load_agent", "add_run", "write_manifest", "LEARNED_ALGOS"]
+           "find_entry", "load_agent", "add_run", "write_manifest", "LEARNED_ALGOS", "evaluate_agent",
+           "evaluate_entry", "compare_evaluations", "reevaluate", "PER_EPISODE"]
 
 ZOO_DIR = Path(__file__).resolve().parents[1] / "zoo"
 MANIFEST_NAME = "MANIFEST.json"
@@ -224,12 +226,69 @@ def write_manifest(zoo_dir: Path, models: list[dict[str, Any]]) -> dict[str, Any
     return man
 
 
+PER_EPISODE = ("success", "final_error", "length", "return")
+
+
+def evaluate_agent(agent, env_id: str, algo: str, env_kwargs: dict[str, Any], n_episodes: int = 100) -> dict[str, Any]:
+    """The zoo's evaluation record of a LearnedAgent: the fixed evaluation set of
+    `baselines.sb3.train.evaluate_fixed_set`, deterministic (mean action) and, except for
+    TD3, stochastic (the agent's generator reset to its seed first), with the outcome of
+    every episode (`PER_EPISODE`) of both, so that a re-run that differs names the episodes."""
+    from baselines.sb3.train import evaluate_fixed_set
+
+    agent.reset()
+    ev = evaluate_fixed_set(lambda o: agent.predict(o)[0], env_id, env_kwargs, n_episodes)
+    stoch = None
+    if algo != "td3":
+        agent.reset()
+        st = evaluate_fixed_set(lambda o: agent.predict(o, deterministic=False)[0], env_id, env_kwargs, n_episodes)
+        stoch = {k: st[k] for k in ("success_rate", "median_final_error", "mean_length", *PER_EPISODE)} | {"seed": agent.seed}
+    return ev | {"stochastic": stoch,
+        "final_error_quantiles": dict(zip(("p10", "p50", "p90", "max"), np.quantile(ev["final_error"], [0.1, 0.5, 0.9, 1.0]).tolist())),
+        "through": "baselines.sb3.agent.LearnedAgent (physical actions) on the bare env",
+    }
+
+
+def evaluate_entry(entry: ZooEntry, zoo_dir: Path = ZOO_DIR, n_episodes: int = 100) -> dict[str, Any]:
+    """Re-run the evaluation of a zoo model (its files verified first) on the fixed set."""
+    agent = load_agent(entry, zoo_dir=zoo_dir)
+    return evaluate_agent(agent, entry.env_id, entry.algo, entry.env_kwargs, n_episodes)
+
+
+def compare_evaluations(recorded: dict[str, Any], measured: dict[str, Any], rtol: float = 1e-4,
+                        atol: float = 1e-6) -> list[str]:
+    """Differences between a recorded and a re-measured evaluation, each naming the policy
+    mode and the episode (k, its reset seed): success flags and lengths must be equal, final
+    errors and returns within rtol/atol; plus the success rates. Empty = reproduced."""
+    from baselines.sb3.train import EVAL_SEED
+
+    out: list[str] = []
+    modes = [("deterministic", recorded, measured)]
+    if recorded.get("stochastic") is not None or measured.get("stochastic") is not None:
+        modes.append(("stochastic", recorded.get("stochastic") or {}, measured.get("stochastic") or {}))
+    for mode, rec, mea in modes:
+        if rec.get("success_rate") != mea.get("success_rate"):
+            out.append(f"{mode}: success rate {mea.get('success_rate')} measured, {rec.get('success_rate')} recorded")
+        for key in PER_EPISODE:
+            a, b = rec.get(key), mea.get(key)
+            if a is None or b is None:
+                out.append(f"{mode}: per-episode {key!r} {'not recorded' if a is None else 'not measured'}")
+                continue
+            if len(a) != len(b):
+                out.append(f"{mode}: {len(b)} episodes of {key!r} measured, {len(a)} recorded")
+                continue
+            for k, (x, y) in enumerate(zip(a, b)):
+                same = x == y if key in ("success", "length") else bool(np.isclose(y, x, rtol=rtol, atol=atol))
+                if not same:
+                    out.append(f"{mode}: episode {k} (seed {EVAL_SEED + k}): {key} {y!r} measured, {x!r} recorded")
+    return out
+
+
 def add_run(run_dir: Path, env_id: str, name: str, zoo_dir: Path = ZOO_DIR, n_episodes: int = 100) -> dict[str, Any]:
     """Copy a finished run into the zoo, evaluate it through the agent interface, re-hash."""
     import yaml
 
     from baselines.sb3.agent import LearnedAgent
-    from baselines.sb3.train import evaluate_fixed_set
 
     run_dir, zoo_dir = Path(run_dir), Path(zoo_dir)
     summary = json.loads((run_dir / "summary.json").read_text())
@@ -247,22 +306,30 @@ def add_run(run_dir: Path, env_id: str, name: str, zoo_dir: Path = ZOO_DIR, n_ep
     vn = dest / "vecnormalize.pkl"
     agent = LearnedAgent.from_files(dest / "model.zip", dest / "config.yml", vn if vn.exists() else None,
                                     env_id=env_id, algo=algo)
-    ev = evaluate_fixed_set(lambda o: agent.predict(o)[0], env_id, env_kwargs, n_episodes)
-    stoch = None
-    if algo != "td3":
-        agent.reset()
-        st = evaluate_fixed_set(lambda o: agent.predict(o, deterministic=False)[0], env_id, env_kwargs, n_episodes)
-        stoch = {k: st[k] for k in ("success_rate", "median_final_error", "mean_length")} | {"seed": agent.seed}
-    ev = ev | {"stochastic": stoch,
-        "final_error_quantiles": dict(zip(("p10", "p50", "p90", "max"), np.quantile(ev["final_error"], [0.1, 0.5, 0.9, 1.0]).tolist())),
-        "through": "baselines.sb3.agent.LearnedAgent (physical actions) on the bare env",
-    }
+    ev = evaluate_agent(agent, env_id, algo, env_kwargs, n_episodes)
     (dest / "eval.json").write_text(json.dumps(ev, indent=1) + "\n")
     models = [m for m in _manifest(zoo_dir)["models"] if m["dir"] != rel]
     models.append({"env_id": env_id, "name": name, "algo": algo, "dir": rel, "env_kwargs": env_kwargs})
     man = write_manifest(zoo_dir, models)
     write_table(zoo_dir)
     return man
+
+
+def reevaluate(zoo_dir: Path = ZOO_DIR, write: bool = False) -> dict[str, list[str]]:
+    """Re-run every listed model's evaluation; return, per model dir, the differences from its
+    recorded `eval.json` (`compare_evaluations`). With `write=True`, the re-measured records
+    (per-episode outcomes included) replace the recorded ones and the manifest is re-hashed."""
+    zoo_dir = Path(zoo_dir)
+    report: dict[str, list[str]] = {}
+    for e in entries(zoo_dir):
+        recorded = json.loads((zoo_dir / e.dir / "eval.json").read_text())
+        measured = evaluate_entry(e, zoo_dir, int(recorded.get("n_episodes", 100)))
+        report[e.dir] = compare_evaluations(recorded, measured)
+        if write:
+            (zoo_dir / e.dir / "eval.json").write_text(json.dumps(measured, indent=1) + "\n")
+    if write:
+        write_manifest(zoo_dir, _manifest(zoo_dir)["models"])
+    return report
 
 
 def write_table(zoo_dir: Path = ZOO_DIR) -> str:
@@ -298,6 +365,8 @@ def main(argv: list[str] | None = None) -> int:
     a.add_argument("--episodes", type=int, default=100)
     sub.add_parser("verify")
     sub.add_parser("table")
+    r = sub.add_parser("reevaluate", help="re-run every model's fixed-set evaluation and compare with eval.json")
+    r.add_argument("--write", action="store_true", help="replace each eval.json by the re-measured record, re-hash")
     args = p.parse_args(argv)
     if args.cmd == "add":
         add_run(args.run_dir, args.env, args.name, n_episodes=args.episodes)
@@ -306,6 +375,12 @@ def main(argv: list[str] | None = None) -> int:
         problems = verify_all()
         print("\n".join(problems) or f"all {len(_manifest(ZOO_DIR)['files'])} zoo files match {MANIFEST_NAME}")
         return 1 if problems else 0
+    elif args.cmd == "reevaluate":
+        report = reevaluate(write=args.write)
+        for d, diffs in report.items():
+            print(f"{d}: {'reproduced' if not diffs else str(len(diffs)) + ' differences'}")
+            print("".join(f"  {x}\n" for x in diffs[:20]), end="")
+        return 1 if any(report.values()) and not args.write else 0
     else:
         print(write_table())
     return 0

@@ -4,6 +4,19 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
 import nonholonomic_envs  # noqa: E402,F401  (registers the envs)
+
+try:  # property tests: the same examples on every run unless another profile is asked for
+    from hypothesis import settings as _hsettings
+
+    # "ci" (the default): derandomized (examples derived from each test's source, so a CI
+    # failure replays locally with the same command), no example database (.hypothesis/ is
+    # not committed), the reproduce blob printed on failure. "explore": random examples, for
+    # a local search with HYPOTHESIS_PROFILE=explore; a failure prints its seed and blob.
+    _hsettings.register_profile("ci", derandomize=True, database=None, print_blob=True)
+    _hsettings.register_profile("explore", derandomize=False, print_blob=True)
+    _hsettings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+except ImportError:  # pragma: no cover - hypothesis is in the test extra
+    pass
 from nonholonomic_envs.envs.registry import ENVS  # noqa: E402
 
 

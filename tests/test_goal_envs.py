@@ -192,7 +192,14 @@ def test_her_replay_buffer_relabels_with_compute_reward():
         nobs, r, done, infos = venv.step(a)
         buf.add(obs, nobs, a, r, done, infos)
         obs = nobs
-    s = buf.sample(256)
+    # HerReplayBuffer.sample draws episodes and relabelled goals from the global np.random:
+    # seeded here (and put back after), so the "some successes" assertion is reproducible
+    saved = np.random.get_state()
+    try:
+        np.random.seed(0)
+        s = buf.sample(256)
+    finally:
+        np.random.set_state(saved)
     ag = s.next_observations["achieved_goal"].numpy()
     dg = s.observations["desired_goal"].numpy()
     q, qf = decode_angles(ag, (False, False, True)), decode_angles(dg, (False, False, True))

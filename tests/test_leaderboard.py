@@ -133,23 +133,31 @@ def _cell_files(out: Path) -> dict[str, bytes]:
 def test_resume_after_kill_recomputes_only_missing_cells(tmp_path):
     cfg = small_config(tmp_path, horizon=40, episodes=1)
     out = tmp_path / "lb"
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests")]), "LBT_SLEEP": "0.02"}
+    gate = tmp_path / "two_cells_done"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests")]), "LBT_SLEEP": "0",
+           "LBT_GATE": str(gate), "LBT_GATE_CELLS": str(out / "cells"), "LBT_GATE_AFTER": "2"}
     cmd = [sys.executable, "-m", "nonholonomic_envs.cli", "leaderboard", "--config", str(cfg), "--out", str(out),
            "--envs", "Unicycle-v0", "--agents", "lbt_slow", "--plugin", "test_leaderboard_agents:register", "--no-progress", "--no-plots"]
     proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
-        deadline = time.time() + 120
-        while time.time() < deadline and len(list((out / "cells").glob("*.json"))) < 2:
+        # the agent creates the gate file once two cells are on disk and then blocks inside its
+        # next cell: the kill lands mid-run however slowly either process is scheduled (the
+        # timeout only turns a hang into a failure)
+        waited = 0.0
+        while not gate.exists():
             if proc.poll() is not None:
                 pytest.fail(f"the run ended before it could be interrupted: {proc.stderr.read().decode()[-2000:]}")
-            time.sleep(0.02)
+            if waited > 600:
+                pytest.fail("the leaderboard run never reached its third cell")
+            time.sleep(0.05)
+            waited += 0.05
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)
     finally:
         if proc.poll() is None:
             proc.kill()
     before = _cell_files(out)
-    assert 2 <= len(before) < len(SUITES), "the kill must land mid-run"
+    assert 2 <= len(before) < len(SUITES), "the kill lands while a later cell is held"
     for blob in before.values():
         json.loads(blob)  # every file that exists is complete (atomic replace)
     # a temporary file left by a write in progress is not a cell

@@ -8,7 +8,9 @@ classical agents of `baselines.classical`:
 * `lbt_polar`: the discontinuous polar feedback of Aicardi et al. (1995) on the unicycle;
 * `lbt_openloop`: rotate-translate-rotate *planned once* from the first observation and
   replayed open loop (exact for the unperturbed unicycle, not robust);
-* `lbt_slow`: u = 0 with a sleep per step (for the interruption test);
+* `lbt_slow`: u = 0 with a sleep per step; with `LBT_GATE=FILE` and `LBT_GATE_CELLS=DIR`, once
+  DIR holds `LBT_GATE_AFTER` (2) finished cells it creates FILE and holds the process there
+  (the interruption test kills it then: synchronised on the file, not on the clock);
 * `lbt_nan`: non-finite actions on the odd episodes of the batch;
 * `lbt_crash`: raises inside predict;
 * `lbt_learned`: the polar law again, registered with kind "learned" (schema tests);
@@ -127,6 +129,15 @@ class SlowAgent(Agent):
     name = "lbt_slow"
 
     def act(self, obs: np.ndarray) -> np.ndarray:
+        gate = os.environ.get("LBT_GATE")
+        if gate:
+            from pathlib import Path
+
+            finished = list(Path(os.environ["LBT_GATE_CELLS"]).glob("*.json"))  # not the *.tmp of a write
+            if len(finished) >= int(os.environ.get("LBT_GATE_AFTER", "2")):
+                Path(gate).touch()
+                while True:  # held mid-cell until the test kills the process
+                    time.sleep(1.0)
         time.sleep(float(os.environ.get("LBT_SLEEP", "0.002")))
         return np.zeros((obs.shape[0], self.constants.m))
 

@@ -310,3 +310,16 @@ def test_registry_rows_carry_their_documented_variants(env_id):
         missing.append("clock=True")
     assert not missing, f"{env_id}: no registry variant sets {missing}"
     assert {} in variants, "the default configuration is a variant"
+
+
+def test_property_tests_replay_in_ci():
+    """The hypothesis profile loaded by conftest: derandomized, no example database (so CI and
+    a local run draw the same examples), the reproduce blob printed on failure."""
+    import os
+
+    from hypothesis import settings as hsettings
+
+    if os.environ.get("HYPOTHESIS_PROFILE", "ci") != "ci":
+        pytest.skip("another hypothesis profile was asked for")
+    assert hsettings.default.derandomize is True and hsettings.default.database is None
+    assert hsettings.default.print_blob is True

@@ -1,5 +1,6 @@
 """Gymnasium / SB3 API conformance of every registered env and documented variant."""
 
+import contextlib
 import warnings
 
 import gymnasium as gym
@@ -11,13 +12,33 @@ from conftest import flat_obs, registered_variants, variant_id
 
 VARIANTS = registered_variants()
 
+# The two documented, expected checker warnings; every other warning fails the check.
+#  * the action Box is in physical units (u_max), not normalised to [-1, 1] (Gymnasium's and
+#    SB3's wording): README "Conventions", Action;
+#  * order-2 and dynamic envs observe the velocities v with infinite bounds (Gymnasium).
+KNOWN_WARNINGS = (
+    r".*For Box action spaces, we recommend using a symmetric and normalized space",
+    r"We recommend you to use a symmetric and normalized Box action space",
+    r".*A Box observation space (minimum|maximum) value is -?infinity",
+)
+
+
+@contextlib.contextmanager
+def only_known_warnings():
+    """Every warning raised inside is an error (Gymnasium reports an observation outside its
+    space or a NaN/inf reward only as a warning), except the documented KNOWN_WARNINGS."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for pattern in KNOWN_WARNINGS:
+            warnings.filterwarnings("ignore", message=pattern, category=UserWarning)
+        yield
+
 
 @pytest.mark.parametrize("variant", VARIANTS, ids=[variant_id(v) for v in VARIANTS])
 def test_gymnasium_check_env(variant):
     env_id, kw = variant
     env = gym.make(env_id, **kw)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+    with only_known_warnings():
         gym_check_env(env.unwrapped, skip_render_check=True)
     env.close()
 
@@ -31,10 +52,39 @@ def test_sb3_check_env(variant):
     # forward attributes: a goal env is checked unwrapped (SB3's own VecEnvs reach it
     # through get_wrapper_attr).
     target = env.unwrapped if hasattr(env.unwrapped, "compute_reward") else env
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        sb3_checker.check_env(target, warn=False)
+    with only_known_warnings():  # warn=True: SB3's space checks and its NaN/inf check (VecCheckNan warns)
+        sb3_checker.check_env(target, warn=True)
     env.close()
+
+
+class _OutsideItsSpace(gym.Env):
+    """Observes `value` (5.0: outside its Box(-1, 1)) with a NaN reward: Gymnasium's and SB3's
+    checkers only warn about either."""
+
+    def __init__(self, value: float = 5.0) -> None:
+        self.value = value
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.zeros(2, np.float32), {}
+
+    def step(self, action):
+        return np.full(2, self.value, np.float32), float("nan"), False, False, {}
+
+
+def test_checker_warnings_other_than_the_known_ones_fail():
+    with pytest.raises(UserWarning, match="not within the observation space|NaN"):
+        with only_known_warnings():
+            gym_check_env(_OutsideItsSpace(), skip_render_check=True)
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    with pytest.raises(UserWarning, match="found nan in rewards"):  # only VecCheckNan's warning reports the reward
+        with only_known_warnings():
+            sb3_checker.check_env(_OutsideItsSpace(value=0.0), warn=True)
+    with only_known_warnings():  # the known ones pass
+        warnings.warn("\x1b[33mWARN: A Box observation space maximum value is infinity. This is probably too high.\x1b[0m")
 
 
 @pytest.mark.parametrize("variant", VARIANTS, ids=[variant_id(v) for v in VARIANTS])

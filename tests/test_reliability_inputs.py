@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -320,6 +321,60 @@ def test_structural_kwargs_validated(env_id):
                 assert_names(exc, name)
                 continue
             assert bad != "__bogus__", f"{name}='__bogus__' was accepted"
+
+
+def _documented_default(u, name: str) -> Any:
+    """The value the default env uses for kwarg `name` (env option, task field, system or
+    plant parameter, system option); the goal options, absent on a plain env, by their type."""
+    if name == "goal_conditioned":
+        return False
+    if name == "reward_type":
+        return "dense"
+    if name in ("a_max", "tau_max"):
+        name = "u_max"  # the env's action bound, whatever its kwarg name
+    for obj in (u, u.task.config, getattr(u.system, "params", None), getattr(plant_of(u), "params", None), u.system,
+                plant_of(u)):
+        if obj is not None and hasattr(obj, name):
+            return getattr(obj, name)
+    raise AssertionError(f"{type(u).__name__}: no default found for its documented kwarg {name!r}")
+
+
+def _wrong_types_and_values(default: Any) -> list:
+    """Values of the wrong type (or outside every documented domain) for a kwarg whose default
+    is `default`: a bool flag, an integer size/order, a real number, an option string, or a
+    vector of numbers (None is left out for vectors: it means "the default" for several)."""
+    if isinstance(default, (bool, np.bool_)):
+        return [None, 1, 0, "yes", 2.5, (True,), np.float64(1.0)]
+    if isinstance(default, (int, np.integer)):
+        return [2.5, float(default), True, False, None, "1", -1, (int(default),), float("nan"), 1j]
+    if isinstance(default, (float, np.floating)):
+        return [True, False, "1.0", 1j, (), None, {}, np.bool_(True)]
+    if isinstance(default, str):
+        return [None, "__bogus__", 1, True, default.upper(), default.encode(), (default,)]
+    k = max(np.size(default), 1) if default is not None else 2
+    return [True, "abc", ("1.0",) * k, (True,) * k, (1j,) * k, {}]
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_every_documented_kwarg_refuses_wrong_types_and_values(env_id):
+    """Generated from the registry: every kwarg an env documents (`allowed_kwargs`: env
+    options, task fields, system and plant parameters, system options such as order, drive,
+    n_trailers, inverse, n) refuses values of the wrong type - order=2.5, n_trailers=True,
+    drive=None, dt="1.0", u_max=(True, True), ... - with a ValueError naming it (never
+    another exception, never a silent coercion)."""
+    cls = env_class(env_id)
+    u = make_raw(env_id)
+    accepted = []
+    for name in cls.allowed_kwargs():
+        default = _documented_default(u, name)
+        for bad in _wrong_types_and_values(default):
+            try:
+                make_raw(env_id, **{name: bad})
+            except ValueError as exc:
+                assert name in str(exc), f"{env_id}: {name}={bad!r}: the message does not name {name!r}: {exc}"
+                continue
+            accepted.append(f"{name}={bad!r}")
+    assert not accepted, f"{env_id} accepted {accepted}"
 
 
 def _curated(n: int) -> dict[str, list]:

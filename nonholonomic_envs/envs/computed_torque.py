@@ -29,6 +29,7 @@ import numpy as np
 from gymnasium import spaces
 
 from nonholonomic_envs.envs.core import validate_action
+from nonholonomic_envs.systems.base import real_array
 
 __all__ = ["ComputedTorque"]
 
@@ -46,7 +47,7 @@ class ComputedTorque(gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise ValueError("ComputedTorque needs G^T S square and invertible (the assumption behind (7.42))")
         m = plant.system.m
         try:
-            a = np.asarray(a_max, dtype=float)
+            a = real_array(a_max)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"a_max must be {m} finite numbers > 0, got {a_max!r}") from exc
         if a.ndim == 0:

@@ -63,7 +63,7 @@ from gymnasium import spaces
 from nonholonomic_envs.envs.goal import GOAL_OPTIONS, GoalMode, split_goal_options
 from nonholonomic_envs.envs.tasks import ORDER2_TASK_FIELDS, PointStabilization, TaskConfig
 from nonholonomic_envs.scalar import compile_function, provided_by, twin_is_current
-from nonholonomic_envs.systems.base import System, check_positive, check_range
+from nonholonomic_envs.systems.base import System, check_positive, check_range, real_array
 
 #: Largest accepted control period dt [s].
 MAX_DT = 1.0
@@ -310,7 +310,7 @@ class NonholonomicEnv(gym.Env):
                 meaning = {"u_max": "velocity inputs u (order=1)", "a_max": "accelerations a (order=2)", "tau_max": "forces/torques tau (dynamic envs)"}
                 raise ValueError(f"{other} bounds the {meaning[other]}; this env's actions are bounded by {name} (order={self.order}), the only action bound allowed here")
         try:
-            u_max = np.asarray(opts[name], dtype=float)
+            u_max = real_array(opts[name])
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{name} must be {m} positive numbers, got {opts[name]!r}") from exc
         if u_max.ndim == 0:
@@ -691,7 +691,7 @@ class NonholonomicEnv(gym.Env):
         n = self.system.n
         if self.order == 2:
             try:
-                arr = np.asarray(state, dtype=float)
+                arr = real_array(state)
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"state must be q ({n} numbers) or (q, v) ({self.plant.state_dim} numbers), got {state!r}") from exc
             if arr.shape == (self.plant.state_dim,):

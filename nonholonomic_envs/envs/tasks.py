@@ -27,7 +27,7 @@ import numpy as np
 
 from nonholonomic_envs.batch import sum_last, sum_sq_last
 from nonholonomic_envs.scalar import compile_function, np_sum
-from nonholonomic_envs.systems.base import System, check_positive
+from nonholonomic_envs.systems.base import System, check_positive, is_real, real_array
 
 __all__ = ["TaskConfig", "PointStabilization", "encode_angles", "encoded_dim", "uniform", "ORDER2_TASK_FIELDS"]
 
@@ -82,7 +82,7 @@ def encoded_dim(angle_mask: Sequence[bool]) -> int:
 
 def _as_vector(name: str, value: Any, n: int) -> np.ndarray:
     try:
-        arr = np.asarray(value, dtype=float)
+        arr = real_array(value)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name} must be a sequence of {n} numbers, got {value!r}") from exc
     if arr.ndim == 0:
@@ -96,7 +96,7 @@ def _as_vector(name: str, value: Any, n: int) -> np.ndarray:
 
 def _check_nonnegative(name: str, value: Any) -> None:
     try:
-        ok = math.isfinite(float(value)) and float(value) >= 0.0
+        ok = is_real(value) and math.isfinite(float(value)) and float(value) >= 0.0
     except (TypeError, ValueError):
         ok = False
     if not ok:

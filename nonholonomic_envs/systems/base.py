@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from functools import cached_property
@@ -34,7 +35,8 @@ import sympy as sp
 from nonholonomic_envs.integrators import rk4_step
 from nonholonomic_envs.scalar import compile_function, wrap_angle_scalar
 
-__all__ = ["Params", "param", "SymbolicModel", "System", "wrap_angle", "check_positive", "check_range"]
+__all__ = ["Params", "param", "SymbolicModel", "System", "wrap_angle", "check_positive", "check_range", "is_real",
+           "real_array"]
 
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray:
@@ -54,10 +56,35 @@ def wrap_angle(a: np.ndarray | float) -> np.ndarray:
     return x
 
 
+def is_real(value: Any) -> bool:
+    """A real number: int, float, a numpy integer/floating scalar or 0-d array. Not a bool,
+    a string or a complex number, which float() would coerce (float(True) = 1.0,
+    float("1.0") = 1.0) and which are wrong types for a numeric parameter."""
+    if isinstance(value, (bool, np.bool_)):
+        return False
+    if isinstance(value, np.ndarray):
+        return value.ndim == 0 and value.dtype.kind in "iuf"
+    return isinstance(value, numbers.Real)
+
+
+def real_array(value: Any) -> np.ndarray:
+    """`value` (a number or a nested sequence of numbers) as a float array; ValueError if any
+    entry is not a real number (bools, strings, complex, None and other objects are
+    refused, not coerced: np.asarray(["1", True], dtype=float) would give [1.0, 1.0])."""
+    raw = value if isinstance(value, np.ndarray) else np.asarray(value)
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(f"not real numbers: dtype {raw.dtype}")
+    if raw.dtype.kind in "iu" or not isinstance(value, np.ndarray):
+        # a python sequence mixing bools and floats has a float dtype: look at the entries
+        if isinstance(value, (list, tuple)) and any(isinstance(v, (bool, np.bool_)) for v in np.ravel(np.asarray(value, dtype=object))):
+            raise ValueError("not real numbers: a bool entry")
+    return raw.astype(float, copy=False)
+
+
 def check_positive(name: str, value: Any) -> None:
     """Raise ValueError naming `name` unless `value` is a finite number > 0."""
     try:
-        ok = math.isfinite(float(value)) and float(value) > 0.0
+        ok = is_real(value) and math.isfinite(float(value)) and float(value) > 0.0
     except (TypeError, ValueError):
         ok = False
     if not ok:
@@ -67,7 +94,7 @@ def check_positive(name: str, value: Any) -> None:
 def check_range(name: str, value: Any, low: float, high: float, *, closed: tuple[bool, bool] = (True, True)) -> None:
     """Raise ValueError naming `name` unless low (<=|<) value (<=|<) high."""
     try:
-        v = float(value)
+        v = float(value) if is_real(value) else float("nan")
         ok = math.isfinite(v)
     except (TypeError, ValueError):
         ok = False
@@ -117,6 +144,9 @@ class Params:
             closed = (f.metadata["closed"][0] and math.isfinite(low), f.metadata["closed"][1] and math.isfinite(high))
             value = getattr(self, f.name)
             is_seq = isinstance(value, (list, tuple, np.ndarray))
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            if is_seq and is_real(default):  # a scalar field (a sequence-valued one has a tuple or None default)
+                raise ValueError(f"{f.name} must be a number, not a sequence, got {value!r}")
             # an integer default declares an integer field (a size such as n_bodies)
             integer = isinstance(f.default, (int, np.integer)) and not isinstance(f.default, bool)
             for i, v in enumerate(value if is_seq else (value,)):

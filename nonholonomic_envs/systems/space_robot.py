@@ -53,7 +53,7 @@ import numpy as np
 import sympy as sp
 
 from nonholonomic_envs.scalar import compile_function
-from nonholonomic_envs.systems.base import Params, SymbolicModel, System, param
+from nonholonomic_envs.systems.base import Params, SymbolicModel, System, param, real_array
 
 __all__ = [
     "SpaceRobot",
@@ -82,7 +82,7 @@ def _per_body(name: str, value: Any, n: int) -> tuple[float, ...]:
     if isinstance(value, (str, bytes)):
         raise ValueError(f"{what}, got {value!r}")
     try:
-        arr = np.asarray(value, dtype=float)
+        arr = real_array(value)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{what}, got {value!r}") from exc
     if arr.ndim == 0:

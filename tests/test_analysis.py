@@ -233,18 +233,32 @@ def test_singular_point_raises_value_error():
 
 @pytest.mark.parametrize("name", sorted(EXAMPLES))
 def test_examples_are_complete_systems(name):
-    """Every example is a simulable System whose kernels agree with its own symbolic model."""
+    """Every example is a simulable System: its batched qdot is f + G u of its symbolic model
+    (lambdified here point by point with sympy, not through the System's own reference
+    kernels), its constraints annihilate G, and one flow step matches solve_ivp (1e-12) of
+    that symbolic right-hand side."""
+    from scipy.integrate import solve_ivp
+
     s = make_example(name)
     rng = np.random.default_rng(5)
     q = rng.uniform(-0.5, 0.5, size=(8, s.n))
     u = rng.uniform(-1, 1, size=(8, s.m))
     sym = s.symbolic()
+    G = sp.lambdify(sym.q, sym.G, "numpy")
+    f = sp.lambdify(sym.q, sym.f, "numpy") if sym.f is not None else (lambda *a: np.zeros((s.n, 1)))
+
+    def rhs(t, x, ui):
+        return (np.asarray(f(*x), dtype=float).ravel() + np.asarray(G(*x), dtype=float) @ ui)
+
     if sym.A is not None:
+        A = sp.lambdify(sym.q, sym.A, "numpy")
+        assert max(np.max(np.abs(np.asarray(A(*qi), dtype=float).T @ np.asarray(G(*qi), dtype=float))) for qi in q) < 1e-12
         assert np.max(np.abs(np.einsum("bik,bij->bkj", s.A(q), s.G(q)))) < 1e-12
     qd = s.qdot(q, u)
-    assert qd.shape == (8, s.n) and np.all(np.isfinite(qd))
-    q1 = s.flow(q[0], u[0], 0.05)
-    assert np.all(np.isfinite(q1))
+    assert qd.shape == (8, s.n)
+    assert np.allclose(qd, [rhs(0.0, qi, ui) for qi, ui in zip(q, u)], rtol=1e-12, atol=1e-12)
+    ref = solve_ivp(rhs, (0.0, 0.05), q[0], args=(u[0],), method="DOP853", rtol=1e-12, atol=1e-13).y[:, -1]
+    assert np.allclose(s.flow(q[0], u[0], 0.05), ref, rtol=0, atol=1e-7)
 
 
 def test_point_vs_generic_jets_agree_with_symbolic_rank():

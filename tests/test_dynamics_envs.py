@@ -176,7 +176,10 @@ def _random_x(plant, env, rng, size):
 
 
 @pytest.mark.parametrize("variant", PLANT_VARIANTS, ids=[variant_id(v) for v in PLANT_VARIANTS])
-def test_plant_kernels_match_symbolic(variant):
+def test_plant_kernels_match_their_own_symbolic_model(variant):
+    """Consistency, not physics: the fast kernels against the lambdified reference of the same
+    sympy model (the physics is checked against the unreduced constrained Euler-Lagrange
+    equations below and in test_dynamics_reduction.py)."""
     plant, env = _plant(variant)
     x = _random_x(plant, env, np.random.default_rng(0), 32)
     assert np.allclose(plant.G(x), plant.G_reference(x), rtol=1e-11, atol=1e-11)
@@ -194,7 +197,8 @@ def test_plant_kernels_match_symbolic(variant):
 
 
 @pytest.mark.parametrize("variant", PLANT_VARIANTS, ids=[variant_id(v) for v in PLANT_VARIANTS])
-def test_plant_integration_matches_solve_ivp(variant):
+def test_plant_flow_matches_solve_ivp_of_its_symbolic_model(variant):
+    """The integrator, not the model: flow() against solve_ivp of the same symbolic plant."""
     plant, env = _plant(variant)
     rng = np.random.default_rng(2)
     dt = env.dt
@@ -234,6 +238,52 @@ def test_env_rollout_matches_solve_ivp(env_id):
 
 
 # ----- UnicycleDynamic-v0 -------------------------------------------------------------------------
+def _unicycle_euler_lagrange(mass: float, J: float):
+    """rhs(t, y, tau) of the unreduced dynamic unicycle of section 7.7, written out here from
+    the chapter: y = (q, qdot), q = (x, y, theta), B = diag(m, m, J), S(q) = [[cos, 0],
+    [sin, 0], [0, 1]], rolling constraint (7.25) a(q)^T qdot = 0 with a = (sin, -cos, 0);
+    B qddot = S tau + a lambda, lambda from the differentiated constraint
+    a^T qddot + adot^T qdot = 0 (the index-reduced DAE (7.39)-(7.41)). No code of
+    nonholonomic_envs is used."""
+    B = np.diag([mass, mass, J])
+
+    def rhs(t, y, tau):
+        th, qd = y[2], y[3:]
+        S = np.array([[np.cos(th), 0.0], [np.sin(th), 0.0], [0.0, 1.0]])
+        a = np.array([np.sin(th), -np.cos(th), 0.0])
+        adot = np.array([np.cos(th), np.sin(th), 0.0]) * qd[2]
+        K = np.block([[B, -a[:, None]], [a[None, :], np.zeros((1, 1))]])
+        sol = np.linalg.solve(K, np.concatenate([S @ tau, [-adot @ qd]]))
+        return np.concatenate([qd, sol[:3]])
+
+    return rhs
+
+
+@pytest.mark.parametrize("kw", [{}, {"m": 3.0, "J": 0.4, "tau_max": (10.0, 2.0)}])
+def test_unicycle_dynamic_matches_constrained_euler_lagrange(kw):
+    """25 env steps under random torques (zero-order hold) against solve_ivp (1e-12) of the
+    unreduced constrained Euler-Lagrange model: the pose, the reduced velocities
+    v = (cos theta xdot + sin theta ydot, thetadot), and the constraint kept."""
+    env = gym.make("UnicycleDynamic-v0", terminate_on_success=False, **kw)
+    u = env.unwrapped
+    mass, J = u.plant.params.m, u.plant.params.J
+    assert (mass, J) == (kw.get("m", 1.0), kw.get("J", 0.1))  # the documented defaults
+    rhs = _unicycle_euler_lagrange(mass, J)
+    env.reset(seed=3)
+    x0, y0, th0, v10, v20 = u.state
+    y = np.array([x0, y0, th0, v10 * np.cos(th0), v10 * np.sin(th0), v20])
+    rng = np.random.default_rng(4)
+    for _ in range(25):
+        tau = rng.uniform(-u.u_max, u.u_max).astype(np.float32)
+        env.step(tau)
+        y = solve_ivp(rhs, (0.0, u.dt), y, args=(tau.astype(float),), method="DOP853", rtol=1e-12, atol=1e-13).y[:, -1]
+        th = y[2]
+        assert abs(np.sin(th) * y[3] - np.cos(th) * y[4]) < 1e-9  # the rolling constraint holds
+        v = np.array([np.cos(th) * y[3] + np.sin(th) * y[4], y[5]])
+        assert np.allclose(u.state[:3], y[:3], rtol=0, atol=1e-8), (u.state, y)
+        assert np.allclose(u.state[3:], v, rtol=0, atol=1e-8), (u.state, v)
+
+
 def test_unicycle_dynamic_with_computed_torque_equals_unicycle_order2():
     """tau = (m a1, J a2) (7.42) makes UnicycleDynamic-v0 step exactly like Unicycle-v0(order=2)."""
     mass, J = 2.0, 0.25

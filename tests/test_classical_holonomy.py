@@ -162,6 +162,39 @@ def test_space_robot_random_starts_to_the_default_goal(seed):
         assert info["error"] < 1e-4 and agent.stage[0] == 3, (seed, info)
 
 
+def _first_principles_square_holonomy(phi0, delta):
+    """Change of theta_1 over the square phi_1 += delta, phi_2 += delta, phi_1 -= delta,
+    phi_2 -= delta from phi0: theta_1dot = s(phi) . phidot from the zero-angular-momentum
+    model of the rods (`_first_principles_theta1dot`), integrated side by side with quad."""
+    from scipy.integrate import quad
+
+    phi, total = np.array(phi0, dtype=float), 0.0
+    for j, sgn in ((0, 1.0), (1, 1.0), (0, -1.0), (1, -1.0)):
+        e_j = np.eye(2)[j]
+        start = phi.copy()
+        val, _ = quad(lambda r: _first_principles_theta1dot(np.array([0.0, *(start + r * e_j)]), e_j), 0.0, sgn * delta,
+                      epsabs=1e-13, epsrel=1e-12)
+        total += val
+        phi[j] += sgn * delta
+    return total
+
+
+def _first_principles_side(phi0, gamma, delta_max=math.pi, max_cycles=8):
+    """The smallest number of cycles N, and then the smallest |Delta| <= delta_max, with
+    N h(Delta) = gamma (a cycle's holonomy does not depend on theta_1, section 7.8.4)."""
+    from scipy.optimize import brentq
+
+    grid = np.linspace(-delta_max, delta_max, 73)
+    h = np.array([_first_principles_square_holonomy(phi0, d) for d in grid])
+    for N in range(1, max_cycles + 1):
+        f = N * h - gamma
+        roots = [brentq(lambda d: N * _first_principles_square_holonomy(phi0, d) - gamma, grid[i], grid[i + 1], xtol=1e-13)
+                 for i in np.flatnonzero(np.sign(f[:-1]) * np.sign(f[1:]) < 0)]
+        if roots:
+            return min(roots, key=abs), N
+    raise AssertionError(f"no square of <= {max_cycles} cycles gives gamma = {gamma}")
+
+
 # ----- holonomy+lift: the same method at the torque level -----------------------------------------
 def _run_lift(env_id, options, goal=None, max_steps=2000):
     env = gym.make(env_id, terminate_on_success=False, max_episode_steps=10**6)
@@ -182,8 +215,12 @@ def test_holonomy_lift_case_study(env_id):
     q0, qf = np.array([30, -30, 30]) * d, np.array([90, 30, -30]) * d
     agent, info, env, k = _run_lift(env_id, {"options": {"state": q0, "goal": qf}}, goal=qf)
     assert agent.stage[0] == 3 and info["error"] < 1e-3, info
-    # the same square as the kinematic method (side from the same holonomy equation)
-    assert math.degrees(agent.deltas[0][0]) == pytest.approx(-146.13, abs=0.05)
+    # the side solves the holonomy equation h(Delta) = gamma, gamma = theta_1f - theta_1(t1),
+    # re-derived here from the first-principles model (quadrature along the square, brentq)
+    gamma = math.remainder(qf[0] - agent.theta1_t1[0], 2 * math.pi)
+    side, cycles = _first_principles_side(qf[1:], gamma)
+    assert cycles == 2  # gamma is out of reach of one square with |Delta| <= pi here
+    assert agent.deltas[0][0] == pytest.approx(side, abs=1e-7), (math.degrees(agent.deltas[0][0]), math.degrees(side))
     assert abs(math.degrees(agent.theta1_t1[0]) - 1.134) < 0.05  # phase 1 tracked closely
     assert np.all(np.abs(env.unwrapped.state[3:]) < 1e-3)
 

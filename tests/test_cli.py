@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from nonholonomic_envs.cli import main
@@ -29,15 +30,40 @@ def test_list_json(capsys):
 def test_rollout_writes_plot(tmp_path, capsys):
     out = tmp_path / "out.png"
     assert main(["rollout", "Unicycle-v0", "--agent", "random", "--seed", "3", "--steps", "50", "--plot", str(out)]) == 0
-    assert out.exists() and out.stat().st_size > 10_000
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(out)  # decodes: the figure is 10 x 4.2 in at 110 dpi
+    assert img.shape[:2] == (462, 1100) and img.shape[2] in (3, 4)
+    rgb = img[..., :3]
+    assert rgb.std() > 0.05  # drawn, not a blank canvas
+    # the path (tab:orange, #ff7f0e) and the error curve (tab:red, #d62728) are drawn
+    for color in ((1.0, 0.498, 0.055), (0.839, 0.153, 0.157)):
+        assert np.sum(np.all(np.abs(rgb - color) < 0.03, axis=-1)) > 50, color
 
 
 def test_rollout_video(tmp_path):
     pytest.importorskip("moviepy")
     out = tmp_path / "out.mp4"
-    assert main(["rollout", "Unicycle-v0", "--agent", "zero", "--steps", "10", "--video", str(out)]) == 0
-    assert out.exists() and out.stat().st_size > 1000
+    assert main(["rollout", "Unicycle-v0", "--agent", "zero", "--steps", "10", "--seed", "4", "--video", str(out)]) == 0
+    from moviepy import VideoFileClip
+
+    clip = VideoFileClip(str(out))
+    try:
+        frames = list(clip.iter_frames())
+        assert clip.fps == 20  # 1 / dt
+    finally:
+        clip.close()
+    assert len(frames) == 11  # the reset frame and one per step
+    assert frames[0].shape == (512, 512, 3)  # the env's render_size
+    import gymnasium as gym
+
+    env = gym.make("Unicycle-v0", render_mode="rgb_array")
+    env.reset(seed=4)
+    first = env.render().astype(float)
+    # zero input: the unicycle stays put, every frame shows the start (up to the codec's loss)
+    for f in (frames[0], frames[-1]):
+        assert np.mean(np.abs(f.astype(float) - first)) < 4.0
 
 
 def test_unknown_agent_is_a_clear_error(capsys):

@@ -120,4 +120,8 @@ def write_video(frames: list, path: Path, fps: int) -> None:
             raise ValueError("--video needs moviepy: pip install 'nonholonomic-envs[video]'") from exc
     path.parent.mkdir(parents=True, exist_ok=True)
     clip = ImageSequenceClip([np.asarray(f) for f in frames], fps=fps)
+    # the writer emits int(duration * fps) frames, and len(frames) / fps * fps can round
+    # below len(frames) (11 frames at 20 fps gave 10): half a frame more keeps every frame
+    pad = (len(frames) + 0.5) / fps
+    clip = clip.with_duration(pad) if hasattr(clip, "with_duration") else clip.set_duration(pad)
     clip.write_videofile(str(path), codec="libx264", audio=False, logger=None)

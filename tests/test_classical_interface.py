@@ -142,3 +142,34 @@ def test_reproduce_fast(tmp_path):
     assert abs(ppr["gamma_at_delta_deg_solve_ivp"] - ppr["gamma_at_delta_deg"]) < 1e-3 and ppr["final_error"] < 1e-5
     for f in uni["figures"] + ppr["figures"]:
         assert (tmp_path / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_reproduce_space_robot_fast(tmp_path, capsys):
+    """The section 7.8.4 case study through the CLI, checked against the first-principles
+    model of the rods (zero angular momentum, not (7.33)): theta_1(t1) by solve_ivp, the side
+    and cycle count by quadrature of the holonomy along the square."""
+    from scipy.integrate import solve_ivp
+
+    from test_classical_holonomy import _first_principles_side, _first_principles_theta1dot
+
+    assert main(["reproduce", "--out", str(tmp_path), "--fast", "--only", "space_robot"]) == 0
+    assert "space robot t1" in capsys.readouterr().out
+    sr = json.loads((tmp_path / "reproduce.json").read_text())["space_robot"]
+    q0, qf = np.radians(sr["q0_deg"]), np.radians(sr["qf_deg"])
+    assert sr["q0_deg"] == [30.0, -30.0, 30.0] and sr["qf_deg"] == [90.0, 30.0, -30.0]  # the chapter's example
+    ref = solve_ivp(lambda t, x: [_first_principles_theta1dot(x, np.array([1.0, -1.0])), 1.0, -1.0], (0, math.pi / 3), q0,
+                    rtol=1e-12, atol=1e-13).y[0, -1]
+    assert sr["theta1_t1_deg"] == pytest.approx(math.degrees(ref), abs=1e-6)
+    side, cycles = _first_principles_side(qf[1:], math.radians(sr["holonomy_needed_deg"]))
+    assert sr["n_cycles"] == cycles and sr["delta_deg"] == pytest.approx(math.degrees(side), abs=1e-5)
+    assert sr["n_cycles"] * sr["holonomy_per_cycle_deg"] == pytest.approx(sr["holonomy_needed_deg"], abs=1e-6)
+    assert sr["final_error_deg"] < 1e-3
+    for f in sr["figures"]:
+        assert (tmp_path / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_reproduce_unknown_section_is_a_clear_error(tmp_path, capsys):
+    assert main(["reproduce", "--out", str(tmp_path), "--fast", "--only", "unicycle", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown section(s) ['nope']" in err and "space_robot" in err  # names it and lists the available ones
+    assert not (tmp_path / "reproduce.json").exists()  # nothing ran

@@ -74,3 +74,24 @@ def test_unknown_agent_is_a_clear_error(capsys):
 def test_console_script_entry_point():
     out = subprocess.run([sys.executable, "-m", "nonholonomic_envs.cli", "list"], capture_output=True, text=True, check=True)
     assert "Unicycle-v0" in out.stdout
+
+
+def test_rollout_state_goal_and_env_kwargs_on_other_envs(capsys):
+    """--state/--goal/--env-kwargs reach gym.make and reset on CarLike-v0 and NTrailer-v0:
+    with zero input nothing moves, so the final error is the start's error, computed here
+    (goal heading 0: the goal frame is the world frame)."""
+    assert main(["rollout", "CarLike-v0", "--agent", "zero", "--steps", "4", "--env-kwargs", "dt=0.1", "drive=front",
+                 "--state", "1.0,2.0,0.3,0.2", "--goal", "0.5,0.5,0.0,0.0"]) == 0
+    out = capsys.readouterr().out
+    assert "4 steps, t = 0.40 s" in out  # dt = 0.1 was passed
+    assert f"final error {np.linalg.norm([0.5, 1.5, 0.3, 0.2]):.4g}," in out
+    assert main(["rollout", "NTrailer-v0", "--agent", "zero", "--steps", "3", "--env-kwargs", "n_trailers=1",
+                 "--state", "1.0,2.0,0.3,0.2,0.1", "--goal", "0,0,0,0,0"]) == 0
+    out = capsys.readouterr().out
+    assert "3 steps, t = 0.15 s" in out and f"final error {np.linalg.norm([1.0, 2.0, 0.3, 0.2, 0.1]):.4g}," in out
+    # a state of the default N = 2 trailers (6 numbers) is refused for n_trailers=1; a bad kwarg too
+    assert main(["rollout", "NTrailer-v0", "--agent", "zero", "--steps", "3", "--env-kwargs", "n_trailers=1",
+                 "--state", "1.0,2.0,0.3,0.2,0.1,0.0"]) == 2
+    assert "state must have shape (5,)" in capsys.readouterr().err
+    assert main(["rollout", "CarLike-v0", "--agent", "zero", "--steps", "2", "--env-kwargs", "drive=sideways"]) == 2
+    assert "drive" in capsys.readouterr().err

@@ -183,3 +183,28 @@ def test_numerical_fault_ends_episode_with_finite_observation(env_id, monkeypatc
     assert term and info["numerical_fault"]
     assert np.all(np.isfinite(flat_obs(obs))) and np.isfinite(r)
     assert np.allclose(flat_obs(obs), flat_obs(obs0), atol=1e-6) or env.unwrapped.clock
+
+
+@pytest.mark.parametrize("env_id", ["Unicycle-v0", "CarLike-v0", "SpaceRobotDynamic-v0"])
+def test_human_render_mode_under_the_dummy_video_driver(env_id, monkeypatch):
+    """render_mode="human" opens a pygame window (headless: SDL's dummy driver), redraws it on
+    reset and every step, returns None from render(), and shows exactly the frame that
+    render_mode="rgb_array" returns for the same episode; close() closes the display."""
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    pygame = pytest.importorskip("pygame")
+    human = gym.make(env_id, render_mode="human")
+    array = gym.make(env_id, render_mode="rgb_array")
+    human.reset(seed=2)
+    array.reset(seed=2)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        a = rng.uniform(human.action_space.low, human.action_space.high).astype(np.float32)
+        human.step(a)
+        array.step(a)
+        assert human.render() is None
+        shown = np.transpose(pygame.surfarray.array3d(pygame.display.get_surface()), (1, 0, 2))
+        assert np.array_equal(shown, array.render())
+    assert pygame.display.get_init()
+    human.close()
+    assert not pygame.display.get_init()
+    array.close()

@@ -215,6 +215,29 @@ def test_cli_train_parses_and_runs(tmp_path):
     assert main(["train", env_id, "--algo", "td3", "--config", str(tmp_path / "missing.yml")]) == 2
 
 
+def test_cli_train_vec_dummy_then_resume(tmp_path):
+    """`train --vec dummy`, interrupted after its first checkpoint, then `train --resume` to a
+    longer run: the step count, the segments and the DummyVecEnv are recorded."""
+    from stable_baselines3 import TD3
+
+    from nonholonomic_envs.cli import main
+
+    env_id, hp = SMOKE["td3"]
+    cfg = _write_config(tmp_path, env_id, hp)
+    out = tmp_path / "run"
+    common = ["train", env_id, "--algo", "td3", "--config", str(cfg), "--out", str(out), "--vec", "dummy",
+              "--eval-freq", "64", "--eval-episodes", "10", "--final-eval-episodes", "10", "--checkpoint-freq", "64",
+              "--no-progress-bar"]
+    assert main([*common, "--timesteps", "128"]) == 0
+    assert json.loads((out / "summary.json").read_text())["vec_env"] == "DummyVecEnv"
+    (out / "model.zip").unlink()  # as if the process had died after its last checkpoint
+    assert main([*common, "--timesteps", "192", "--resume"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["timesteps"] == 192 and s["vec_env"] == "DummyVecEnv"
+    assert [(g["start_steps"], g["end_steps"]) for g in s["segments"]] == [(0, 128), (128, 192)]
+    assert TD3.load(out / "model.zip", device="cpu").num_timesteps == 192
+
+
 @pytest.fixture
 def gymnasium_time_limit_restored():
     """Importing rl_zoo3 replaces gymnasium's TimeLimit process-wide (rl_zoo3.gym_patches: its

@@ -195,3 +195,18 @@ def test_zoo_model_is_not_offered_for_another_system_option():
     names = lambda **kw: {a.name for a in agents_for(constants_of(gym.make("CarLike-v0", **kw)))}  # noqa: E731
     assert "sac" in names()
     assert "sac" not in names(drive="front")
+
+
+def test_listed_but_missing_file_is_refused(zoo_copy):
+    """A file the manifest lists but the zoo lacks: refused by name before loading, and
+    reported by verify_all."""
+    e = next(x for x in ENTRIES if x.env_id == "Unicycle-v0" and x.algo == "ppo")
+    (zoo_copy / e.dir / "model.zip").unlink()
+    with pytest.raises(zoo.ZooIntegrityError, match=rf"zoo file {e.dir}/model.zip is listed in the manifest but missing"):
+        zoo.load_agent(e, zoo_dir=zoo_copy)
+    assert f"zoo file {e.dir}/model.zip is listed in the manifest but missing" in zoo.verify_all(zoo_copy)
+    c = zoo_copy / e.dir / "config.yml"
+    c.unlink()  # the config is checked as well
+    shutil.copy(zoo.ZOO_DIR / e.dir / "model.zip", zoo_copy / e.dir / "model.zip")
+    with pytest.raises(zoo.ZooIntegrityError, match="config.yml is listed in the manifest but missing"):
+        zoo.load_agent(e, zoo_dir=zoo_copy)

@@ -234,15 +234,24 @@ def evaluate_agent(agent, env_id: str, algo: str, env_kwargs: dict[str, Any], n_
     `baselines.sb3.train.evaluate_fixed_set`, deterministic (mean action) and, except for
     TD3, stochastic (the agent's generator reset to its seed first), with the outcome of
     every episode (`PER_EPISODE`) of both, so that a re-run that differs names the episodes."""
+    import torch
+
     from baselines.sb3.train import evaluate_fixed_set
 
-    agent.reset()
-    ev = evaluate_fixed_set(lambda o: agent.predict(o)[0], env_id, env_kwargs, n_episodes)
-    stoch = None
-    if algo != "td3":
+    # one torch thread, as the zoo's records were made: a float32 matmul may round differently
+    # with another thread count, and a closed loop can carry that into an episode's outcome
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
         agent.reset()
-        st = evaluate_fixed_set(lambda o: agent.predict(o, deterministic=False)[0], env_id, env_kwargs, n_episodes)
-        stoch = {k: st[k] for k in ("success_rate", "median_final_error", "mean_length", *PER_EPISODE)} | {"seed": agent.seed}
+        ev = evaluate_fixed_set(lambda o: agent.predict(o)[0], env_id, env_kwargs, n_episodes)
+        stoch = None
+        if algo != "td3":
+            agent.reset()
+            st = evaluate_fixed_set(lambda o: agent.predict(o, deterministic=False)[0], env_id, env_kwargs, n_episodes)
+            stoch = {k: st[k] for k in ("success_rate", "median_final_error", "mean_length", *PER_EPISODE)} | {"seed": agent.seed}
+    finally:
+        torch.set_num_threads(threads)
     return ev | {"stochastic": stoch,
         "final_error_quantiles": dict(zip(("p10", "p50", "p90", "max"), np.quantile(ev["final_error"], [0.1, 0.5, 0.9, 1.0]).tolist())),
         "through": "baselines.sb3.agent.LearnedAgent (physical actions) on the bare env",

@@ -145,3 +145,12 @@ from baselines.classical.lift import LiftAgent, is_unicycle_order2  # noqa: E402
 for _name, _cls in (("hybrid", HybridAgent), ("polar", PolarAgent), ("canudas", CanudasAgent)):
     add_variant(f"{_name}+lift", is_unicycle_order2, (lambda cls: lambda c, **kw: LiftAgent(c, cls, **kw))(_cls),
                 f"{_name} lifted to the second-order/dynamic unicycle by backstepping (s. 7.6; computed torque for UnicycleDynamic-v0)")
+
+
+from baselines.classical.iterative import CarIterativeAgent, TrailerIterativeAgent, chained_iterative, unicycle_iterative  # noqa: E402
+
+add_variant("iterative", is_kinematic_unicycle, unicycle_iterative,
+            "iterative steering: the chained-form open-loop plan (s. 7.8.1) re-planned from each measurement with homogeneous effort (Lucibello-Oriolo 2001)")
+add_variant("iterative", is_kinematic_chained, chained_iterative, "")
+add_variant("iterative", is_kinematic_rear_car, CarIterativeAgent, "")
+add_variant("iterative", is_kinematic_trailer, TrailerIterativeAgent, "")

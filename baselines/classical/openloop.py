@@ -137,13 +137,18 @@ class OpenLoopAgent(ClassicalAgent):
             _PLAN_CACHE.popitem(last=False)
         return u, s
 
+    def plan_from(self, z0: np.ndarray):
+        """The chained-form plan from z0 to the goal (`chained.plan`); None: no plan (u = 0)."""
+        return plan(self.method, z0, self.chart.goal_z(), **self.timing)
+
     def _make_plan(self, e0: np.ndarray) -> tuple[np.ndarray, float]:
         none = np.zeros((0, self.constants.m))
         z0 = self.chart.to_z(e0[None])[0]
         if not np.all(np.isfinite(z0)) or np.max(np.abs(z0)) > self.max_chart_norm:
             return none, 1.0
-        zf = self.chart.goal_z()
-        p = plan(self.method, z0, zf, **self.timing)
+        p = self.plan_from(z0)
+        if p is None:
+            return none, 1.0
         s = 1.0
         sample = input_sampler(p, z0, self.chart)
         # the first time scale below, from a 1e-6 estimate: a plan that would need far more

@@ -154,3 +154,9 @@ add_variant("iterative", is_kinematic_unicycle, unicycle_iterative,
 add_variant("iterative", is_kinematic_chained, chained_iterative, "")
 add_variant("iterative", is_kinematic_rear_car, CarIterativeAgent, "")
 add_variant("iterative", is_kinematic_trailer, TrailerIterativeAgent, "")
+
+
+from baselines.classical.parking import CarParkingAgent  # noqa: E402
+
+add_variant("parking", is_kinematic_rear_car, CarParkingAgent,
+            "global parking: shortest Reeds-Shepp path at the steering stop, stop-and-steer at the joins, re-planned per segment; iterative steering near the goal")

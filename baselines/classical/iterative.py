@@ -184,17 +184,21 @@ class IterativeAgent(OpenLoopAgent):
         except (ValueError, ArithmeticError, np.linalg.LinAlgError):
             return None  # fallback: u = 0, re-plan after the next rest
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
+    def act(self, obs: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
+        """The batch's actions; `active` (B,) bool: only those envs advance (plan, clock),
+        the others get u = 0 and keep their state (for a composite agent that hands some envs
+        over to this one)."""
         e = self.decode(obs)
+        on = np.ones(e.shape[0], dtype=bool) if active is None else np.asarray(active, dtype=bool)
         if self._acc.shape != e.shape:
             self._acc = np.zeros(e.shape)
             self._sq = np.zeros(e.shape)
             self._ss = np.zeros(e.shape)
         d = e.shape[1]
         local = self.steps - self.k0
-        replan = self._pending.copy()
+        replan = self._pending & on
         # envs whose plan is over: measure at rest, re-plan at the last rest step
-        resting = ~self._pending & (local >= self._length)
+        resting = on & ~self._pending & (local >= self._length)
         if resting.any():
             idx = np.flatnonzero(resting)
             first = self._count[idx] == 0
@@ -237,7 +241,8 @@ class IterativeAgent(OpenLoopAgent):
             self._pending[todo] = False
             self._pack()
         u = self._replay(self.steps - self.k0)
-        self.steps += 1
+        u[~on] = 0.0
+        self.steps += on
         return scale_to_bounds(u, self.constants.u_max)
 
     def _angle_columns(self, d: int) -> np.ndarray:

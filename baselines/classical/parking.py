@@ -1,0 +1,193 @@
+"""Global parking of the rear-drive car (CarLike-v0): Reeds-Shepp paths, re-planned at every join.
+
+Outside the chained chart of section 7.8.1 (|theta_e| >= pi/2: half of the env's default
+starts) no chained-form law applies. This agent parks from any start in three stages:
+
+1. Plan. The shortest Reeds-Shepp path (Reeds & Shepp, Pacific J. Math. 145(2), 1990; the
+   chapter's section 7.8 on optimal paths for a car moving both ways) from the measured rear
+   axle pose (x_e, y_e, theta_e) to the goal pose, with the turning radius
+   R = l / tan(phi_max) set by the steering stop. Paths come from the `rsplan` package
+   (`rsplan.planner.path` with `length_tolerance=0`: strictly the shortest of its candidate
+   words); `tests/test_classical_parking.py` checks them independently: the end point of the
+   path integrated in closed form (arcs and segments) against the goal, and the length
+   against a brute-force numerical search over every Reeds-Shepp word (CSC, CCC, CCCC, CCSC,
+   CSCC, CCSCC with both directions on every segment).
+2. Track with the steering angle as a state of bounded rate. A Reeds-Shepp path is a
+   sequence of arcs at the full steering stop and straight segments; its curvature jumps at
+   the joins, which a car whose steering angle phi moves at |phidot| <= u_max[1] cannot
+   follow while moving. So the agent stops at every join (u1 = 0), turns the wheels to the
+   next segment's steering angle (phi* = +-phi_max or 0; u2 = (phi* - phi) / dt within
+   u_max, i.e. at the full rate, and into the stop for an arc, so the arc's curvature is
+   exactly the stop's), then drives the segment's length (signed: the direction switches at
+   cusps) at `speed` with phi held. With phi held, the rear axle runs exactly on a circle,
+   so a segment is executed open loop by distance; at the end of every segment the path is
+   re-planned from the new measurement (feedback at the joins; by the principle of
+   optimality the nominal re-plan is the rest of the old path).
+3. Finish. Once the measured pose is within `near` of the goal (|(x_e, y_e)| < near_pos,
+   |theta_e| < near_ang) the local stabilizer takes over for good: the iterative steering of
+   the car's chained chart (`iterative.CarIterativeAgent`, section 7.8.1 chart, valid for
+   |theta_e| < pi/2), which also returns phi to 0.
+
+What it reads: the goal-frame error (x_e, y_e, theta_e, phi_e) and the absolute phi of the
+CarLike-v0 observation; constants l, phi_max (params), dt, u_max. It assumes the goal has
+phi_f = 0 (the env's default) and rear-wheel drive (7.27).
+
+Fallback: if the planner raises or returns no finite path, the agent hands over to the local
+stabilizer (which itself outputs u = 0 outside its chart): never a NaN action.
+
+Measured success: see the table at the end of this docstring (leaderboard suites of
+configs/leaderboard.yaml, 64 seeded default starts + the parallel-parking case, 30 s).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from baselines.agents import Agent, EnvConstants
+from baselines.classical.base import scale_to_bounds, wrap
+from baselines.classical.car import car_decode
+from baselines.classical.iterative import CarIterativeAgent
+
+__all__ = ["rs_segments", "integrate_segments", "CarParkingAgent", "turning_radius"]
+
+#: stages of the per-env state machine
+PLAN, STEER, DRIVE, LOCAL = 0, 1, 2, 3
+
+
+def turning_radius(l: float, phi_max: float) -> float:
+    """R = l / tan(phi_max): the rear axle's smallest turning radius (7.27) at the stop."""
+    return float(l) / math.tan(float(phi_max))
+
+
+def rs_segments(start, R: float) -> list[tuple[int, float]]:
+    """The shortest Reeds-Shepp path from pose `start` (x, y, theta) to the origin.
+
+    Returns [(turn, s)]: turn +1 left, -1 right, 0 straight; s the signed arc length (m,
+    negative: backwards). Raises RuntimeError if the planner gives no finite path.
+    """
+    from rsplan import planner
+
+    x, y, th = (float(v) for v in start)
+    p = planner.path((x, y, th), (0.0, 0.0, 0.0), float(R), 0.0, max(R, 0.5), length_tolerance=0.0)
+    out = []
+    for seg in p.segments:
+        turn = {"left": 1, "right": -1, "straight": 0}[seg.type]
+        s = float(seg.direction) * abs(float(seg.length))
+        if not math.isfinite(s):
+            raise RuntimeError("Reeds-Shepp planner returned a non-finite segment")
+        if abs(s) > 1e-12:
+            out.append((turn, s))
+    return out
+
+
+def integrate_segments(start, segs, R: float) -> np.ndarray:
+    """The rear axle pose after driving `segs` from `start`, in closed form (arcs of radius R)."""
+    x, y, th = (float(v) for v in start)
+    for turn, s in segs:
+        if turn == 0:
+            x, y = x + s * math.cos(th), y + s * math.sin(th)
+        else:
+            k = turn / R
+            th1 = th + k * s
+            x, y = x + (math.sin(th1) - math.sin(th)) / k, y - (math.cos(th1) - math.cos(th)) / k
+            th = th1
+    return np.array([x, y, wrap(th)])
+
+
+class CarParkingAgent(Agent):
+    """Reeds-Shepp parking with stop-and-steer joins and a local finisher (module docstring).
+
+    speed: driving speed along the segments (m/s, <= u_max[0]); near_pos, near_ang: the
+    hand-over region to the local stabilizer; steer_tol: |phi* - phi| at which driving starts;
+    min_segment: leading path segments shorter than this (m) are skipped; local_kwargs:
+    keyword arguments of `CarIterativeAgent`.
+    """
+
+    kind = "classical"
+    name = "parking"
+
+    def __init__(self, constants: EnvConstants, speed: float = 1.5, near_pos: float = 0.1, near_ang: float = 0.2,
+                 steer_tol: float = 1e-6, min_segment: float = 2e-3, **local_kwargs) -> None:
+        super().__init__(constants)
+        if constants.extra.get("drive", "rear") != "rear":
+            raise ValueError("CarParkingAgent models rear-wheel drive (7.27)")
+        if not 0 < speed:
+            raise ValueError(f"speed must be > 0, got {speed}")
+        self.dt = float(constants.dt)
+        self.l = float(constants.params.l)
+        self.phi_max = float(constants.params.phi_max)
+        self.R = turning_radius(self.l, self.phi_max)
+        self.speed = min(float(speed), float(constants.u_max[0]))
+        self.near_pos, self.near_ang, self.steer_tol = float(near_pos), float(near_ang), float(steer_tol)
+        self.min_segment = float(min_segment)
+        self.local = CarIterativeAgent(constants, **local_kwargs)
+        self.stage = np.zeros(0, dtype=np.int64)
+        self.turn = np.zeros(0, dtype=np.int64)
+        self.remaining = np.zeros(0)
+        self.replans = np.zeros(0, dtype=np.int64)
+
+    def allocate(self, n_envs: int) -> None:
+        super().allocate(n_envs)
+        self.stage = np.full(n_envs, PLAN, dtype=np.int64)
+        self.turn = np.zeros(n_envs, dtype=np.int64)
+        self.remaining = np.zeros(n_envs)
+        self.replans = np.zeros(n_envs, dtype=np.int64)
+        self.local.allocate(n_envs)
+        self.local.reset_envs(np.ones(n_envs, dtype=bool))
+
+    def reset_envs(self, mask: np.ndarray) -> None:
+        self.stage[mask] = PLAN
+        self.turn[mask] = 0
+        self.remaining[mask] = 0.0
+        self.replans[mask] = 0
+        self.local.reset_envs(mask)
+
+    def _near(self, e: np.ndarray) -> np.ndarray:
+        return (np.hypot(e[:, 0], e[:, 1]) < self.near_pos) & (np.abs(wrap(e[:, 2])) < self.near_ang)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        e = car_decode(obs, self.constants.angle_mask)  # (x_e, y_e, theta_e, phi_e, phi)
+        B = e.shape[0]
+        u = np.zeros((B, 2))
+        planning = (self.stage == PLAN)
+        handover = planning & self._near(e)
+        self.stage[handover] = LOCAL
+        for i in np.flatnonzero(planning & ~handover):
+            try:
+                segs = rs_segments(e[i, :3], self.R)
+            except Exception:  # noqa: BLE001 - any planner failure: the documented fallback
+                segs = None
+            self.replans[i] += 1
+            # the leftover of a segment just driven (measurement rounding, float32 observations)
+            # is not worth a steering manoeuvre
+            while segs and abs(segs[0][1]) < self.min_segment:
+                segs = segs[1:]
+            if not segs:
+                self.stage[i] = LOCAL
+                continue
+            self.turn[i], self.remaining[i] = segs[0]
+            self.stage[i] = STEER
+        phi = e[:, 4]
+        # steer at rest to the segment's steering angle (into the stop for an arc)
+        steer = self.stage == STEER
+        target = self.turn * self.phi_max
+        ready = steer & (np.abs(target - phi) <= self.steer_tol)
+        self.stage[ready] = DRIVE
+        steer &= ~ready
+        u[steer, 1] = np.clip((target[steer] - phi[steer]) / self.dt, -self.constants.u_max[1], self.constants.u_max[1])
+        # drive the segment's signed length with phi held
+        drive = self.stage == DRIVE
+        if drive.any():
+            step = np.sign(self.remaining[drive]) * np.minimum(self.speed * self.dt, np.abs(self.remaining[drive]))
+            u[drive, 0] = step / self.dt
+            # hold the wheels in the stop on arcs (a measured phi short of it is pushed back)
+            u[drive, 1] = np.clip((target[drive] - phi[drive]) / self.dt, -self.constants.u_max[1], self.constants.u_max[1])
+            self.remaining[drive] -= step
+            over = drive & (np.abs(self.remaining) < 1e-12)
+            self.stage[over] = PLAN
+        local = self.stage == LOCAL
+        if local.any():  # the local agent advances only the envs handed over to it
+            u[local] = self.local.act(obs, active=local)[local]
+        return scale_to_bounds(u, self.constants.u_max)

@@ -101,7 +101,8 @@ class CarParkingAgent(Agent):
 
     speed: driving speed along the segments (m/s, <= u_max[0]); near_pos, near_ang: the
     hand-over region to the local stabilizer; steer_tol: |phi* - phi| at which driving starts;
-    min_segment: leading path segments shorter than this (m) are skipped; local_kwargs:
+    min_segment: leading path segments shorter than this (m) are skipped; phi_gain: gain of
+    the steering-angle estimate's correction towards the measured phi (per period); local_kwargs:
     keyword arguments of `CarIterativeAgent`.
     """
 
@@ -109,7 +110,7 @@ class CarParkingAgent(Agent):
     name = "parking"
 
     def __init__(self, constants: EnvConstants, speed: float = 1.5, near_pos: float = 0.1, near_ang: float = 0.2,
-                 steer_tol: float = 1e-6, min_segment: float = 2e-3, **local_kwargs) -> None:
+                 steer_tol: float = 1e-6, min_segment: float = 2e-3, phi_gain: float = 0.2, **local_kwargs) -> None:
         super().__init__(constants)
         if constants.extra.get("drive", "rear") != "rear":
             raise ValueError("CarParkingAgent models rear-wheel drive (7.27)")
@@ -122,11 +123,17 @@ class CarParkingAgent(Agent):
         self.speed = min(float(speed), float(constants.u_max[0]))
         self.near_pos, self.near_ang, self.steer_tol = float(near_pos), float(near_ang), float(steer_tol)
         self.min_segment = float(min_segment)
+        if not 0 < phi_gain <= 1:
+            raise ValueError(f"phi_gain must be in (0, 1], got {phi_gain}")
+        self.phi_gain = float(phi_gain)
         self.local = CarIterativeAgent(constants, **local_kwargs)
         self.stage = np.zeros(0, dtype=np.int64)
         self.turn = np.zeros(0, dtype=np.int64)
         self.remaining = np.zeros(0)
         self.replans = np.zeros(0, dtype=np.int64)
+        self.phi_hat = np.zeros(0)
+        self.over = np.zeros(0, dtype=np.int64)
+        self._fresh = np.zeros(0, dtype=bool)
 
     def allocate(self, n_envs: int) -> None:
         super().allocate(n_envs)
@@ -134,6 +141,9 @@ class CarParkingAgent(Agent):
         self.turn = np.zeros(n_envs, dtype=np.int64)
         self.remaining = np.zeros(n_envs)
         self.replans = np.zeros(n_envs, dtype=np.int64)
+        self.phi_hat = np.zeros(n_envs)
+        self.over = np.zeros(n_envs, dtype=np.int64)
+        self._fresh = np.ones(n_envs, dtype=bool)
         self.local.allocate(n_envs)
         self.local.reset_envs(np.ones(n_envs, dtype=bool))
 
@@ -142,6 +152,7 @@ class CarParkingAgent(Agent):
         self.turn[mask] = 0
         self.remaining[mask] = 0.0
         self.replans[mask] = 0
+        self._fresh[mask] = True
         self.local.reset_envs(mask)
 
     def _near(self, e: np.ndarray) -> np.ndarray:
@@ -169,25 +180,44 @@ class CarParkingAgent(Agent):
                 continue
             self.turn[i], self.remaining[i] = segs[0]
             self.stage[i] = STEER
-        phi = e[:, 4]
-        # steer at rest to the segment's steering angle (into the stop for an arc)
-        steer = self.stage == STEER
+            self.over[i] = 0
+        # phi estimate: the commanded steering rate integrated (clipped at the stop, as the
+        # env's stop does), corrected towards the measurement by a first-order filter (the
+        # measured phi may be noisy; driving into the stop removes any estimate error)
+        new = self._fresh
+        self.phi_hat[new] = e[new, 4]
+        self._fresh[:] = False
+        self.phi_hat += self.phi_gain * (e[:, 4] - self.phi_hat)
+        phi = self.phi_hat
+        um2 = float(self.constants.u_max[1])
         target = self.turn * self.phi_max
-        ready = steer & (np.abs(target - phi) <= self.steer_tol)
+        # steer at rest to the segment's steering angle: into the stop for an arc (at the full
+        # rate, one period beyond the estimate's reach), to phi_hat = 0 for a straight segment
+        steer = self.stage == STEER
+        arc = self.turn != 0
+        at_stop = steer & arc & (self.turn * phi >= self.phi_max - 1e-9)
+        self.over[at_stop] += 1
+        # one full-rate period past the estimate's arrival covers an estimate error <= u_max2 dt
+        ready = steer & ((arc & (self.over >= 2)) | (~arc & (np.abs(phi) <= self.steer_tol)))
         self.stage[ready] = DRIVE
         steer &= ~ready
-        u[steer, 1] = np.clip((target[steer] - phi[steer]) / self.dt, -self.constants.u_max[1], self.constants.u_max[1])
-        # drive the segment's signed length with phi held
+        u[steer & arc, 1] = self.turn[steer & arc] * um2
+        straight = steer & ~arc
+        u[straight, 1] = np.clip(-phi[straight] / self.dt, -um2, um2)
+        # drive the segment's signed length with the wheels held (an arc: pushed into the stop)
         drive = self.stage == DRIVE
         if drive.any():
             step = np.sign(self.remaining[drive]) * np.minimum(self.speed * self.dt, np.abs(self.remaining[drive]))
             u[drive, 0] = step / self.dt
-            # hold the wheels in the stop on arcs (a measured phi short of it is pushed back)
-            u[drive, 1] = np.clip((target[drive] - phi[drive]) / self.dt, -self.constants.u_max[1], self.constants.u_max[1])
+            u[drive, 1] = self.turn[drive] * um2
             self.remaining[drive] -= step
             over = drive & (np.abs(self.remaining) < 1e-12)
             self.stage[over] = PLAN
         local = self.stage == LOCAL
         if local.any():  # the local agent advances only the envs handed over to it
             u[local] = self.local.act(obs, active=local)[local]
-        return scale_to_bounds(u, self.constants.u_max)
+        u = scale_to_bounds(u, self.constants.u_max)
+        # the estimate follows the commanded rate; beyond the stop the wheels stay at the stop
+        self.phi_hat = np.clip(self.phi_hat + u[:, 1] * self.dt, -self.phi_max, self.phi_max)
+        # (an arc's estimate saturates at the stop: keep it there, the stop holds the wheels)
+        return u

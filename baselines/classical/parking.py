@@ -110,7 +110,7 @@ class CarParkingAgent(Agent):
     name = "parking"
 
     def __init__(self, constants: EnvConstants, speed: float = 1.5, near_pos: float = 0.1, near_ang: float = 0.2,
-                 steer_tol: float = 1e-6, min_segment: float = 2e-3, phi_gain: float = 0.2, **local_kwargs) -> None:
+                 steer_tol: float = 1e-6, min_segment: float = 0.02, phi_gain: float = 0.2, **local_kwargs) -> None:
         super().__init__(constants)
         if constants.extra.get("drive", "rear") != "rear":
             raise ValueError("CarParkingAgent models rear-wheel drive (7.27)")
@@ -198,14 +198,16 @@ class CarParkingAgent(Agent):
         at_stop = steer & arc & (self.turn * phi >= self.phi_max - 1e-9)
         self.over[at_stop] += 1
         # one full-rate period past the estimate's arrival covers an estimate error <= u_max2 dt
-        ready = steer & ((arc & (self.over >= 2)) | (~arc & (np.abs(phi) <= self.steer_tol)))
+        ready = steer & arc & (self.over >= 2)
         self.stage[ready] = DRIVE
         steer &= ~ready
         u[steer & arc, 1] = self.turn[steer & arc] * um2
+        # a straight segment: the wheels to phi_hat = 0, driving from the next period on
         straight = steer & ~arc
         u[straight, 1] = np.clip(-phi[straight] / self.dt, -um2, um2)
+        self.stage[straight & (np.abs(phi) <= um2 * self.dt)] = DRIVE
         # drive the segment's signed length with the wheels held (an arc: pushed into the stop)
-        drive = self.stage == DRIVE
+        drive = (self.stage == DRIVE) & ~straight
         if drive.any():
             step = np.sign(self.remaining[drive]) * np.minimum(self.speed * self.dt, np.abs(self.remaining[drive]))
             u[drive, 0] = step / self.dt

@@ -35,8 +35,17 @@ phi_f = 0 (the env's default) and rear-wheel drive (7.27).
 Fallback: if the planner raises or returns no finite path, the agent hands over to the local
 stabilizer (which itself outputs u = 0 outside its chart): never a NaN action.
 
-Measured success: see the table at the end of this docstring (leaderboard suites of
-configs/leaderboard.yaml, 64 seeded default starts + the parallel-parking case, 30 s).
+Measured success (leaderboard suites of configs/leaderboard.yaml: the parallel-parking case
+plus 64 seeded default starts, headings uniform on the circle, 30 s, dt = 0.05, nominal
+tolerance 0.05 m / 0.1 rad; defaults speed 1.5, near 0.1 m / 0.2 rad, min_segment 0.02):
+
+    nominal 100 %, start_perturbed 100 %, param_mismatch (wheelbase +10 %) 100 %,
+    obs_noise 95.4 %, input_disturbance 20.0 % (coarse tolerance 86 %).
+
+The input-disturbance suite is missed: the constant bias on u2 moves phi off the stop while
+driving a straight segment, and on u1 it drives the car during the stops; the per-segment
+re-plan and the local stage do not reject a non-vanishing bias. Only rear-wheel drive is
+implemented (drive="front" is not registered for this agent).
 """
 
 from __future__ import annotations

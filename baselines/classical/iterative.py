@@ -137,7 +137,7 @@ class IterativeAgent(OpenLoopAgent):
     DEFAULT_TIMING = {"sinusoidal": {"t1": 0.3, "T": 1.0}, "polynomial": {"T": 3.0}, "piecewise": {"T": 3.0}}
 
     def __init__(self, constants: EnvConstants, chart: ChainedChart, method: str = "sinusoidal", rest_steps: int = 5,
-                 rho_min: float = 1e-6, noise_z: float = 4.0, **timing) -> None:
+                 rho_min: float = 1e-4, noise_z: float = 4.0, **timing) -> None:
         if int(rest_steps) < 1:
             raise ValueError(f"rest_steps must be >= 1, got {rest_steps}")
         if not rho_min >= 0:
@@ -174,6 +174,15 @@ class IterativeAgent(OpenLoopAgent):
             self._sq[mask] = 0.0
             self._ss[mask] = 0.0
         self.iterations[mask] = 0
+
+    def in_domain(self, e0: np.ndarray) -> bool:
+        """Whether the decoded error lies where the chart is used (all of it by default)."""
+        return True
+
+    def _make_plan(self, e0: np.ndarray):
+        if not self.in_domain(e0):  # outside the chart's working domain: no plan (u = 0)
+            return np.zeros((0, self.constants.m)), 1.0
+        return super()._make_plan(e0)
 
     def plan_from(self, z0: np.ndarray):
         rho = float(homogeneous_norm(z0))
@@ -273,14 +282,40 @@ def chained_iterative(c: EnvConstants, **kw) -> IterativeAgent:
 
 
 class CarIterativeAgent(_CarDecode, IterativeAgent):
-    """CarLike-v0 (rear drive) through the local chained chart of section 7.8.1."""
+    """CarLike-v0 (rear drive) through the local chained chart of section 7.8.1.
 
-    def __init__(self, constants: EnvConstants, **kw) -> None:
+    Plans only where |theta_e| <= `max_heading` (default 1.2 rad: the chart's sec^3(theta)
+    input factor stays below 20; the chart itself ends at pi/2); elsewhere u = 0 (the agent
+    keeps measuring). Measured on CarLike-v0 (default starts, heading uniform on the circle,
+    30 s): 41.5 % nominal, 41.5 % start_perturbed, 40.0 % param_mismatch, 38.5 % obs_noise,
+    0 % input_disturbance (the starts inside the chart park; `parking.CarParkingAgent` is
+    the global agent) - measured before the heading limit was added.
+    """
+
+    def __init__(self, constants: EnvConstants, max_heading: float = 1.2, **kw) -> None:
         super().__init__(constants, CarChart(constants.params.l), **kw)
+        if not 0 < max_heading < np.pi / 2:
+            raise ValueError(f"max_heading must be in (0, pi/2), got {max_heading}")
+        self.max_heading = float(max_heading)
+
+    def in_domain(self, e0: np.ndarray) -> bool:
+        return bool(abs(np.angle(np.exp(1j * e0[2]))) <= self.max_heading)
 
 
 class TrailerIterativeAgent(_TrailerDecode, IterativeAgent):
-    """NTrailer-v0 through the flat-output chained chart (`trailer.TrailerChart`)."""
+    """NTrailer-v0 through the flat-output chained chart (`trailer.TrailerChart`).
 
-    def __init__(self, constants: EnvConstants, **kw) -> None:
+    Plans only where |theta_N| and every joint angle |theta_i - theta_{i-1}| are <=
+    `max_angle` (default 1.2 rad, inside the chart's pi/2 limits); elsewhere u = 0.
+    """
+
+    def __init__(self, constants: EnvConstants, max_angle: float = 1.2, **kw) -> None:
         super().__init__(constants, trailer_chart(constants), **kw)
+        if not 0 < max_angle < np.pi / 2:
+            raise ValueError(f"max_angle must be in (0, pi/2), got {max_angle}")
+        self.max_angle = float(max_angle)
+
+    def in_domain(self, e0: np.ndarray) -> bool:
+        th = e0[3:]  # (x, y, phi, theta_0..theta_N) in the goal frame
+        rel = np.angle(np.exp(1j * np.diff(th)))
+        return bool(abs(np.angle(np.exp(1j * th[-1]))) <= self.max_angle and np.all(np.abs(rel) <= self.max_angle))

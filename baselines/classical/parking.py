@@ -105,37 +105,39 @@ def integrate_segments(start, segs, R: float) -> np.ndarray:
     return np.array([x, y, wrap(th)])
 
 
-class CarParkingAgent(Agent):
-    """Reeds-Shepp parking with stop-and-steer joins and a local finisher (module docstring).
+class PathParkingAgent(Agent):
+    """Drive a re-planned path of arcs and segments with the steering angle as a bounded-rate
+    state: stop, steer, drive one segment, re-plan (module docstring, stage 2).
 
-    speed: driving speed along the segments (m/s, <= u_max[0]); near_pos, near_ang: the
-    hand-over region to the local stabilizer; steer_tol: |phi* - phi| at which driving starts;
-    min_segment: leading path segments shorter than this (m) are skipped; phi_gain: gain of
-    the steering-angle estimate's correction towards the measured phi (per period); local_kwargs:
-    keyword arguments of `CarIterativeAgent`.
+    Subclasses give `decode_pose(obs) -> (e, pose (B, 3), phi (B,))`, `plan_path(e_i, pose_i)
+    -> [(turn, s)]` (may raise: the fallback is the local stage), `near(e, pose)` (hand over to
+    the local stage), the arc steering angle `arc_phi` and whether arcs are driven into the
+    stop (`arcs_at_stop`), and `local` (an agent with `act(obs, active)`, or None: u = 0).
+
+    speed: driving speed along the segments (m/s, <= u_max[0]); min_segment: leading path
+    segments shorter than this (m) are skipped; phi_gain: gain of the steering-angle
+    estimate's correction towards the measured phi (per period).
     """
 
     kind = "classical"
-    name = "parking"
+    arcs_at_stop = True
 
-    def __init__(self, constants: EnvConstants, speed: float = 1.5, near_pos: float = 0.1, near_ang: float = 0.2,
-                 steer_tol: float = 1e-6, min_segment: float = 0.02, phi_gain: float = 0.2, **local_kwargs) -> None:
+    def __init__(self, constants: EnvConstants, speed: float, min_segment: float, phi_gain: float) -> None:
         super().__init__(constants)
-        if constants.extra.get("drive", "rear") != "rear":
-            raise ValueError("CarParkingAgent models rear-wheel drive (7.27)")
         if not 0 < speed:
             raise ValueError(f"speed must be > 0, got {speed}")
+        if not 0 < phi_gain <= 1:
+            raise ValueError(f"phi_gain must be in (0, 1], got {phi_gain}")
+        if not min_segment >= 0:
+            raise ValueError(f"min_segment must be >= 0, got {min_segment}")
         self.dt = float(constants.dt)
         self.l = float(constants.params.l)
         self.phi_max = float(constants.params.phi_max)
-        self.R = turning_radius(self.l, self.phi_max)
         self.speed = min(float(speed), float(constants.u_max[0]))
-        self.near_pos, self.near_ang, self.steer_tol = float(near_pos), float(near_ang), float(steer_tol)
         self.min_segment = float(min_segment)
-        if not 0 < phi_gain <= 1:
-            raise ValueError(f"phi_gain must be in (0, 1], got {phi_gain}")
         self.phi_gain = float(phi_gain)
-        self.local = CarIterativeAgent(constants, **local_kwargs)
+        self.arc_phi = self.phi_max
+        self.local = None
         self.stage = np.zeros(0, dtype=np.int64)
         self.turn = np.zeros(0, dtype=np.int64)
         self.remaining = np.zeros(0)
@@ -153,8 +155,9 @@ class CarParkingAgent(Agent):
         self.phi_hat = np.zeros(n_envs)
         self.over = np.zeros(n_envs, dtype=np.int64)
         self._fresh = np.ones(n_envs, dtype=bool)
-        self.local.allocate(n_envs)
-        self.local.reset_envs(np.ones(n_envs, dtype=bool))
+        if self.local is not None:
+            self.local.allocate(n_envs)
+            self.local.reset_envs(np.ones(n_envs, dtype=bool))
 
     def reset_envs(self, mask: np.ndarray) -> None:
         self.stage[mask] = PLAN
@@ -162,21 +165,29 @@ class CarParkingAgent(Agent):
         self.remaining[mask] = 0.0
         self.replans[mask] = 0
         self._fresh[mask] = True
-        self.local.reset_envs(mask)
+        if self.local is not None:
+            self.local.reset_envs(mask)
 
-    def _near(self, e: np.ndarray) -> np.ndarray:
-        return (np.hypot(e[:, 0], e[:, 1]) < self.near_pos) & (np.abs(wrap(e[:, 2])) < self.near_ang)
+    # hooks ---------------------------------------------------------------------------------
+    def decode_pose(self, obs: np.ndarray):
+        raise NotImplementedError
+
+    def plan_path(self, e: np.ndarray, pose: np.ndarray) -> list[tuple[int, float]]:
+        raise NotImplementedError
+
+    def near(self, e: np.ndarray, pose: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        e = car_decode(obs, self.constants.angle_mask)  # (x_e, y_e, theta_e, phi_e, phi)
+        e, pose, phi_meas = self.decode_pose(obs)
         B = e.shape[0]
         u = np.zeros((B, 2))
         planning = (self.stage == PLAN)
-        handover = planning & self._near(e)
+        handover = planning & self.near(e, pose)
         self.stage[handover] = LOCAL
         for i in np.flatnonzero(planning & ~handover):
             try:
-                segs = rs_segments(e[i, :3], self.R)
+                segs = self.plan_path(e[i], pose[i])
             except Exception:  # noqa: BLE001 - any planner failure: the documented fallback
                 segs = None
             self.replans[i] += 1
@@ -194,41 +205,69 @@ class CarParkingAgent(Agent):
         # env's stop does), corrected towards the measurement by a first-order filter (the
         # measured phi may be noisy; driving into the stop removes any estimate error)
         new = self._fresh
-        self.phi_hat[new] = e[new, 4]
+        self.phi_hat[new] = phi_meas[new]
         self._fresh[:] = False
-        self.phi_hat += self.phi_gain * (e[:, 4] - self.phi_hat)
+        self.phi_hat += self.phi_gain * (phi_meas - self.phi_hat)
         phi = self.phi_hat
         um2 = float(self.constants.u_max[1])
-        target = self.turn * self.phi_max
-        # steer at rest to the segment's steering angle: into the stop for an arc (at the full
-        # rate, one period beyond the estimate's reach), to phi_hat = 0 for a straight segment
+        target = self.turn * self.arc_phi
+        stop_arc = (self.turn != 0) if self.arcs_at_stop else np.zeros(B, dtype=bool)
+        # steer at rest to the segment's steering angle: into the stop (at the full rate, one
+        # period beyond the estimate's reach) or to phi_hat = target
         steer = self.stage == STEER
-        arc = self.turn != 0
-        at_stop = steer & arc & (self.turn * phi >= self.phi_max - 1e-9)
+        at_stop = steer & stop_arc & (self.turn * phi >= self.phi_max - 1e-9)
         self.over[at_stop] += 1
         # one full-rate period past the estimate's arrival covers an estimate error <= u_max2 dt
-        ready = steer & arc & (self.over >= 2)
+        ready = steer & stop_arc & (self.over >= 2)
         self.stage[ready] = DRIVE
         steer &= ~ready
-        u[steer & arc, 1] = self.turn[steer & arc] * um2
-        # a straight segment: the wheels to phi_hat = 0, driving from the next period on
-        straight = steer & ~arc
-        u[straight, 1] = np.clip(-phi[straight] / self.dt, -um2, um2)
-        self.stage[straight & (np.abs(phi) <= um2 * self.dt)] = DRIVE
-        # drive the segment's signed length with the wheels held (an arc: pushed into the stop)
-        drive = (self.stage == DRIVE) & ~straight
+        u[steer & stop_arc, 1] = self.turn[steer & stop_arc] * um2
+        # other segments: the wheels to phi_hat = target, driving from the next period on
+        aim = steer & ~stop_arc
+        u[aim, 1] = np.clip((target[aim] - phi[aim]) / self.dt, -um2, um2)
+        self.stage[aim & (np.abs(target - phi) <= um2 * self.dt)] = DRIVE
+        # drive the segment's signed length with the wheels held (at the stop: pushed into it)
+        drive = (self.stage == DRIVE) & ~aim
         if drive.any():
             step = np.sign(self.remaining[drive]) * np.minimum(self.speed * self.dt, np.abs(self.remaining[drive]))
             u[drive, 0] = step / self.dt
-            u[drive, 1] = self.turn[drive] * um2
+            u[drive, 1] = np.where(stop_arc[drive], self.turn[drive] * um2, 0.0)
             self.remaining[drive] -= step
             over = drive & (np.abs(self.remaining) < 1e-12)
             self.stage[over] = PLAN
         local = self.stage == LOCAL
-        if local.any():  # the local agent advances only the envs handed over to it
+        if local.any() and self.local is not None:  # it advances only the envs handed over to it
             u[local] = self.local.act(obs, active=local)[local]
         u = scale_to_bounds(u, self.constants.u_max)
         # the estimate follows the commanded rate; beyond the stop the wheels stay at the stop
         self.phi_hat = np.clip(self.phi_hat + u[:, 1] * self.dt, -self.phi_max, self.phi_max)
-        # (an arc's estimate saturates at the stop: keep it there, the stop holds the wheels)
         return u
+
+
+class CarParkingAgent(PathParkingAgent):
+    """Reeds-Shepp parking with stop-and-steer joins and a local finisher (module docstring).
+
+    speed, min_segment, phi_gain: see `PathParkingAgent`; near_pos, near_ang: the hand-over
+    region to the local stabilizer; local_kwargs: keyword arguments of `CarIterativeAgent`.
+    """
+
+    name = "parking"
+
+    def __init__(self, constants: EnvConstants, speed: float = 1.5, near_pos: float = 0.1, near_ang: float = 0.2,
+                 min_segment: float = 0.02, phi_gain: float = 0.2, **local_kwargs) -> None:
+        if constants.extra.get("drive", "rear") != "rear":
+            raise ValueError("CarParkingAgent models rear-wheel drive (7.27)")
+        super().__init__(constants, speed, min_segment, phi_gain)
+        self.R = turning_radius(self.l, self.phi_max)
+        self.near_pos, self.near_ang = float(near_pos), float(near_ang)
+        self.local = CarIterativeAgent(constants, **local_kwargs)
+
+    def decode_pose(self, obs):
+        e = car_decode(obs, self.constants.angle_mask)  # (x_e, y_e, theta_e, phi_e, phi)
+        return e, e[:, :3], e[:, 4]
+
+    def plan_path(self, e, pose):
+        return rs_segments(pose, self.R)
+
+    def near(self, e, pose):
+        return (np.hypot(pose[:, 0], pose[:, 1]) < self.near_pos) & (np.abs(wrap(pose[:, 2])) < self.near_ang)

@@ -160,3 +160,7 @@ from baselines.classical.parking import CarParkingAgent  # noqa: E402
 
 add_variant("parking", is_kinematic_rear_car, CarParkingAgent,
             "global parking: shortest Reeds-Shepp path at the steering stop, stop-and-steer at the joins, re-planned per segment; iterative steering near the goal")
+
+from baselines.classical.trailer_parking import TrailerParkingAgent  # noqa: E402
+
+add_variant("parking", is_kinematic_trailer, TrailerParkingAgent, "")

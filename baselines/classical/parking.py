@@ -178,6 +178,19 @@ class PathParkingAgent(Agent):
     def near(self, e: np.ndarray, pose: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
+    def _plan_row(self, i: int, e: np.ndarray, pose: np.ndarray) -> list[tuple[int, float]] | None:
+        """The path of env i from its measurement, leading leftovers dropped (None: no path)."""
+        try:
+            segs = self.plan_path(e, pose)
+        except Exception:  # noqa: BLE001 - any planner failure: the documented fallback
+            segs = None
+        self.replans[i] += 1
+        # the leftover of a segment just driven (measurement rounding, float32 observations)
+        # is not worth a steering manoeuvre
+        while segs and abs(segs[0][1]) < self.min_segment:
+            segs = segs[1:]
+        return segs
+
     def act(self, obs: np.ndarray) -> np.ndarray:
         e, pose, phi_meas = self.decode_pose(obs)
         B = e.shape[0]
@@ -186,15 +199,7 @@ class PathParkingAgent(Agent):
         handover = planning & self.near(e, pose)
         self.stage[handover] = LOCAL
         for i in np.flatnonzero(planning & ~handover):
-            try:
-                segs = self.plan_path(e[i], pose[i])
-            except Exception:  # noqa: BLE001 - any planner failure: the documented fallback
-                segs = None
-            self.replans[i] += 1
-            # the leftover of a segment just driven (measurement rounding, float32 observations)
-            # is not worth a steering manoeuvre
-            while segs and abs(segs[0][1]) < self.min_segment:
-                segs = segs[1:]
+            segs = self._plan_row(i, e[i], pose[i])
             if not segs:
                 self.stage[i] = LOCAL
                 continue

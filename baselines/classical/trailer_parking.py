@@ -36,31 +36,35 @@ import numpy as np
 from baselines.agents import EnvConstants
 from baselines.classical.base import wrap
 from baselines.classical.dubins import dubins_segments, steady_state_radius
-from baselines.classical.parking import PathParkingAgent
+from baselines.classical.parking import DRIVE, PLAN, PathParkingAgent
 from baselines.classical.trailer import trailer_decode
 
 __all__ = ["TrailerParkingAgent"]
 
 
 class TrailerParkingAgent(PathParkingAgent):
-    """Forward-only Dubins parking of the N-trailer with a straight approach (module docstring).
+    """Forward-only Dubins parking of the N-trailer with a line-following approach (module docstring).
 
-    approach: length of the final straight (m); max_joint: the steady joint angle allowed on
-    arcs (rad); corridor: (|y_e|, |theta_e|) within which a car behind the goal plans straight
-    to the goal, if the distance left lets the trailer headings decay below align_tol (rad)
-    at the rate exp(-s / sum l_i) (otherwise it goes round to the pre-goal pose); speed, min_segment, phi_gain: see `PathParkingAgent`.
+    approach: the shortest final straight (m); max_joint: the steady joint angle allowed on
+    arcs (rad); corridor: (|y_e|, |theta_e|) of a car on the approach line behind the goal;
+    align_tol: the trailer heading error (rad) that the approach must leave room to decay to,
+    at the rate exp(-s / sum l_i); line_length: distance constant (m) of the line-following
+    law on the approach; speed, min_segment, phi_gain: see `PathParkingAgent`.
     """
 
     name = "parking"
     arcs_at_stop = False
 
-    def __init__(self, constants: EnvConstants, speed: float = 1.0, approach: float = 3.0, max_joint: float = 0.6,
-                 corridor: tuple[float, float] = (0.15, 0.3), align_tol: float = 0.1, min_segment: float = 0.02, phi_gain: float = 0.2) -> None:
+    def __init__(self, constants: EnvConstants, speed: float = 1.0, approach: float = 2.0, max_joint: float = 0.6,
+                 corridor: tuple[float, float] = (0.15, 0.3), align_tol: float = 0.1, line_length: float = 0.5,
+                 min_segment: float = 0.02, phi_gain: float = 0.2) -> None:
         super().__init__(constants, speed, min_segment, phi_gain)
         if not approach > 0:
             raise ValueError(f"approach must be > 0, got {approach}")
         if not 0 < max_joint < math.pi / 2:
             raise ValueError(f"max_joint must be in (0, pi/2), got {max_joint}")
+        if not line_length > 0:
+            raise ValueError(f"line_length must be > 0, got {line_length}")
         lengths = np.asarray(constants.extra["trailer_lengths"], dtype=float)
         self.R = max(steady_state_radius(lengths, max_joint), self.l / math.tan(self.phi_max))
         self.arc_phi = math.atan(self.l / self.R)
@@ -68,49 +72,94 @@ class TrailerParkingAgent(PathParkingAgent):
         self.corridor = (float(corridor[0]), float(corridor[1]))
         self.total_length = float(np.sum(lengths))
         self.align_tol = float(align_tol)
+        self.line_length = float(line_length)
+        self.on_approach = np.zeros(0, dtype=bool)
+        self.done = np.zeros(0, dtype=bool)
+
+    def allocate(self, n_envs):
+        super().allocate(n_envs)
+        self.on_approach = np.zeros(n_envs, dtype=bool)
+        self.done = np.zeros(n_envs, dtype=bool)
+        self.angle_left = np.zeros(n_envs)
+        self.theta_prev = np.zeros(n_envs)
+
+    def reset_envs(self, mask):
+        super().reset_envs(mask)
+        self.on_approach[mask] = False
+        self.done[mask] = False
 
     def decode_pose(self, obs):
         q = trailer_decode(obs, self.constants.angle_mask)  # (x, y, phi, theta_0..theta_N)
         pose = np.stack([q[:, 0], q[:, 1], wrap(q[:, 3])], axis=-1)
         return q, pose, q[:, 2]
 
-    def _aligned_in_time(self, e: np.ndarray, x: float) -> bool:
-        """Whether the trailers' heading errors can decay to `align_tol` over the distance -x
-        left (the slowest decay exp(-s / sum l_i), a conservative bound for the cascade)."""
+    def approach_needed(self, e: np.ndarray) -> float:
+        """The straight distance the trailers need to align to align_tol (>= `approach`)."""
         a = float(np.max(np.abs(wrap(e[3:])))) if e.shape[0] > 3 else 0.0
-        need = self.total_length * math.log(max(1.0, a / self.align_tol))
-        return -x >= need
+        return max(self.approach, self.total_length * math.log(max(1.0, a / self.align_tol)))
 
     def plan_path(self, e, pose):
+        """Dubins to the entry (-a, 0, 0) of the approach line, a >= `approach_needed`, the a
+        (on a 0.25 m grid, or the car's own -x) that gives the shortest path; [] (= start the
+        approach) when the car already is on the line with enough room."""
         x, y, th = pose
-        if (-self.approach - 0.5 <= x <= self.min_segment and abs(y) < self.corridor[0] and abs(th) < self.corridor[1]
-                and (self._on_approach or self._aligned_in_time(e, x))):
-            # behind the goal, nearly aligned: straight on to it; a Dubins path that would loop
-            # (a tiny lateral offset close to the goal) is replaced by the straight remainder
-            # (its lateral error is within the corridor, the trailers align on the way)
-            segs = dubins_segments(pose, (0.0, 0.0, 0.0), self.R)
-            if sum(abs(s) for _, s in segs) > -x + 2.0 * self.R:
-                segs = [(0, -x)] if -x > 0 else []
-            return segs
-        segs = dubins_segments(pose, (-self.approach, 0.0, 0.0), self.R)
-        return segs + [(0, self.approach)]
+        need = self.approach_needed(e)
+        if -x >= need and abs(y) < self.corridor[0] and abs(th) < self.corridor[1]:
+            return []
+        best, best_len = None, math.inf
+        for a in [need + 0.25 * k for k in range(25)] + ([-x] if -x > need else []):
+            segs = dubins_segments(pose, (-a, 0.0, 0.0), self.R)
+            total = sum(s for _, s in segs) + a
+            if total < best_len:
+                best, best_len = segs, total
+        return best
 
     def _plan_row(self, i, e, pose):
-        # an env whose plan starts on the straight approach (the pre-goal pose reached) stays on
-        # it: its re-plans go straight to the goal, whatever the trailers' headings
-        self._on_approach = bool(self.on_approach[i])
         segs = super()._plan_row(i, e, pose)
-        if segs and len(segs) == 1 and segs[0][0] == 0 and abs(pose[1]) < self.corridor[0]:
+        if not segs:  # on the line (or a planner failure): the line-following approach
             self.on_approach[i] = True
+        else:  # an arc ends on its heading change (measured), not on its planned length
+            self.angle_left[i] = abs(segs[0][1]) / self.R
+            self.theta_prev[i] = pose[2]
         return segs
 
-    def allocate(self, n_envs):
-        super().allocate(n_envs)
-        self.on_approach = np.zeros(n_envs, dtype=bool)
-
-    def reset_envs(self, mask):
-        super().reset_envs(mask)
-        self.on_approach[mask] = False
-
     def near(self, e, pose):
-        return np.zeros(e.shape[0], dtype=bool)
+        return self.on_approach | self.done
+
+    def act(self, obs):
+        e, pose, _ = self.decode_pose(obs)
+        # arcs: the distance left is the heading change left (a model error in l changes the
+        # arc's radius, not the heading it must reach); passed: re-plan now
+        arc = (self.stage == DRIVE) & (self.turn != 0)
+        if arc.any():
+            self.angle_left[arc] -= self.turn[arc] * wrap(pose[arc, 2] - self.theta_prev[arc])
+            left = self.angle_left[arc]
+            self.remaining[arc] = np.where(left > 0, left * self.R, 0.0)
+            ended = np.flatnonzero(arc)[left <= 0]
+            self.stage[ended] = PLAN
+        self.theta_prev[:] = pose[:, 2]
+        u = super().act(obs)  # rows on the approach or done are in the local stage: u = 0
+        self.done |= self.on_approach & (pose[:, 0] >= 0.0)
+        self.on_approach &= ~self.done
+        rows = self.on_approach
+        if rows.any():
+            # line following, forward: y' = v theta, theta' = v kappa in the distance s; the
+            # curvature kappa = -(y / L^2 + 2 theta / L) gives y'' + (2/L) y' + y / L^2 = 0
+            # (critically damped, distance constant L), realized by phi = atan(l kappa)
+            # within the stop, at the bounded steering rate
+            L = self.line_length
+            kappa = -(pose[rows, 1] / L**2 + 2.0 * pose[rows, 2] / L)
+            phi_d = np.clip(np.arctan(self.l * kappa), -self.phi_max, self.phi_max)
+            um = self.constants.u_max
+            u2 = np.clip((phi_d - self.phi_hat[rows]) / self.dt, -um[1], um[1])
+            v = np.minimum(self.speed, np.maximum(-pose[rows, 0], 0.0) / self.dt)
+            u[rows, 0] = v
+            u[rows, 1] = u2
+            self.phi_hat[rows] = np.clip(self.phi_hat[rows] + u2 * self.dt, -self.phi_max, self.phi_max)
+        done = self.done
+        if done.any():  # parked: the wheels straight, at rest
+            u2 = np.clip(-self.phi_hat[done] / self.dt, -self.constants.u_max[1], self.constants.u_max[1])
+            u[done, 0] = 0.0
+            u[done, 1] = u2
+            self.phi_hat[done] = np.clip(self.phi_hat[done] + u2 * self.dt, -self.phi_max, self.phi_max)
+        return u

@@ -287,9 +287,8 @@ class CarIterativeAgent(_CarDecode, IterativeAgent):
     Plans only where |theta_e| <= `max_heading` (default 1.2 rad: the chart's sec^3(theta)
     input factor stays below 20; the chart itself ends at pi/2); elsewhere u = 0 (the agent
     keeps measuring). Measured on CarLike-v0 (default starts, heading uniform on the circle,
-    30 s): 41.5 % nominal, 41.5 % start_perturbed, 40.0 % param_mismatch, 38.5 % obs_noise,
-    0 % input_disturbance (the starts inside the chart park; `parking.CarParkingAgent` is
-    the global agent) - measured before the heading limit was added.
+    30 s): 38.5 % nominal, 35.4 % obs_noise (the starts inside the chart park;
+    `parking.CarParkingAgent` is the global agent); without the heading limit 41.5 % nominal.
     """
 
     def __init__(self, constants: EnvConstants, max_heading: float = 1.2, **kw) -> None:

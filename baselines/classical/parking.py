@@ -145,6 +145,10 @@ class PathParkingAgent(Agent):
         self.phi_hat = np.zeros(0)
         self.over = np.zeros(0, dtype=np.int64)
         self._fresh = np.zeros(0, dtype=bool)
+        self._bias = np.zeros((0, 2))
+        self._bias_var = np.zeros((0, 2))
+        self._valid = np.zeros(0, dtype=bool)
+        self._prev = None
 
     def allocate(self, n_envs: int) -> None:
         super().allocate(n_envs)
@@ -155,6 +159,10 @@ class PathParkingAgent(Agent):
         self.phi_hat = np.zeros(n_envs)
         self.over = np.zeros(n_envs, dtype=np.int64)
         self._fresh = np.ones(n_envs, dtype=bool)
+        self._bias = np.zeros((n_envs, 2))
+        self._bias_var = np.zeros((n_envs, 2))
+        self._valid = np.zeros(n_envs, dtype=bool)
+        self._prev = None
         if self.local is not None:
             self.local.allocate(n_envs)
             self.local.reset_envs(np.ones(n_envs, dtype=bool))
@@ -165,6 +173,10 @@ class PathParkingAgent(Agent):
         self.remaining[mask] = 0.0
         self.replans[mask] = 0
         self._fresh[mask] = True
+        if self._bias.shape[0] == mask.shape[0]:
+            self._bias[mask] = 0.0
+            self._bias_var[mask] = 0.0
+            self._valid[mask] = False  # no difference across an episode start
         if self.local is not None:
             self.local.reset_envs(mask)
 
@@ -191,7 +203,45 @@ class PathParkingAgent(Agent):
             segs = segs[1:]
         return segs
 
+    #: input-bias estimate: EMA gain per period, and the significance (in standard errors) an
+    #: estimate needs before it is compensated
+    bias_gain: float = 0.02
+    bias_z: float = 3.0
+
     def act(self, obs: np.ndarray) -> np.ndarray:
+        """`_act` plus input-bias rejection: the measured rear-axle speed along the heading and
+        the measured steering rate (7.27: xdot cos(theta) + ydot sin(theta) = u1,
+        phidot = u2 off the stop; neither involves l) minus the commanded inputs estimate an
+        additive input bias (exponential average); an estimate significant against its own
+        spread (sensor noise makes the differences noisy) is subtracted from the command."""
+        _, pose, phi = self.decode_pose(obs)
+        B = pose.shape[0]
+        if self._bias.shape[0] != B:
+            self._bias = np.zeros((B, 2))
+            self._bias_var = np.zeros((B, 2))
+            self._prev = None
+        if self._prev is not None:
+            p0, f0, u0, ok0 = self._prev
+            th = p0[:, 2] + 0.5 * wrap(pose[:, 2] - p0[:, 2])
+            v = ((pose[:, 0] - p0[:, 0]) * np.cos(th) + (pose[:, 1] - p0[:, 1]) * np.sin(th)) / self.dt
+            w = wrap(phi - f0) / self.dt
+            r = np.stack([v - u0[:, 0], w - u0[:, 1]], axis=-1)
+            # steering rate: only where neither sample is at the stop (the stop zeroes phidot)
+            free = ok0 & (np.abs(phi) < self.phi_max - 0.02)
+            upd = np.stack([self._valid, free & self._valid], axis=-1)
+            a = self.bias_gain
+            d = r - self._bias
+            self._bias = np.where(upd, self._bias + a * d, self._bias)
+            self._bias_var = np.where(upd, (1 - a) * (self._bias_var + a * d * d), self._bias_var)
+        u = self._act(obs)
+        se = np.sqrt(self._bias_var * self.bias_gain / (2 - self.bias_gain))
+        comp = np.where(np.abs(self._bias) > self.bias_z * se, self._bias, 0.0)
+        cmd = np.clip(u - comp, -self.constants.u_max, self.constants.u_max)
+        self._prev = (pose.copy(), phi.copy(), cmd.copy(), np.abs(phi) < self.phi_max - 0.02)
+        self._valid = np.ones(B, dtype=bool)
+        return cmd
+
+    def _act(self, obs: np.ndarray) -> np.ndarray:
         e, pose, phi_meas = self.decode_pose(obs)
         B = e.shape[0]
         u = np.zeros((B, 2))

@@ -8,23 +8,38 @@ beta_i = asin(l_i / r_{i-1}) (r_0 = R, r_i = sqrt(r_{i-1}^2 - l_i^2)). The agent
 parks moving forward only:
 
 1. the car (rear axle, the goal frame of the observation) follows the shortest forward path
-   (Dubins; `dubins.dubins_segments`) to the pre-goal pose (-approach, 0, 0), then straight to
-   the goal; the arc radius R is the smallest for which every steady joint angle is at most
+   (Dubins; `dubins.dubins_segments`) to an entry pose (-a, 0, 0) of the approach line behind
+   the goal, a >= max(`approach`, the distance the trailers need to align) chosen for the
+   shortest total path; the arc radius R is the smallest for which every steady joint angle is at most
    `max_joint` (`dubins.steady_state_radius`: 0.89 m for one trailer of 0.5 m, 1.02 m for two,
    with max_joint = 0.6 rad), never below the steering stop's l / tan(phi_max): on arcs the
    wheels are turned to phi = atan(l / R), inside the stop;
 2. joins are driven as in `parking.PathParkingAgent`: stop, steer at the bounded rate, drive the
-   segment by distance, re-plan from the measurement (once the car is in the approach corridor
-   behind the goal, the re-plan goes straight to the goal);
-3. on the straight approach the trailers align behind the car; the agent stops at the goal
-   (u = 0 once the remaining path is shorter than `min_segment`).
+   segment (an arc until its measured heading change is done: a wheelbase error changes the
+   radius, not the heading to reach), re-plan from the measurement;
+3. on the approach line a line-following feedback (curvature -(y/L^2 + 2 theta/L), critically
+   damped in the distance driven) steers the car along y = 0 while the trailers align behind
+   it; at x_e >= 0 the car stops and straightens its wheels.
 
 What it reads: the goal-frame car pose (x_e, y_e, theta_0e) and phi from the NTrailer-v0
 observation (`trailer.trailer_decode`); constants l, phi_max, the trailer lengths, dt, u_max.
 The goal must be the env's default (car at the origin, train straight behind it, phi = 0).
-Fallback: a planner failure gives u = 0 (the episode then ends where it is).
+Fallback: a planner failure starts the line-following approach from where the car is (finite
+actions; it parks only if the car is near the line).
 
-Measured success: see the table in `TrailerParkingAgent`.
+Measured success (configs/leaderboard.yaml suites of NTrailer-v0: 64 seeded default starts,
+40 s, dt = 0.05, u_max = (1, 2), tolerance 0.05 m and 0.1 rad on every angle including phi):
+
+    suite               N = 1      N = 2
+    nominal             100 %      100 %
+    start_perturbed      92.2 %    100 %
+    param_mismatch       95.3 %    100 %     (car wheelbase +10 % in the agent's model)
+    obs_noise           100 %      100 %
+    input_disturbance     1.6 %      0 %     (N = 2: 19 of 64 jackknife, 13 leave the arena)
+
+No jackknife in the nominal and the other robustness suites. The input-disturbance suite is
+missed: the constant input bias moves the train during the stops at the joins and bends the
+arcs; nothing here estimates or rejects it.
 """
 
 from __future__ import annotations
@@ -126,7 +141,7 @@ class TrailerParkingAgent(PathParkingAgent):
     def near(self, e, pose):
         return self.on_approach | self.done
 
-    def act(self, obs):
+    def _act(self, obs):
         e, pose, _ = self.decode_pose(obs)
         # arcs: the distance left is the heading change left (a model error in l changes the
         # arc's radius, not the heading it must reach); passed: re-plan now
@@ -138,7 +153,7 @@ class TrailerParkingAgent(PathParkingAgent):
             ended = np.flatnonzero(arc)[left <= 0]
             self.stage[ended] = PLAN
         self.theta_prev[:] = pose[:, 2]
-        u = super().act(obs)  # rows on the approach or done are in the local stage: u = 0
+        u = super()._act(obs)  # rows on the approach or done are in the local stage: u = 0
         self.done |= self.on_approach & (pose[:, 0] >= 0.0)
         self.on_approach &= ~self.done
         rows = self.on_approach

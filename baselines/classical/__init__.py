@@ -147,18 +147,19 @@ for _name, _cls in (("hybrid", HybridAgent), ("polar", PolarAgent), ("canudas", 
                 f"{_name} lifted to the second-order/dynamic unicycle by backstepping (s. 7.6; computed torque for UnicycleDynamic-v0)")
 
 
-from baselines.classical.iterative import CarIterativeAgent, TrailerIterativeAgent, chained_iterative, unicycle_iterative  # noqa: E402
+# (iterative.TrailerIterativeAgent is not registered: its plans need time scales of 1.8e3 (N = 1)
+# and 9.5e4 (N = 2) to respect u_max from a default start, see its docstring)
+from baselines.classical.iterative import CarIterativeAgent, chained_iterative, unicycle_iterative  # noqa: E402
 
 add_variant("iterative", is_kinematic_unicycle, unicycle_iterative,
             "iterative steering: the chained-form open-loop plan (s. 7.8.1) re-planned from each measurement with homogeneous effort (Lucibello-Oriolo 2001)")
 add_variant("iterative", is_kinematic_chained, chained_iterative, "")
 add_variant("iterative", is_kinematic_rear_car, CarIterativeAgent, "")
-add_variant("iterative", is_kinematic_trailer, TrailerIterativeAgent, "")
 
 
 from baselines.classical.parking import CarParkingAgent  # noqa: E402
 
-add_variant("parking", is_kinematic_rear_car, CarParkingAgent,
+add_variant("parking", lambda c: c.system == "car_like" and c.order == 1 and c.m == 2, CarParkingAgent,
             "global parking: shortest Reeds-Shepp path at the steering stop, stop-and-steer at the joins, re-planned per segment; iterative steering near the goal")
 
 from baselines.classical.trailer_parking import TrailerParkingAgent  # noqa: E402

@@ -306,6 +306,12 @@ class TrailerIterativeAgent(_TrailerDecode, IterativeAgent):
 
     Plans only where |theta_N| and every joint angle |theta_i - theta_{i-1}| are <=
     `max_angle` (default 1.2 rad, inside the chart's pi/2 limits); elsewhere u = 0.
+
+    Not registered for the leaderboard: measured from the default start of seed 0 (NTrailer-v0,
+    u_max = (1, 2)), the homogeneous sinusoidal plan (t1 = 0.3 s, T = 1 s) needs a time scale
+    of 1.8e3 (N = 1) and 9.5e4 (N = 2) to respect the input bounds, beyond `max_plan_steps`:
+    no plan is executed (u = 0), and each rejected plan costs 0.1-0.3 s of CPU. The N-trailer's
+    global agent is `trailer_parking.TrailerParkingAgent`.
     """
 
     def __init__(self, constants: EnvConstants, max_angle: float = 1.2, **kw) -> None:

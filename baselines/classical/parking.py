@@ -133,7 +133,11 @@ class PathParkingAgent(Agent):
         self.dt = float(constants.dt)
         self.l = float(constants.params.l)
         self.phi_max = float(constants.params.phi_max)
-        self.speed = min(float(speed), float(constants.u_max[0]))
+        #: front-wheel drive (section 7.5.1): u1 is the front wheel's speed, u1 cos(phi) the rear
+        #: axle's; the agents plan and track the rear axle and convert at the output
+        self.front = constants.extra.get("drive", "rear") == "front"
+        top = float(constants.u_max[0]) * (math.cos(self.phi_max) if self.front else 1.0)
+        self.speed = min(float(speed), top)
         self.min_segment = float(min_segment)
         self.phi_gain = float(phi_gain)
         self.arc_phi = self.phi_max
@@ -236,8 +240,16 @@ class PathParkingAgent(Agent):
         u = self._act(obs)
         se = np.sqrt(self._bias_var * self.bias_gain / (2 - self.bias_gain))
         comp = np.where(np.abs(self._bias) > self.bias_z * se, self._bias, 0.0)
-        cmd = np.clip(u - comp, -self.constants.u_max, self.constants.u_max)
-        self._prev = (pose.copy(), phi.copy(), cmd.copy(), np.abs(phi) < self.phi_max - 0.02)
+        cmd = u - comp
+        if self.front:
+            # front-wheel drive: the rear axle moves at u1 cos(phi), the path is the same
+            # (curvature tan(phi) / l); the command is in rear-axle speed until here
+            cmd[:, 0] = cmd[:, 0] / np.cos(np.clip(phi, -self.phi_max, self.phi_max))
+        cmd = np.clip(cmd, -self.constants.u_max, self.constants.u_max)
+        rear = cmd.copy()
+        if self.front:
+            rear[:, 0] = rear[:, 0] * np.cos(np.clip(phi, -self.phi_max, self.phi_max))
+        self._prev = (pose.copy(), phi.copy(), rear, np.abs(phi) < self.phi_max - 0.02)
         self._valid = np.ones(B, dtype=bool)
         return cmd
 
@@ -310,8 +322,6 @@ class CarParkingAgent(PathParkingAgent):
 
     def __init__(self, constants: EnvConstants, speed: float = 1.5, near_pos: float = 0.1, near_ang: float = 0.2,
                  min_segment: float = 0.02, phi_gain: float = 0.2, **local_kwargs) -> None:
-        if constants.extra.get("drive", "rear") != "rear":
-            raise ValueError("CarParkingAgent models rear-wheel drive (7.27)")
         super().__init__(constants, speed, min_segment, phi_gain)
         self.R = turning_radius(self.l, self.phi_max)
         self.near_pos, self.near_ang = float(near_pos), float(near_ang)

@@ -28,24 +28,41 @@ starts) no chained-form law applies. This agent parks from any start in three st
    the car's chained chart (`iterative.CarIterativeAgent`, section 7.8.1 chart, valid for
    |theta_e| < pi/2), which also returns phi to 0.
 
+Input-bias rejection (`PathParkingAgent.act`): the measured rear-axle speed along the heading
+and the measured steering rate, minus the commanded ones, estimate an additive input bias
+(exponential average, gain 0.02 per period); an estimate larger than 3 of its own standard
+errors is subtracted from the command (with sensor noise the differences are too noisy and
+nothing is compensated). Neither measurement involves the wheelbase l, so a model error in l
+is not mistaken for a bias.
+
+Drive: rear-wheel (7.27) and front-wheel (drive="front", section 7.5.1). The front-drive model
+has the same paths (curvature tan(phi) / l) with the rear axle moving at u1 cos(phi): the agent
+plans and tracks the rear axle and divides the driving command by cos(phi) at the output
+(speed capped at u_max[0] cos(phi_max)).
+
 What it reads: the goal-frame error (x_e, y_e, theta_e, phi_e) and the absolute phi of the
-CarLike-v0 observation; constants l, phi_max (params), dt, u_max. It assumes the goal has
-phi_f = 0 (the env's default) and rear-wheel drive (7.27).
+CarLike-v0 observation; constants l, phi_max (params), dt, u_max, the drive. It assumes the
+goal has phi_f = 0 (the env's default).
 
 Fallback: if the planner raises or returns no finite path, the agent hands over to the local
 stabilizer (which itself outputs u = 0 outside its chart): never a NaN action.
 
-Measured success (leaderboard suites of configs/leaderboard.yaml: the parallel-parking case
-plus 64 seeded default starts, headings uniform on the circle, 30 s, dt = 0.05, nominal
-tolerance 0.05 m / 0.1 rad; defaults speed 1.5, near 0.1 m / 0.2 rad, min_segment 0.02):
+Measured success (`python -m nonholonomic_envs.cli leaderboard --envs CarLike-v0 --agents
+parking`, configs/leaderboard.yaml: the parallel-parking case plus 64 seeded default starts,
+headings uniform on the circle, 30 s, dt = 0.05, u_max = (2, 2), nominal tolerance 0.05 m /
+0.1 rad on theta and phi; defaults speed 1.5, near 0.1 m / 0.2 rad, min_segment 0.02):
 
-    nominal 100 %, start_perturbed 100 %, param_mismatch (wheelbase +10 %) 100 %,
-    obs_noise 95.4 %, input_disturbance 20.0 % (coarse tolerance 86 %).
+    suite               rear drive   front drive (same suites, drive="front")
+    nominal             100 %        100 %
+    start_perturbed     100 %        100 %
+    param_mismatch      100 %        100 %      (wheelbase +10 % in the agent's model)
+    obs_noise            95.4 %       96.9 %
+    input_disturbance    81.5 %       80.0 %    (coarse tolerance 0.2 m / 0.3 rad: 100 %)
 
-The input-disturbance suite is missed: the constant bias on u2 moves phi off the stop while
-driving a straight segment, and on u1 it drives the car during the stops; the per-segment
-re-plan and the local stage do not reject a non-vanishing bias. Only rear-wheel drive is
-implemented (drive="front" is not registered for this agent).
+The input-disturbance target (90 %) is missed: the bias is compensated, but the white input
+noise (5 % of u_max per period) moves the car by a random walk while the local stage waits at
+rest between plans (final error median 0.036 m). Without the bias compensation the suite
+scored 20 %.
 """
 
 from __future__ import annotations

@@ -32,14 +32,15 @@ Measured success (configs/leaderboard.yaml suites of NTrailer-v0: 64 seeded defa
 
     suite               N = 1      N = 2
     nominal             100 %      100 %
-    start_perturbed      92.2 %    100 %
+    start_perturbed      90.6 %    100 %
     param_mismatch       95.3 %    100 %     (car wheelbase +10 % in the agent's model)
     obs_noise           100 %      100 %
-    input_disturbance     1.6 %      0 %     (N = 2: 19 of 64 jackknife, 13 leave the arena)
+    input_disturbance    98.4 %     98.4 %
 
-No jackknife in the nominal and the other robustness suites. The input-disturbance suite is
-missed: the constant input bias moves the train during the stops at the joins and bends the
-arcs; nothing here estimates or rejects it.
+(measured with the leaderboard's rollout and suites; N = 1 through env_kwargs n_trailers = 1).
+No episode jackknifed or left the arena. Without the input-bias compensation of
+`parking.PathParkingAgent` the input-disturbance suite scored 1.6 % (N = 1) and 0 % (N = 2:
+19 of 64 jackknifed, 13 left the arena).
 """
 
 from __future__ import annotations

@@ -124,3 +124,40 @@ def test_planner_failure_falls_back_to_the_local_stabilizer(monkeypatch):
         assert np.all(np.isfinite(a))
         obs, *_ = env.step(a)
     assert agent.stage[0] == parking.LOCAL
+
+
+def _park_with(q0, steps=600, **env_kwargs):
+    env = gym.make("CarLike-v0", terminate_on_success=False, max_episode_steps=10**6, **env_kwargs)
+    obs, _ = env.reset(options={"state": np.asarray(q0, dtype=float)})
+    agent = make_agent("parking", env)
+    for k in range(steps):
+        a, _ = agent.predict(obs, episode_start=np.array([k == 0]))
+        assert np.all(np.isfinite(a))
+        obs, _, term, _, info = env.step(a)
+        assert not term, info
+    return env.unwrapped.state
+
+
+def test_front_drive_parks():
+    for q0 in ([0.0, 1.0, 0.0, 0.0], [1.5, -1.0, 3.0, 0.2]):
+        q = _park_with(q0, drive="front")
+        assert np.max(np.abs(q)) < 1e-4, (q0, q)
+
+
+def test_constant_input_bias_is_rejected():
+    """The input_disturbance suite's constant bias (3 % of u_max, random sign per input and
+    episode) without its white noise, through the leaderboard's rollout (the bias added after
+    the action bounds): the parallel-parking case and 3 seeded starts park within the nominal
+    tolerance (0.05 m, 0.1 rad)."""
+    import dataclasses
+
+    from baselines.leaderboard.runner import agent_constants, rollout
+    from baselines.leaderboard.suites import load_config, make_env, resolve
+
+    spec = resolve(load_config(), "CarLike-v0", "input_disturbance", episodes=3)
+    spec = dataclasses.replace(spec, perturbation=dataclasses.replace(spec.perturbation, input_noise=(0.0, 0.0)))
+    env = make_env("CarLike-v0", spec.env_kwargs)
+    ro = rollout(env, make_agent("parking", agent_constants(env, spec)), spec)
+    e = ro.e[:, -1]
+    assert ro.alive[:, -1].all()
+    assert np.all(np.hypot(e[:, 0], e[:, 1]) < 0.05) and np.all(np.abs(e[:, 2:]) < 0.1), e

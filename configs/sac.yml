@@ -4,19 +4,20 @@
 # reads them from this file.
 
 Unicycle-v0:
-  # baselines/zoo/Unicycle-v0/sac: 60k steps of this entry (a run stopped at its 60k
-  # checkpoint); 100 % deterministic success on the fixed set
-  n_envs: 4
-  n_timesteps: !!float 6e4
+  # many native sub-envs, one gradient step per 4 transitions (train_freq 1 = one batched
+  # step of all 16 sub-envs, then 4 updates). The earlier zoo model Unicycle-v0/sac (4
+  # sub-envs, one update per transition, 60k steps) keeps its settings in its own config.yml.
+  n_envs: 16
+  n_timesteps: !!float 2.4e5
   policy: 'MlpPolicy'
   learning_rate: !!float 1e-3
-  buffer_size: 400000
-  batch_size: 128
+  buffer_size: 1000000
+  batch_size: 256
   learning_starts: 4000
   gamma: 0.98
   tau: 0.02
   train_freq: 1
-  gradient_steps: 1
+  gradient_steps: 4
   policy_kwargs: "dict(net_arch=[64, 64])"
   normalize: false
   env_wrapper:

@@ -59,17 +59,17 @@ import yaml
 
 __all__ = [
     "ALGOS", "ZOO_KEYS", "EVAL_SEED", "CONFIG_DIR", "load_hyperparams", "check_hyperparams", "train",
-    "make_wrapper", "make_train_env", "VEC_KINDS", "evaluate_fixed_set", "eval_seeds", "TrainResult",
+    "make_wrapper", "make_train_env", "make_eval_env", "VEC_KINDS", "evaluate_fixed_set", "eval_seeds", "TrainResult",
 ]
 
-ALGOS = ("ppo", "sac", "td3", "her-sac")
+ALGOS = ("ppo", "sac", "td3", "her-sac", "tqc")
 #: Keys rl-zoo3 consumes itself (everything else goes to the algorithm's constructor).
 ZOO_KEYS = frozenset(
     {"n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "env_wrapper", "noise_type", "noise_std",
      "frame_stack", "callback", "vec_env_wrapper", "monitor_kwargs"}
 )
 #: rl-zoo3 keys this runner does not implement (refused with a clear error).
-UNSUPPORTED_ZOO_KEYS = frozenset({"frame_stack", "callback", "vec_env_wrapper", "monitor_kwargs"})
+UNSUPPORTED_ZOO_KEYS = frozenset({"frame_stack", "callback", "monitor_kwargs"})
 EVAL_SEED = 1_000_000
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
 
@@ -79,6 +79,12 @@ def _algo_class(algo: str):
 
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {list(ALGOS)}, got {algo!r}")
+    if algo == "tqc":  # sb3-contrib's TQC, what rl-zoo3 uses for goal-conditioned parking
+        try:
+            from sb3_contrib import TQC
+        except ImportError as exc:  # pragma: no cover - depends on the installed extras
+            raise ValueError(f"algo 'tqc' needs sb3-contrib: pip install sb3-contrib ({exc})") from exc
+        return TQC
     return {"ppo": PPO, "sac": SAC, "td3": TD3, "her-sac": SAC}[algo]
 
 
@@ -195,6 +201,9 @@ class Prepared:
     wrappers: list[tuple[str, dict[str, Any]]]
     normalize: dict[str, Any] | None
     noise: tuple[str, float] | None
+    #: rl-zoo3's `vec_env_wrapper`: VecEnv wrappers of the training env only (e.g. the start
+    #: curriculum, `baselines.sb3.curriculum`), applied above the env wrappers' twins
+    vec_wrappers: list[tuple[str, dict[str, Any]]] = None  # type: ignore[assignment]
 
 
 def prepare(algo: str, hp: dict[str, Any], env_id: str) -> Prepared:
@@ -211,6 +220,7 @@ def prepare(algo: str, hp: dict[str, Any], env_id: str) -> Prepared:
     n_timesteps = int(float(hp.pop("n_timesteps")))
     env_kwargs = dict(hp.pop("env_kwargs", None) or {})
     wrappers = wrapper_specs(hp.pop("env_wrapper", None))
+    vec_wrappers = wrapper_specs(hp.pop("vec_env_wrapper", None))
     norm = hp.pop("normalize", False)
     if isinstance(norm, str):
         norm = _safe_eval(norm, "normalize")
@@ -229,7 +239,7 @@ def prepare(algo: str, hp: dict[str, Any], env_id: str) -> Prepared:
             hp[key] = _schedule(hp[key])
     if isinstance(hp.get("train_freq"), list):
         hp["train_freq"] = tuple(hp["train_freq"])
-    return Prepared(hp, n_envs, n_timesteps, env_kwargs, wrappers, normalize, noise)
+    return Prepared(hp, n_envs, n_timesteps, env_kwargs, wrappers, normalize, noise, vec_wrappers)
 
 
 # ----- evaluation on the fixed set -------------------------------------------------------------
@@ -292,9 +302,12 @@ VEC_KINDS = ("native", "dummy")
 
 def make_train_env(
     env_id: str, n_envs: int, seed: int | None, env_kwargs: dict[str, Any], wrappers: Sequence[tuple[str, dict[str, Any]]],
-    vec: str = "native",
+    vec: str = "native", vec_wrappers: Sequence[tuple[str, dict[str, Any]]] = (),
 ):
     """The training VecEnv: n_envs sub-envs, sub-env i seeded with seed + i, under a monitor.
+
+    `vec_wrappers` (rl-zoo3's `vec_env_wrapper`: VecEnv wrapper classes and kwargs, e.g.
+    `baselines.sb3.curriculum.VecStartCurriculum`) wrap the result, in order, either way.
 
     * "native": `NativeVecEnv` (one batched native vector env, SB3 semantics) under
       `VecMonitor`, then the batched twin of each config wrapper in the config's order
@@ -316,8 +329,9 @@ def make_train_env(
     if vec == "native" and not _native_batch_covers(env_id, env_kwargs):
         vec = "dummy"
     if vec == "dummy":
-        return make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs, wrapper_class=make_wrapper(wrappers),
+        venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs, wrapper_class=make_wrapper(wrappers),
                             vec_env_cls=DummyVecEnv, monitor_kwargs={"info_keywords": ("is_success",)})
+        return _wrap_vec(venv, vec_wrappers)
     from baselines.sb3.vec_adapter import NativeVecEnv
     from baselines.sb3.vec_wrappers import batched_wrapper
 
@@ -328,6 +342,12 @@ def make_train_env(
     venv = VecMonitor(venv, info_keywords=("is_success",))
     for twin in twins:
         venv = twin(venv)
+    return _wrap_vec(venv, vec_wrappers)
+
+
+def _wrap_vec(venv, vec_wrappers: Sequence[tuple[str, dict[str, Any]]]):
+    for name, kw in vec_wrappers:
+        venv = _import(name)(venv, **kw)
     return venv
 
 
@@ -339,6 +359,56 @@ def _native_batch_covers(env_id: str, env_kwargs: dict[str, Any]) -> bool:
         return isinstance(probe, NonholonomicVectorEnv)
     finally:
         probe.close()
+
+
+def make_eval_env(env_id: str, prep: "Prepared", n_eval_episodes: int, native: bool = True):
+    """The evaluation VecEnv of `train`: the fixed set, the env's own start distribution.
+
+    Eval env i plays episodes EVAL_SEED + i + n_eval_envs * j (n_eval_envs = min(10,
+    n_eval_episodes)) of `gym.make(env_id, **env_kwargs)`, under the config's env wrappers (as
+    the per-env wrappers, or with native=True as VecMonitor and the batched twins, the
+    training chain's levels). The training-only VecEnv wrappers (`vec_env_wrapper`, e.g. the
+    start curriculum) are not applied: a pass-through level stands in for each.
+    """
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from baselines.sb3.wrappers import FixedSeedResets
+
+    wrap = make_wrapper(prep.wrappers)
+    n_eval_envs = min(10, n_eval_episodes)
+    if n_eval_episodes % n_eval_envs:
+        raise ValueError(f"n_eval_episodes must be a multiple of {n_eval_envs}, got {n_eval_episodes}")
+    seeds = eval_seeds(n_eval_episodes)
+
+    def eval_env_fn(i: int):
+        def thunk():
+            env = Monitor(gym.make(env_id, **prep.env_kwargs))
+            env = FixedSeedResets(env, seeds[i::n_eval_envs])
+            return wrap(env) if wrap is not None else env
+        return thunk
+
+    if not native:
+        eval_env = DummyVecEnv([eval_env_fn(i) for i in range(n_eval_envs)])
+    else:
+        # the same wrapper chain as the native training env (VecMonitor, then the batched
+        # twins), which SB3's VecNormalize synchronization walks level by level; the fixed
+        # seeds stay per-env (FixedSeedResets), so the evaluation set is the same either way
+        from stable_baselines3.common.vec_env import VecMonitor
+
+        from baselines.sb3.vec_wrappers import batched_wrapper
+
+        eval_env = VecMonitor(DummyVecEnv([
+            (lambda i=i: FixedSeedResets(gym.make(env_id, **prep.env_kwargs), seeds[i::n_eval_envs])) for i in range(n_eval_envs)
+        ]))
+        for name, kw in prep.wrappers:
+            eval_env = batched_wrapper(_import(name), kw)(eval_env)
+    # the training-only VecEnv wrappers are not applied to the evaluation env (it keeps the
+    # env's own start distribution); a pass-through level each keeps the two chains the same
+    # depth for SB3's VecNormalize synchronization, which walks them level by level
+    for _ in prep.vec_wrappers:
+        eval_env = _PassThrough(eval_env)
+    return eval_env
 
 
 # ----- the run -------------------------------------------------------------------------------
@@ -391,7 +461,6 @@ def train(
     import nonholonomic_envs  # noqa: F401
     from stable_baselines3 import HerReplayBuffer
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
-    from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
@@ -422,38 +491,9 @@ def train(
     if not resume and (out / "model.zip").exists():
         raise ValueError(f"{out} already holds a finished run; pass --resume to continue it or choose another --out")
 
-    wrap = make_wrapper(prep.wrappers)
-    venv = make_train_env(env_id, prep.n_envs, seed, prep.env_kwargs, prep.wrappers, vec=vec)
+    venv = make_train_env(env_id, prep.n_envs, seed, prep.env_kwargs, prep.wrappers, vec=vec, vec_wrappers=prep.vec_wrappers)
     # the fixed evaluation set: eval env i plays episodes EVAL_SEED + i + n_eval_envs * j
-    n_eval_envs = min(10, n_eval_episodes)
-    if n_eval_episodes % n_eval_envs:
-        raise ValueError(f"n_eval_episodes must be a multiple of {n_eval_envs}, got {n_eval_episodes}")
-    from baselines.sb3.wrappers import FixedSeedResets
-
-    seeds = eval_seeds(n_eval_episodes)
-
-    def eval_env_fn(i: int):
-        def thunk():
-            env = Monitor(gym.make(env_id, **prep.env_kwargs))
-            env = FixedSeedResets(env, seeds[i::n_eval_envs])
-            return wrap(env) if wrap is not None else env
-        return thunk
-
-    if isinstance(venv.unwrapped, DummyVecEnv):
-        eval_env = DummyVecEnv([eval_env_fn(i) for i in range(n_eval_envs)])
-    else:
-        # the same wrapper chain as the native training env (VecMonitor, then the batched
-        # twins), which SB3's VecNormalize synchronization walks level by level; the fixed
-        # seeds stay per-env (FixedSeedResets), so the evaluation set is the same either way
-        from stable_baselines3.common.vec_env import VecMonitor
-
-        from baselines.sb3.vec_wrappers import batched_wrapper
-
-        eval_env = VecMonitor(DummyVecEnv([
-            (lambda i=i: FixedSeedResets(gym.make(env_id, **prep.env_kwargs), seeds[i::n_eval_envs])) for i in range(n_eval_envs)
-        ]))
-        for name, kw in prep.wrappers:
-            eval_env = batched_wrapper(_import(name), kw)(eval_env)
+    eval_env = make_eval_env(env_id, prep, n_eval_episodes, native=not isinstance(venv.unwrapped, DummyVecEnv))
 
     ckpt = _latest_checkpoint(ckpt_dir) if resume else None
     if resume and ckpt is None and not (out / "model.zip").exists():
@@ -571,11 +611,38 @@ def train(
         "versions": {"python": platform.python_version(), "stable_baselines3": stable_baselines3.__version__,
                      "torch": _torch.__version__, "gymnasium": gym.__version__},
     }
+    from baselines.sb3.curriculum import curriculum_of
+
+    cur = curriculum_of(venv)
+    if cur is not None:
+        summary["curriculum"] = {"stages": cur.schedule.stages.tolist(), "promote_at": cur.schedule.promote_at,
+                                 "window": cur.schedule.window, "final_stage": cur.schedule.stage,
+                                 "training_episodes": cur.schedule.episodes,
+                                 "promotions": [{"episodes": e, "stage": k} for e, k in cur.schedule.history[1:]]}
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     (out / "final_eval.json").write_text(json.dumps({**final, "stochastic": stoch}, indent=1))
     venv.close()
     eval_env.close()
     return TrainResult(out, summary)
+
+
+def _pass_through_class():
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnvWrapper
+
+    class PassThrough(VecEnvWrapper):
+        """A VecEnv wrapper that changes nothing (see its use in `train`)."""
+
+        def reset(self):
+            return self.venv.reset()
+
+        def step_wait(self):
+            return self.venv.step_wait()
+
+    return PassThrough
+
+
+def _PassThrough(venv):  # noqa: N802 - a class factory, used like a class
+    return _pass_through_class()(venv)
 
 
 def plot_eval_curve(npz: Path, png: Path, title: str) -> None:

@@ -14,6 +14,9 @@ using the per-env wrappers.
   + success_bonus is_success, from each sub-env's info of the step (for a sub-env whose
   episode ended and was reset in the same step, the info of its last step, as SB3's adapter
   and DummyVecEnv both give it).
+* `VecPotentialShaping`: r' = r + gamma Phi(s') - Phi(s) (`Potential`), Phi(s) from the
+  sub-envs' states before the step, Phi(s') from each sub-env's info of the step (its last
+  step for a sub-env reset in the same step), 0 at termination.
 """
 
 from __future__ import annotations
@@ -25,9 +28,9 @@ from gymnasium.spaces import Box
 from gymnasium.wrappers.utils import rescale_box
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvStepReturn, VecEnvWrapper
 
-from baselines.sb3.wrappers import RewardShaping
+from baselines.sb3.wrappers import Potential, RewardShaping
 
-__all__ = ["VecUnitActions", "VecShapedReward", "batched_wrapper"]
+__all__ = ["VecUnitActions", "VecShapedReward", "VecPotentialShaping", "batched_wrapper", "OBS_PRESERVING"]
 
 
 class VecUnitActions(VecEnvWrapper):
@@ -71,6 +74,57 @@ class VecShapedReward(VecEnvWrapper):
         # from the float32 reward, as ShapedReward does, so both paths round alike
         shaped = self.shaping(np.asarray(rewards, dtype=np.float32).astype(np.float64), error, success)
         return obs, shaped.astype(np.float32), dones, infos
+
+
+class VecPotentialShaping(VecEnvWrapper):
+    """Batched `PotentialShaping`: the same `Potential` on each sub-env's error before/after the step."""
+
+    def __init__(self, venv: VecEnv, gamma: float, weight: float = 1.0, scale: float = 1.0, power: float = 0.5) -> None:
+        if _has_compute_reward(venv):
+            raise ValueError("PotentialShaping cannot wrap a goal-conditioned env: its reward must stay compute_reward(...) for HER")
+        self.potential = Potential(gamma, weight, scale, power)
+        self._before: np.ndarray | None = None
+        super().__init__(venv)
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        # the error of every sub-env's current state (a start a curriculum moved included)
+        self._before = _current_errors(self.venv)
+        self.venv.step_async(actions)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        after = np.array([info["error"] for info in infos], dtype=np.float64)
+        # terminated (not a time-limit truncation): SB3 marks the truncations in the info
+        term = np.asarray(dones, dtype=bool) & ~np.array([bool(i.get("TimeLimit.truncated", False)) for i in infos])
+        f = self.potential.shaping(self._before, after, term)
+        return obs, (np.asarray(rewards, dtype=np.float32).astype(np.float64) + f).astype(np.float32), dones, infos
+
+
+def _current_errors(venv: VecEnv) -> np.ndarray:
+    """|e| of each sub-env's current state, from the native batch or DummyVecEnv underneath."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from baselines.sb3.vec_adapter import NativeVecEnv
+
+    v = venv
+    while not isinstance(v, (NativeVecEnv, DummyVecEnv)):
+        v = getattr(v, "venv", None)
+        if v is None:
+            raise ValueError("VecPotentialShaping needs the native adapter or a DummyVecEnv underneath")
+    if isinstance(v, NativeVecEnv):
+        nv = v.venv
+        task = nv.env.task
+        return np.asarray(task.error_norm(task.error(nv._config(nv.state), nv.goal)), dtype=np.float64)
+    from baselines.sb3.wrappers import current_error
+
+    return np.array([current_error(e) for e in v.envs], dtype=np.float64)
+
+
+#: VecEnv wrappers of this module that leave observations untouched
+OBS_PRESERVING = frozenset({"VecUnitActions", "VecShapedReward", "VecPotentialShaping"})
 
 
 def _has_compute_reward(venv: VecEnv) -> bool:

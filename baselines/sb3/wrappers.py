@@ -11,6 +11,11 @@ same training env.
   return a (discounted) time-to-goal, which keeps rewarding precision where the quadratic
   cost -dt e^T W e has become flat (|e| ~ pos_tol). Success is judged by the env's own
   test, so evaluation (which reads `info["is_success"]`) is unaffected.
+* `PotentialShaping`: training-only potential-based shaping (Ng, Harada & Russell 1999),
+  r' = r + gamma Phi(s') - Phi(s) with Phi = -weight (error / scale)^power; at a
+  terminal step (success) Phi(s') = 0. It leaves the optimal policies of the discounted
+  task unchanged while giving a dense signal toward the goal; power < 1 keeps the
+  gradient alive near the goal (see docs/training.md).
 * `FixedSeedResets`: every reset uses the next seed of a fixed list (`rewind()` restarts
   it), which makes an evaluation set a fixed, reproducible set of (start, goal) pairs.
 """
@@ -23,7 +28,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.wrappers import RescaleAction
 
-__all__ = ["UnitActions", "ShapedReward", "RewardShaping", "FixedSeedResets", "unit_to_physical", "INFERENCE_NEUTRAL"]
+__all__ = ["UnitActions", "ShapedReward", "RewardShaping", "PotentialShaping", "Potential", "FixedSeedResets", "unit_to_physical", "INFERENCE_NEUTRAL"]
 
 
 def unit_to_physical(a: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
@@ -94,6 +99,60 @@ class ShapedReward(gym.Wrapper):
         return obs, r, term, trunc, info
 
 
+class Potential:
+    """Phi(error) = -weight (error / scale)^power, batched; the shaping term of `PotentialShaping`."""
+
+    def __init__(self, gamma: float, weight: float = 1.0, scale: float = 1.0, power: float = 0.5) -> None:
+        for name, v in (("gamma", gamma), ("weight", weight), ("scale", scale), ("power", power)):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+                raise ValueError(f"{name} must be a finite number, got {v!r}")
+        if not 0 < gamma <= 1:
+            raise ValueError(f"gamma must be in (0, 1], got {gamma!r}")
+        if weight < 0:
+            raise ValueError(f"weight must be >= 0, got {weight!r}")
+        if scale <= 0 or power <= 0:
+            raise ValueError(f"scale and power must be > 0, got scale={scale!r}, power={power!r}")
+        self.gamma, self.weight, self.scale, self.power = float(gamma), float(weight), float(scale), float(power)
+
+    def __call__(self, error: np.ndarray) -> np.ndarray:
+        return -self.weight * (np.asarray(error, dtype=np.float64) / self.scale) ** self.power
+
+    def shaping(self, error_before: np.ndarray, error_after: np.ndarray, terminated: np.ndarray) -> np.ndarray:
+        """gamma Phi(s') - Phi(s), with Phi(s') = 0 where the episode terminated."""
+        after = np.where(np.asarray(terminated, dtype=bool), 0.0, self(error_after))
+        return self.gamma * after - self(error_before)
+
+
+def current_error(env: gym.Env) -> float:
+    """|e| of the env's current state (the value its info["error"] reports)."""
+    u = env.unwrapped
+    return float(u.task.error_norm(u.task.error(u.q, u.goal)))
+
+
+class PotentialShaping(gym.Wrapper):
+    """r' = r + gamma Phi(s') - Phi(s), Phi = -weight (error / scale)^power (training only).
+
+    Phi(s) is read from the env's state before the step (so a start moved by a curriculum
+    counts), Phi(s') from the step's info["error"]; Phi(s') = 0 at termination (success).
+    gamma should be the algorithm's discount (then the optimal policies are unchanged).
+    """
+
+    vec_wrapper = "VecPotentialShaping"
+
+    def __init__(self, env: gym.Env, gamma: float, weight: float = 1.0, scale: float = 1.0, power: float = 0.5) -> None:
+        super().__init__(env)
+        if hasattr(env.unwrapped, "compute_reward"):
+            raise ValueError("PotentialShaping cannot wrap a goal-conditioned env: its reward must stay compute_reward(...) for HER")
+        self.potential = Potential(gamma, weight, scale, power)
+
+    def step(self, action: Any):
+        before = current_error(self.env)
+        obs, r, term, trunc, info = self.env.step(action)
+        f = self.potential.shaping(np.float64(before), np.float64(info["error"]), np.bool_(term))
+        # from the float32 reward, as the batched twin over the native adapter
+        return obs, float(np.float64(np.float32(r)) + f), term, trunc, info
+
+
 class FixedSeedResets(gym.Wrapper):
     """Reset k uses seeds[k mod len(seeds)], whatever seed the caller passes."""
 
@@ -115,4 +174,5 @@ class FixedSeedResets(gym.Wrapper):
 
 #: Wrappers that only change actions' units or the training reward: a policy trained
 #: under them runs on the bare env (LearnedAgent undoes UnitActions).
-INFERENCE_NEUTRAL = {"baselines.sb3.wrappers.UnitActions", "baselines.sb3.wrappers.ShapedReward"}
+INFERENCE_NEUTRAL = {"baselines.sb3.wrappers.UnitActions", "baselines.sb3.wrappers.ShapedReward",
+                     "baselines.sb3.wrappers.PotentialShaping"}

@@ -43,7 +43,7 @@ __all__ = ["ZOO_DIR", "ZooIntegrityError", "ZooEntry", "sha256_file", "verify_fi
 
 ZOO_DIR = Path(__file__).resolve().parents[1] / "zoo"
 MANIFEST_NAME = "MANIFEST.json"
-LEARNED_ALGOS = ("ppo", "sac", "td3", "her-sac")
+LEARNED_ALGOS = ("ppo", "sac", "td3", "her-sac", "tqc")
 
 
 class ZooIntegrityError(ValueError):

@@ -1,4 +1,4 @@
-"""`nonholonomic-envs train ENV_ID --algo {ppo,sac,td3,her-sac}`: train an SB3 agent.
+"""`nonholonomic-envs train ENV_ID --algo {ppo,sac,td3,her-sac,tqc}`: train an SB3 agent.
 
 The backend is `baselines.sb3.train` (rl-zoo3-format configs, fixed evaluation set,
 checkpoints and `--resume`, TensorBoard logs, summary JSON and evaluation-curve PNG).
@@ -14,12 +14,12 @@ from pathlib import Path
 
 from nonholonomic_envs.cli.common import parse_kwargs
 
-ALGOS = ("ppo", "sac", "td3", "her-sac")
+ALGOS = ("ppo", "sac", "td3", "her-sac", "tqc")
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train a Stable-Baselines3 agent (needs the `train` extra)",
-                       description="Train PPO / SAC / TD3 / HER-SAC on a registered env with rl-zoo3-format "
+                       description="Train PPO / SAC / TD3 / HER-SAC / TQC (sb3-contrib) on a registered env with rl-zoo3-format "
                                    "hyperparameters (configs/<algo>.yml, keyed by env ID).")
     p.add_argument("env_id")
     p.add_argument("--algo", required=True, choices=ALGOS)

@@ -6,22 +6,35 @@
 # baselines/sb3/wrappers.py): it keeps paying for precision where the quadratic cost is flat.
 
 Unicycle-v0:
-  n_envs: 8
-  n_timesteps: !!float 4e5
+  # large-batch PPO through the native vector env: 256 sub-envs x 64 steps = 16384
+  # transitions per update, 4 minibatches of 4096, 5 epochs. The earlier zoo model
+  # Unicycle-v0/ppo (8 sub-envs, n_steps 512) keeps its settings in its own config.yml.
+  n_envs: 256
+  n_timesteps: !!float 5e6
   policy: 'MlpPolicy'
-  n_steps: 512
-  batch_size: 256
-  n_epochs: 10
-  gamma: 0.99
+  n_steps: 64
+  batch_size: 4096
+  n_epochs: 5
+  gamma: 0.98
   gae_lambda: 0.95
   learning_rate: !!float 3e-4
   ent_coef: 0.0
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-0.5)"
   normalize: false
+  # the leaderboard's task: inside the tolerance at the horizon, so training episodes run
+  # to the time limit and every step inside the tolerance pays (docs/training.md)
+  env_kwargs:
+    terminate_on_success: false
   env_wrapper:
     - baselines.sb3.wrappers.UnitActions
     - baselines.sb3.wrappers.ShapedReward:
-        step_penalty: 0.05
+        log_weight: 0.1
+        success_bonus: 0.1
+  vec_env_wrapper:
+    - baselines.sb3.curriculum.VecStartCurriculum:
+        stages: [[0.1, 0.1], [0.25, 0.25], [0.5, 0.5], [1.0, 1.0]]
+        promote_at: 0.8
+        window: 1024
 
 # Same settings for the other parking/reconfiguration envs (not yet trained for the zoo:
 # the CPU budget of the first zoo went to the Unicycle-v0 clock study).

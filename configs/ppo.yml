@@ -36,26 +36,115 @@ Unicycle-v0:
         promote_at: 0.8
         window: 1024
 
-# Same settings for the other parking/reconfiguration envs (not yet trained for the zoo:
-# the CPU budget of the first zoo went to the Unicycle-v0 clock study).
-CarLike-v0:
-  n_envs: 8
-  n_timesteps: !!float 1e6
+ChainedForm-v0:
+  # the Unicycle-v0 recipe
+  n_envs: 256
+  n_timesteps: !!float 1e7
   policy: 'MlpPolicy'
-  n_steps: 512
-  batch_size: 256
-  n_epochs: 10
-  gamma: 0.995
+  n_steps: 64
+  batch_size: 4096
+  n_epochs: 5
+  gamma: 0.98
   gae_lambda: 0.95
   learning_rate: !!float 3e-4
   ent_coef: 0.0
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-0.5)"
   normalize: false
+  env_kwargs:
+    terminate_on_success: false
   env_wrapper:
     - baselines.sb3.wrappers.UnitActions
     - baselines.sb3.wrappers.ShapedReward:
-        step_penalty: 0.05
+        log_weight: 0.1
+        success_bonus: 0.1
+  vec_env_wrapper:
+    - baselines.sb3.curriculum.VecStartCurriculum:
+        stages: [[0.1, 0.1], [0.25, 0.25], [0.5, 0.5], [1.0, 1.0]]
+        promote_at: 0.8
+        window: 1024
 
+PPR-v0:
+  # the Unicycle-v0 recipe (200-step episodes)
+  n_envs: 256
+  n_timesteps: !!float 1e7
+  policy: 'MlpPolicy'
+  n_steps: 64
+  batch_size: 4096
+  n_epochs: 5
+  gamma: 0.98
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-0.5)"
+  normalize: false
+  env_kwargs:
+    terminate_on_success: false
+  env_wrapper:
+    - baselines.sb3.wrappers.UnitActions
+    - baselines.sb3.wrappers.ShapedReward:
+        log_weight: 0.1
+        success_bonus: 0.1
+  vec_env_wrapper:
+    - baselines.sb3.curriculum.VecStartCurriculum:
+        stages: [[0.1, 0.1], [0.25, 0.25], [0.5, 0.5], [1.0, 1.0]]
+        promote_at: 0.8
+        window: 1024
+
+UnicycleDynamic-v0:
+  # the Unicycle-v0 recipe (second-order plant: starts at rest)
+  n_envs: 256
+  n_timesteps: !!float 1e7
+  policy: 'MlpPolicy'
+  n_steps: 64
+  batch_size: 4096
+  n_epochs: 5
+  gamma: 0.98
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-0.5)"
+  normalize: false
+  env_kwargs:
+    terminate_on_success: false
+  env_wrapper:
+    - baselines.sb3.wrappers.UnitActions
+    - baselines.sb3.wrappers.ShapedReward:
+        log_weight: 0.1
+        success_bonus: 0.1
+  vec_env_wrapper:
+    - baselines.sb3.curriculum.VecStartCurriculum:
+        stages: [[0.1, 0.1], [0.25, 0.25], [0.5, 0.5], [1.0, 1.0]]
+        promote_at: 0.8
+        window: 1024
+
+CarLike-v0:
+  # the Unicycle-v0 recipe, gamma 0.99 for the 600-step horizon
+  n_envs: 256
+  n_timesteps: !!float 2e7
+  policy: 'MlpPolicy'
+  n_steps: 64
+  batch_size: 4096
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  ent_coef: 0.0
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-0.5)"
+  normalize: false
+  env_kwargs:
+    terminate_on_success: false
+  env_wrapper:
+    - baselines.sb3.wrappers.UnitActions
+    - baselines.sb3.wrappers.ShapedReward:
+        log_weight: 0.1
+        success_bonus: 0.1
+  vec_env_wrapper:
+    - baselines.sb3.curriculum.VecStartCurriculum:
+        stages: [[0.1, 0.1], [0.25, 0.25], [0.5, 0.5], [1.0, 1.0]]
+        promote_at: 0.8
+        window: 1024
+
+# not yet retrained with the large-batch recipe
 SpaceRobot-v0:
   n_envs: 8
   n_timesteps: !!float 1e6

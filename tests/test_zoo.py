@@ -99,8 +99,8 @@ def test_zoo_agent_reproduces_recorded_evaluation(entry):
     from baselines.sb3.train import evaluate_fixed_set
 
     ev = json.loads((zoo.ZOO_DIR / entry.dir / "eval.json").read_text())
-    env = gym.make(entry.env_id, **entry.env_kwargs)
-    agent = make_agent(entry.algo, env)
+    # this entry's own files (make_agent picks one model per algo and variant: the best recorded)
+    agent = zoo.load_agent(entry)
     k = 10
     res = evaluate_fixed_set(lambda o: agent.predict(o)[0], entry.env_id, entry.env_kwargs, n_episodes=k)
     assert res["success"] == ev["success"][:k]

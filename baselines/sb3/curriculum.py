@@ -118,8 +118,10 @@ def shrink_start(q: np.ndarray, goal: np.ndarray, angle_mask: np.ndarray, distan
 class VecStartCurriculum(VecEnvWrapper):
     """The start curriculum as a VecEnv wrapper; see the module docstring."""
 
-    def __init__(self, venv: VecEnv, stages: Sequence[Sequence[float]], promote_at: float = 0.8, window: int = 256) -> None:
+    def __init__(self, venv: VecEnv, stages: Sequence[Sequence[float]], promote_at: float = 0.8, window: int = 256,
+                 verbose: int = 1) -> None:
         super().__init__(venv)
+        self.verbose = int(verbose)
         self.schedule = StartSchedule(stages, promote_at, window)
         self._base = _base_env(venv)
         if isinstance(self.observation_space, __import__("gymnasium").spaces.Dict):
@@ -172,7 +174,9 @@ class VecStartCurriculum(VecEnvWrapper):
         obs, rewards, dones, infos = self.venv.step_wait()
         if np.any(dones):
             idx = np.flatnonzero(dones)
-            self.schedule.record([bool(infos[i].get("is_success", False)) for i in idx])
+            if self.schedule.record([bool(infos[i].get("is_success", False)) for i in idx]) and self.verbose:
+                sc = self.schedule
+                print(f"VecStartCurriculum: stage {sc.stage} {list(sc.scales)} after {sc.episodes} training episodes", flush=True)
             obs = self._apply(idx, obs)
         return obs, rewards, dones, infos
 

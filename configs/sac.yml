@@ -4,11 +4,13 @@
 # reads them from this file.
 
 Unicycle-v0:
-  # many native sub-envs, one gradient step per 4 transitions (train_freq 1 = one batched
-  # step of all 16 sub-envs, then 4 updates). The earlier zoo model Unicycle-v0/sac (4
-  # sub-envs, one update per transition, 60k steps) keeps its settings in its own config.yml.
+  # 16 native sub-envs, 4 updates per batched step (one update per 4 transitions).
+  # Episodes run to the time limit (the leaderboard's task: inside the tolerance at the
+  # horizon) and every step inside the tolerance pays success_bonus (docs/training.md).
+  # The earlier zoo models Unicycle-v0/sac and sac-native16 keep their settings in their
+  # own config.yml.
   n_envs: 16
-  n_timesteps: !!float 2.4e5
+  n_timesteps: !!float 8e4
   policy: 'MlpPolicy'
   learning_rate: !!float 1e-3
   buffer_size: 1000000
@@ -20,11 +22,86 @@ Unicycle-v0:
   gradient_steps: 4
   policy_kwargs: "dict(net_arch=[64, 64])"
   normalize: false
+  env_kwargs:
+    terminate_on_success: false
   env_wrapper:
     - baselines.sb3.wrappers.UnitActions
     - baselines.sb3.wrappers.ShapedReward:
-        step_penalty: 0.05
-        log_weight: 0.05
+        log_weight: 0.1
+        log_scale: 0.02
+        success_bonus: 0.1
+
+ChainedForm-v0:
+  # the Unicycle-v0 recipe
+  n_envs: 16
+  n_timesteps: !!float 1e5
+  policy: 'MlpPolicy'
+  learning_rate: !!float 1e-3
+  buffer_size: 1000000
+  batch_size: 256
+  learning_starts: 4000
+  gamma: 0.98
+  tau: 0.02
+  train_freq: 1
+  gradient_steps: 4
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  normalize: false
+  env_kwargs:
+    terminate_on_success: false
+  env_wrapper:
+    - baselines.sb3.wrappers.UnitActions
+    - baselines.sb3.wrappers.ShapedReward:
+        log_weight: 0.1
+        log_scale: 0.02
+        success_bonus: 0.1
+
+PPR-v0:
+  # the Unicycle-v0 recipe (200-step episodes)
+  n_envs: 16
+  n_timesteps: !!float 1e5
+  policy: 'MlpPolicy'
+  learning_rate: !!float 1e-3
+  buffer_size: 1000000
+  batch_size: 256
+  learning_starts: 4000
+  gamma: 0.98
+  tau: 0.02
+  train_freq: 1
+  gradient_steps: 4
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  normalize: false
+  env_kwargs:
+    terminate_on_success: false
+  env_wrapper:
+    - baselines.sb3.wrappers.UnitActions
+    - baselines.sb3.wrappers.ShapedReward:
+        log_weight: 0.1
+        log_scale: 0.02
+        success_bonus: 0.1
+
+UnicycleDynamic-v0:
+  # the Unicycle-v0 recipe (second-order plant)
+  n_envs: 16
+  n_timesteps: !!float 1e5
+  policy: 'MlpPolicy'
+  learning_rate: !!float 1e-3
+  buffer_size: 1000000
+  batch_size: 256
+  learning_starts: 4000
+  gamma: 0.98
+  tau: 0.02
+  train_freq: 1
+  gradient_steps: 4
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  normalize: false
+  env_kwargs:
+    terminate_on_success: false
+  env_wrapper:
+    - baselines.sb3.wrappers.UnitActions
+    - baselines.sb3.wrappers.ShapedReward:
+        log_weight: 0.1
+        log_scale: 0.02
+        success_bonus: 0.1
 
 CarLike-v0:
   # the Unicycle-v0 settings (second session zoo run)

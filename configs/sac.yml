@@ -4,26 +4,104 @@
 # reads them from this file.
 
 Unicycle-v0:
-  # baselines/zoo/Unicycle-v0/sac: 60k steps of this entry (a run stopped at its 60k
-  # checkpoint); 100 % deterministic success on the fixed set
-  n_envs: 4
-  n_timesteps: !!float 6e4
+  # 16 native sub-envs, 4 updates per batched step (one update per 4 transitions).
+  # Episodes run to the time limit (the leaderboard's task: inside the tolerance at the
+  # horizon) and every step inside the tolerance pays success_bonus (docs/training.md).
+  # The earlier zoo models Unicycle-v0/sac and sac-native16 keep their settings in their
+  # own config.yml.
+  n_envs: 16
+  n_timesteps: !!float 8e4
   policy: 'MlpPolicy'
   learning_rate: !!float 1e-3
-  buffer_size: 400000
-  batch_size: 128
+  buffer_size: 1000000
+  batch_size: 256
   learning_starts: 4000
   gamma: 0.98
   tau: 0.02
   train_freq: 1
-  gradient_steps: 1
+  gradient_steps: 4
   policy_kwargs: "dict(net_arch=[64, 64])"
   normalize: false
+  env_kwargs:
+    terminate_on_success: false
   env_wrapper:
     - baselines.sb3.wrappers.UnitActions
     - baselines.sb3.wrappers.ShapedReward:
-        step_penalty: 0.05
-        log_weight: 0.05
+        log_weight: 0.1
+        log_scale: 0.02
+        success_bonus: 0.1
+
+ChainedForm-v0:
+  # the Unicycle-v0 recipe
+  n_envs: 16
+  n_timesteps: !!float 1e5
+  policy: 'MlpPolicy'
+  learning_rate: !!float 1e-3
+  buffer_size: 1000000
+  batch_size: 256
+  learning_starts: 4000
+  gamma: 0.98
+  tau: 0.02
+  train_freq: 1
+  gradient_steps: 4
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  normalize: false
+  env_kwargs:
+    terminate_on_success: false
+  env_wrapper:
+    - baselines.sb3.wrappers.UnitActions
+    - baselines.sb3.wrappers.ShapedReward:
+        log_weight: 0.1
+        log_scale: 0.02
+        success_bonus: 0.1
+
+PPR-v0:
+  # the Unicycle-v0 recipe (200-step episodes)
+  n_envs: 16
+  n_timesteps: !!float 1e5
+  policy: 'MlpPolicy'
+  learning_rate: !!float 1e-3
+  buffer_size: 1000000
+  batch_size: 256
+  learning_starts: 4000
+  gamma: 0.98
+  tau: 0.02
+  train_freq: 1
+  gradient_steps: 4
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  normalize: false
+  env_kwargs:
+    terminate_on_success: false
+  env_wrapper:
+    - baselines.sb3.wrappers.UnitActions
+    - baselines.sb3.wrappers.ShapedReward:
+        log_weight: 0.1
+        log_scale: 0.02
+        success_bonus: 0.1
+
+UnicycleDynamic-v0:
+  # the Unicycle-v0 recipe (second-order plant)
+  n_envs: 16
+  n_timesteps: !!float 1e5
+  policy: 'MlpPolicy'
+  learning_rate: !!float 1e-3
+  buffer_size: 1000000
+  batch_size: 256
+  learning_starts: 4000
+  gamma: 0.98
+  tau: 0.02
+  train_freq: 1
+  gradient_steps: 4
+  policy_kwargs: "dict(net_arch=[64, 64])"
+  normalize: false
+  env_kwargs:
+    terminate_on_success: false
+  env_wrapper:
+    - baselines.sb3.wrappers.UnitActions
+    - baselines.sb3.wrappers.ShapedReward:
+        log_weight: 0.1
+        log_scale: 0.02
+        success_bonus: 0.1
 
 CarLike-v0:
   # the Unicycle-v0 settings (second session zoo run)

@@ -12,7 +12,7 @@ import sys
 
 __all__ = ["main", "SUBCOMMANDS"]
 
-SUBCOMMANDS = ["list_envs", "rollout", "agents", "analyze", "reproduce", "leaderboard", "train"]
+SUBCOMMANDS = ["list_envs", "rollout", "agents", "analyze", "reproduce", "leaderboard", "train", "dataset"]
 
 
 def build_parser() -> argparse.ArgumentParser:

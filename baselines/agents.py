@@ -191,7 +191,7 @@ def _load_plugins() -> None:
     import importlib
     import importlib.util
 
-    for mod in ("baselines.classical", "baselines.sb3.zoo"):
+    for mod in ("baselines.classical", "baselines.sb3.zoo", "baselines.datasets.offline"):
         try:
             found = importlib.util.find_spec(mod) is not None
         except ModuleNotFoundError:

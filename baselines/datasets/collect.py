@@ -45,7 +45,7 @@ from typing import Any, Callable, Iterator
 import numpy as np
 
 __all__ = ["Episodes", "EpisodePlan", "dataset_id", "plan_episodes", "record", "record_plan", "record_with_collector",
-           "write_dataset", "write_collected", "load", "DatasetError", "datasets_path", "episode_arrays", "content_digest"]
+           "write_dataset", "write_collected", "load", "DatasetError", "datasets_path", "episode_arrays", "episode_seeds", "content_digest"]
 
 NAMESPACE = "nonholonomic"
 
@@ -356,11 +356,12 @@ def _writing(did: str, root: str | Path | None) -> Iterator[None]:
             yield
 
 
-def write_dataset(rec: Episodes, *, root: str | Path | None = None, version: int = 0,
+def write_dataset(rec: Episodes, *, root: str | Path | None = None, name: str | None = None, version: int = 0,
                   author: str = "nonholonomic-envs") -> Any:
     """Write `rec` as the Minari dataset `nonholonomic/<env>/<agent>-v<version>` under `root`
-    (default: Minari's own datasets path), with `minari.create_dataset_from_buffers`.
-    Returns the `MinariDataset`."""
+    (default: Minari's own datasets path), with `minari.create_dataset_from_buffers`; `name`
+    replaces the agent's name in the ID (e.g. `hybrid-clock` for a variant). Returns the
+    `MinariDataset`."""
     import gymnasium as gym
     import minari
     from minari.data_collector import EpisodeBuffer
@@ -369,7 +370,7 @@ def write_dataset(rec: Episodes, *, root: str | Path | None = None, version: int
 
     if len(rec) == 0:
         raise ValueError("no episodes to write")
-    did = dataset_id(rec.env_id, rec.agent, version)
+    did = dataset_id(rec.env_id, name or rec.agent, version)
     env = gym.make(rec.env_id, max_episode_steps=rec.horizon, **rec.env_kwargs)
     try:
         meta = _metadata(rec.env_id, rec.agent, rec.plan, rec.returns, env, author)
@@ -384,9 +385,10 @@ def write_dataset(rec: Episodes, *, root: str | Path | None = None, version: int
 
 
 def write_collected(collector: Any, plan: EpisodePlan, returns: np.ndarray, env_id: str, agent: str, *,
-                    root: str | Path | None = None, version: int = 0, author: str = "nonholonomic-envs") -> Any:
+                    root: str | Path | None = None, name: str | None = None, version: int = 0,
+                    author: str = "nonholonomic-envs") -> Any:
     """Write what `record_with_collector` collected, with the same metadata as `write_dataset`."""
-    did = dataset_id(env_id, agent, version)
+    did = dataset_id(env_id, name or agent, version)
     meta = _metadata(env_id, agent, plan, returns, collector.env, author)  # the wrapped env: its spec
     with _writing(did, root):
         return collector.create_dataset(did, **meta)
@@ -442,6 +444,11 @@ def _obs_len(obs: Any) -> int:
     if isinstance(obs, dict):
         return len(next(iter(obs.values())))
     return len(obs)
+
+
+def episode_seeds(ds: Any) -> list[int | None]:
+    """The reset seed of every episode (Minari keeps it in the episode metadata)."""
+    return [None if m.get("seed") is None else int(m["seed"]) for m in ds.storage.get_episode_metadata(ds.episode_indices)]
 
 
 def content_digest(ds: Any) -> str:

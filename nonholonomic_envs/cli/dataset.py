@@ -1,9 +1,9 @@
 """`nonholonomic-envs dataset`: record an agent's episodes as a Minari dataset.
 
     nonholonomic-envs dataset ENV_ID --agent NAME [--episodes N] [--suite SUITE] [--seed S]
-                              [--env-kwargs k=v ...] [--out DIR] [--collector]
+                              [--env-kwargs k=v ...] [--name NAME] [--out DIR] [--collector]
 
-The dataset's ID is `nonholonomic/<ENV_ID>/<agent>-v0`, written under DIR (default: Minari's
+The dataset's ID is `nonholonomic/<ENV_ID>/<agent or NAME>-v0`, written under DIR (default: Minari's
 own datasets path, `$MINARI_DATASETS_PATH` or `~/.minari/datasets`); load it with
 `minari.load_dataset(ID)` (with MINARI_DATASETS_PATH=DIR). With `--suite`, the episodes are the
 leaderboard suite's (its cases plus `--episodes` seeded random starts); otherwise `--episodes`
@@ -32,6 +32,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the first episode (without --suite)")
     p.add_argument("--env-kwargs", nargs="+", default=[], metavar="K=V", help="env kwargs (without --suite)")
     p.add_argument("--config", type=Path, default=None, help="suites YAML (default: configs/leaderboard.yaml)")
+    p.add_argument("--name", default=None, help="dataset name in the ID instead of the agent's (e.g. hybrid-clock)")
     p.add_argument("--out", type=Path, default=None, help="datasets root (default: Minari's datasets path)")
     p.add_argument("--collector", action="store_true", help="record through minari.DataCollector, one episode at a time")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -49,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     if args.collector:
         collector, plan, returns = R.record_with_collector(args.env_id, args.agent, args.episodes, suite=args.suite,
                                                            seed=args.seed, env_kwargs=kwargs, config=args.config)
-        ds = R.write_collected(collector, plan, returns, args.env_id, args.agent, root=args.out)
+        ds = R.write_collected(collector, plan, returns, args.env_id, args.agent, root=args.out, name=args.name)
     else:
         plan = R.plan_episodes(args.env_id, args.episodes, args.suite, args.seed, kwargs, args.config)
         bar = None
@@ -62,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         finally:
             if bar is not None:
                 bar.close()
-        ds = R.write_dataset(rec, root=args.out)
+        ds = R.write_dataset(rec, root=args.out, name=args.name)
     meta = ds.storage.metadata
     print(f"{meta['dataset_id']}: {meta['total_episodes']} episodes, {meta['total_steps']} steps, "
           f"ref_min_score {meta['ref_min_score']:.4g} (zero agent), ref_max_score {meta['ref_max_score']:.4g} ({args.agent})")

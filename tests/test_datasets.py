@@ -226,3 +226,18 @@ def test_a_tampered_offline_model_is_refused(tmp_path):
     env = gym.make("Unicycle-v0")
     with pytest.raises(ZooIntegrityError, match="bc-polar/policy.pt"):
         O.load_model(models / "Unicycle-v0/bc-polar", constants_of(env), "bc-polar", models)
+
+
+@pytest.mark.parametrize("suite", ["nominal", "obs_noise", "input_disturbance", "start_perturbed"])
+def test_brockett_study_at_the_horizon_is_the_leaderboards_cell(suite):
+    """The study runs 2T; its metrics at T equal the leaderboard's own cell (same draws)."""
+    from baselines.agents import agents_for
+    from baselines.datasets.brockett import METRICS, study
+    from baselines.leaderboard.runner import evaluate_cell
+
+    res = study("Unicycle-v0", [suite], episodes=2, agents=(("polar", {}),))
+    spec = resolve(load_config(), "Unicycle-v0", suite, episodes=2)
+    entry = next(a for a in agents_for(constants_of(make_env("Unicycle-v0", spec.env_kwargs))) if a.name == "polar")
+    payload, _ = evaluate_cell(spec, "polar", entry, {})
+    for k in METRICS:
+        assert res["rows"][0]["at_T"][k] == payload["row"][k], k

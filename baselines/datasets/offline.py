@@ -293,7 +293,7 @@ _register()
 
 # ----- command line --------------------------------------------------------------------------------
 def train_and_save(dataset_id: str, algo: str, name: str, *, root: Path | None, steps: int | None, seed: int,
-                   models_dir: Path = MODELS_DIR) -> dict[str, Any]:
+                   alpha: float | None = None, models_dir: Path = MODELS_DIR) -> dict[str, Any]:
     """Train `algo` on the dataset, save it as model `name` of its env, evaluate it on the fixed
     set (`baselines.sb3.train.evaluate_fixed_set`), re-hash the manifest."""
     import gymnasium as gym
@@ -309,7 +309,11 @@ def train_and_save(dataset_id: str, algo: str, name: str, *, root: Path | None, 
     ds = load(dataset_id, root=root)
     env_spec = ds.spec.env_spec
     kw = {k: v for k, v in (env_spec.kwargs or {}).items() if k != "terminate_on_success"}
-    kwargs = {} if steps is None else {"steps": int(steps)}
+    kwargs: dict[str, Any] = {} if steps is None else {"steps": int(steps)}
+    if alpha is not None:
+        if algo != "td3bc":
+            raise ValueError("alpha is a TD3+BC parameter")
+        kwargs["alpha"] = float(alpha)
     net, train = (train_bc if algo == "bc" else train_td3bc)(ds, seed=seed, **kwargs)
     env = gym.make(env_spec.id, **kw)
     c = constants_of(env)
@@ -318,7 +322,8 @@ def train_and_save(dataset_id: str, algo: str, name: str, *, root: Path | None, 
            "dataset_digest": content_digest(ds), "obs_dim": int(ds.spec.observation_space.shape[0]), "m": int(c.m),
            "hidden": [256, 256], "train": train,
            "command": f"python -m baselines.datasets.offline train --dataset {dataset_id} --algo {algo} --name {name}"
-                      + (f" --steps {steps}" if steps is not None else "") + f" --seed {seed}"}
+                      + (f" --steps {steps}" if steps is not None else "")
+                      + (f" --alpha {alpha}" if alpha is not None else "") + f" --seed {seed}"}
     rel = f"{env_spec.id}/{name}"
     out = save_model(net, rec, Path(models_dir) / rel)
     agent = OfflineAgent(c, net, np.asarray(train["obs_mean"]), np.asarray(train["obs_std"]), name=name)
@@ -341,8 +346,10 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--name", required=True)
     t.add_argument("--steps", type=int, default=None)
     t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--alpha", type=float, default=None, help="TD3+BC's alpha (default 2.5)")
     args = p.parse_args(argv)
-    rec = train_and_save(args.dataset, args.algo, args.name, root=args.root, steps=args.steps, seed=args.seed)
+    rec = train_and_save(args.dataset, args.algo, args.name, root=args.root, steps=args.steps, seed=args.seed,
+                         alpha=args.alpha)
     ev = rec["eval"]
     print(f"{args.name}: {rec['train']['wall_time_s']} s training; fixed set {100 * ev['success_rate']:.0f} % success, "
           f"median final error {ev['median_final_error']:.3g}")

@@ -465,3 +465,18 @@ def test_vector_env_bad_actions_raise_and_leave_it_untouched(env_id):
     obs, r, term, trunc, info = env.step(np.zeros((N, m), dtype=np.float32))
     assert np.all(np.isfinite(flat(obs))) and np.all(np.isfinite(r))
     env.close()
+
+
+def test_sequence_fields_take_one_number_or_one_per_element():
+    """A field declared `param(..., sequence=True)` (the trailer lengths) takes one number or
+    one per trailer, each range-checked; a scalar field refuses a sequence by name."""
+    from nonholonomic_envs.systems.n_trailer import NTrailerParams
+
+    assert NTrailerParams(l_i=(0.5, 0.7)).trailer_lengths(2) == (0.5, 0.7)
+    assert NTrailerParams(l_i=0.6).trailer_lengths(3) == (0.6, 0.6, 0.6)
+    with pytest.raises(ValueError, match=r"l_i\[1\] must be in"):
+        NTrailerParams(l_i=(0.5, -0.7))
+    with pytest.raises(ValueError, match="l must be a number, not a sequence"):
+        NTrailerParams(l=(0.5, 0.7))
+    env = gym.make("NTrailer-v0", n_trailers=2, l_i=(0.5, 0.7))
+    assert env.unwrapped.system.params.l_i == (0.5, 0.7)

@@ -108,14 +108,17 @@ def check_range(name: str, value: Any, low: float, high: float, *, closed: tuple
         raise ValueError(f"{name} must be in {lb}{low:g}, {high:g}{rb}, got {value!r}")
 
 
-def param(default: Any, low: float | None = None, high: float | None = None, *, closed: tuple[bool, bool] = (True, True), doc: str = "") -> Any:
+def param(default: Any, low: float | None = None, high: float | None = None, *, closed: tuple[bool, bool] = (True, True),
+          doc: str = "", sequence: bool = False) -> Any:
     """A dataclass field of a `Params` class with its allowed range as metadata.
 
     `Params.validate` checks every field declared this way (scalars, or each element of a
     tuple), and the reliability tests read the same ranges to sample valid parameters and to
     sweep invalid ones, so the documented range, the check and the tests cannot drift apart.
+    A field with a scalar default refuses a sequence unless `sequence=True` (one number or
+    one per element, e.g. the trailer lengths).
     """
-    meta = {"low": low, "high": high, "closed": closed, "doc": doc}
+    meta = {"low": low, "high": high, "closed": closed, "doc": doc, "sequence": sequence}
     if isinstance(default, (list, tuple)):
         return dataclasses.field(default_factory=lambda: tuple(default), metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -146,7 +149,7 @@ class Params:
             value = getattr(self, f.name)
             is_seq = isinstance(value, (list, tuple, np.ndarray))
             default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-            if is_seq and is_real(default):  # a scalar field (a sequence-valued one has a tuple or None default)
+            if is_seq and is_real(default) and not f.metadata.get("sequence"):  # a scalar field
                 raise ValueError(f"{f.name} must be a number, not a sequence, got {value!r}")
             # an integer default declares an integer field (a size such as n_bodies)
             integer = isinstance(f.default, (int, np.integer)) and not isinstance(f.default, bool)

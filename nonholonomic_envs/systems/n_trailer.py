@@ -59,7 +59,8 @@ class NTrailerParams(Params):
     relative angle (rad) in (0, pi) at which the episode ends."""
 
     l: float = param(0.5, 0.0, None, closed=(False, True), doc="car wheelbase (m)")
-    l_i: float | tuple[float, ...] = param(0.5, 0.0, None, closed=(False, True), doc="trailer hinge-to-hinge length(s) (m)")
+    l_i: float | tuple[float, ...] = param(0.5, 0.0, None, closed=(False, True), doc="trailer hinge-to-hinge length(s) (m)",
+                                         sequence=True)
     phi_max: float = param(math.pi / 4, 0.0, math.pi / 2, closed=(False, False), doc="steering stop (rad)")
     jackknife_angle: float = param(math.pi / 2, 0.0, math.pi, closed=(False, False), doc="relative angle ending the episode (rad)")
 

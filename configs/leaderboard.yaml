@@ -1,4 +1,4 @@
-# The leaderboard's suites (issue 8), read by baselines/leaderboard/suites.py.
+# The leaderboard's suites, read by baselines/leaderboard/suites.py.
 #
 # A *suite* is one evaluation condition: `nominal` is the chapter's regulation problem
 # (section 7.8); the others are the robustness conditions behind the chapter's conclusion that

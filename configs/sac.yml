@@ -104,7 +104,7 @@ UnicycleDynamic-v0:
         success_bonus: 0.1
 
 CarLike-v0:
-  # the Unicycle-v0 settings (second session zoo run)
+  # the Unicycle-v0 settings of the zoo run
   n_envs: 4
   n_timesteps: !!float 1.5e5
   policy: 'MlpPolicy'
@@ -125,7 +125,7 @@ CarLike-v0:
         log_weight: 0.05
 
 SpaceRobot-v0:
-  # the Unicycle-v0 settings (second session zoo run)
+  # the Unicycle-v0 settings of the zoo run
   n_envs: 4
   n_timesteps: !!float 1.5e5
   policy: 'MlpPolicy'

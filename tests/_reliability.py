@@ -1,4 +1,4 @@
-"""Helpers shared by the reliability tests (tests/test_reliability*.py), issue 10.
+"""Helpers shared by the reliability tests (tests/test_reliability*.py).
 
 Everything is derived from the registry (`ENVS` rows and their documented `variants`) and
 from the parameter ranges that each system declares with `param(...)`, so a new env, variant

@@ -1,4 +1,4 @@
-"""Reliability (issue 10), part 1: property-based tests over every system and every registered
+"""Reliability, part 1: property-based tests over every system and every registered
 env and documented variant, generated from the registry (`tests/_reliability.py`).
 
 * env rollouts with random valid parameters (drawn from the `param(...)` ranges each system

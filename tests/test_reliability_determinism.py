@@ -1,4 +1,4 @@
-"""Reliability (issue 10), part 4: the same seed gives bitwise-identical trajectories in two
+"""Reliability, part 4: the same seed gives bitwise-identical trajectories in two
 fresh processes with different hash seeds (PYTHONHASHSEED), for
 
 * every registered env and documented variant (single env, random actions from a seeded

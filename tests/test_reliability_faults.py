@@ -1,4 +1,4 @@
-"""Reliability (issue 10), part 3: singularities and numerical faults.
+"""Reliability, part 3: singularities and numerical faults.
 
 States that approach a singularity end the episode with an `info` flag and a finite
 observation inside its space, never an exception or a NaN:

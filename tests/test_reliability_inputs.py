@@ -1,4 +1,4 @@
-"""Reliability (issue 10), part 2: bad input across every registered env and variant.
+"""Reliability, part 2: bad input across every registered env and variant.
 
 Every bad input gives a `ValueError` whose message names the offending argument and states
 what is allowed (asserted), and the env stays usable after it:

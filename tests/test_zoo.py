@@ -154,7 +154,7 @@ def test_variant_selection_and_refusal():
 
 
 def test_deterministic_unicycle_target_replays():
-    """The >= 95 % deterministic target of issue 7: the zoo's Unicycle-v0 SAC, run through
+    """The >= 95 % deterministic target: the zoo's Unicycle-v0 SAC, run through
     make_agent on the first 20 fixed episodes, ends each one inside the tolerance, judged
     from the unicycle's state (not the env's success flag)."""
     env = gym.make("Unicycle-v0")

@@ -1,4 +1,4 @@
-"""The leaderboard (issue 8): classical vs learned agents on fixed, seeded suites.
+"""The leaderboard: classical vs learned agents on fixed, seeded suites.
 
 `suites` reads `configs/leaderboard.yaml` into hashable cell definitions, `metrics` computes
 the per-episode metrics from recorded batches, `runner` evaluates (env, agent, suite) cells

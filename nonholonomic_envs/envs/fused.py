@@ -28,7 +28,7 @@ numpy), order 1, no clock features, no goal conditioning, and numba importable. 
 dependency of the package; without it everything still runs on the numpy path.
 
 Kernels so far: the unicycle (7.26) under `PointStabilization` (`Unicycle-v0`), the env
-issue 9's throughput target is stated for.
+the single-env throughput target (benchmarks/RESULTS.md) is stated for.
 """
 
 from __future__ import annotations

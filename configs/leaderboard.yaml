@@ -81,12 +81,13 @@ envs:
     driving_velocity: {input: 0}
     mismatch: {params: {l: 1.1}}    # wheelbase
   NTrailer-v0:
-    # the flat-output chart (baselines/classical/trailer.py) is evaluated with Taylor jets;
-    # its 20 cells cost about a minute of CPU (the 15 open-loop cells 54 s, session 3, load
-    # ~2.5), beyond the default run's budget, and its agents do not park the train in 40 s
-    # (measured in trailer.py); run it with --envs NTrailer-v0
-    in_default_run: false
-    env_kwargs: {dt: 0.05, u_max: [1.0, 2.0]}
+    # one trailer in the default run (the car-with-trailer parking problem); `parking` drives
+    # it forward along Dubins paths (baselines/classical/trailer_parking.py). The open-loop
+    # flat-output chart agents are evaluated with Taylor jets (54 s for the 15 open-loop cells
+    # with two trailers, beyond the default run's budget) and do not park the train within
+    # the horizon (measured in trailer.py): full run only (--full).
+    full_run_agents: [piecewise, polynomial, sinusoidal, samson]
+    env_kwargs: {n_trailers: 1, dt: 0.05, u_max: [1.0, 2.0]}
     horizon: 800          # 40 s
     driving_velocity: {input: 0}
     mismatch: {params: {l: 1.1}}    # the car's wheelbase

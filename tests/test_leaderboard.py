@@ -124,6 +124,30 @@ def test_in_default_run_false_skips_an_env_unless_named(tmp_path):
     # the shipped config keeps the pymunk twin out of the default run
     shipped = load_config(None)
     assert shipped.env_entry("SpaceRobotPhysics-v0")["in_default_run"] is False
+    assert any(c.env_id == "SpaceRobotPhysics-v0" for c in plan_cells(shipped, full=True)[0])
+
+
+def test_full_run_agents_only_in_the_full_run_or_when_named(tmp_path):
+    from baselines.leaderboard.runner import plan_cells
+
+    data = yaml.safe_load(small_config(tmp_path).read_text())
+    default = {c.agent for c in plan_cells(load_config(data=data), env_ids=["Unicycle-v0"])[0]}
+    assert "lbt_openloop" in default
+    data["envs"]["Unicycle-v0"]["full_run_agents"] = ["lbt_openloop"]
+    cfg = load_config(data=data)
+    cells, notes = plan_cells(cfg, env_ids=["Unicycle-v0"])
+    assert {c.agent for c in cells} == default - {"lbt_openloop"}
+    assert any("lbt_openloop only in the full run" in n for n in notes)
+    assert {c.agent for c in plan_cells(cfg, env_ids=["Unicycle-v0"], full=True)[0]} == default
+    assert {c.agent for c in plan_cells(cfg, env_ids=["Unicycle-v0"], agent_names=["lbt_openloop"])[0]} == {"lbt_openloop"}
+    data["envs"]["Unicycle-v0"]["full_run_agents"] = "lbt_openloop"
+    with pytest.raises(ValueError, match="full_run_agents must be a list of agent names"):
+        load_config(data=data)
+    # the shipped config: one trailer in the default run, the open-loop chart agents in the full run
+    shipped = load_config(None)
+    nt = {c.agent for c in plan_cells(shipped, env_ids=["NTrailer-v0"], suites=["nominal"])[0]}
+    assert "parking" in nt and not nt & {"piecewise", "polynomial", "sinusoidal", "samson"}
+    assert shipped.env_entry("NTrailer-v0")["env_kwargs"]["n_trailers"] == 1
 
 
 def _cell_files(out: Path) -> dict[str, bytes]:

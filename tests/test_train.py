@@ -331,10 +331,24 @@ def test_rl_zoo3_train_and_enjoy(tmp_path):
 
     model = PPO.load(run / "Unicycle-v0.zip", device="cpu")
     assert model.num_timesteps == 256
-    e = ShapedReward(UnitActions(gym.make("Unicycle-v0", max_episode_steps=50)), step_penalty=0.05)
-    obs, _ = e.reset(seed=0)  # enjoy's test env: seed 0 for its single sub-env
+    # enjoy's test env, rebuilt without rl-zoo3: the config's env wrappers around the env with
+    # the command's env kwargs, in one seeded DummyVecEnv, under the config's vec_env_wrapper
+    # (rl_zoo3.enjoy applies it to its test env too: the curriculum's first-stage starts)
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from baselines.sb3.curriculum import VecStartCurriculum
+
+    wrappers = [w if isinstance(w, dict) else {w: {}} for w in saved["env_wrapper"]]
+    assert [next(iter(w)) for w in wrappers] == ["baselines.sb3.wrappers.UnitActions", "baselines.sb3.wrappers.ShapedReward"]
+    shaping = wrappers[1]["baselines.sb3.wrappers.ShapedReward"]
+    (vec_wrapper,) = saved["vec_env_wrapper"]
+    curriculum = dict(vec_wrapper["baselines.sb3.curriculum.VecStartCurriculum"])
+    venv = DummyVecEnv([lambda: ShapedReward(UnitActions(gym.make("Unicycle-v0", max_episode_steps=50)), **shaping)])
+    venv.seed(0)
+    venv = VecStartCurriculum(venv, **curriculum, verbose=0)
+    obs = venv.reset()
     total, done = 0.0, False
     while not done:
-        obs, rew, term, trunc, _ = e.step(model.predict(obs, deterministic=True)[0])
-        total, done = total + rew, term or trunc
+        obs, rew, dones, _ = venv.step(model.predict(obs, deterministic=True)[0])
+        total, done = total + float(rew[0]), bool(dones[0])
     assert abs(total - returns[0]) <= 0.006, (total, returns[0])

@@ -183,7 +183,9 @@ def test_compute_reward_on_batches_equals_step_rewards(variant, mode):
                 row = 0
             else:
                 row = i
-            if not src_info["_u"][i]:  # NEXT_STEP's reset step: no transition, reward 0
+            # NEXT_STEP's reset step: no transition, reward 0 (on a step where every sub-env
+            # resets, none reports u and the key is absent, as in SyncVectorEnv)
+            if "_u" not in src_info or not src_info["_u"][i]:
                 assert r[i] == 0.0
                 zero_rows += 1
                 continue

@@ -573,9 +573,15 @@ def plan_cells(
     agent_names: Iterable[str] | None = None,
     suites: Iterable[str] | None = None,
     include_builtins: bool = False,
+    full: bool = False,
 ) -> tuple[list[PlannedCell], list[str]]:
     """(cells to evaluate, notes). Defaults: every registered env with an applicable
-    non-builtin agent, every applicable non-builtin agent, every suite of the config."""
+    non-builtin agent, every applicable non-builtin agent, every suite of the config.
+
+    The default run leaves out the envs with `in_default_run: false` and, on each env, the
+    agents its `full_run_agents` lists (cells too slow for the default run's budget); `full`
+    takes both in, naming such an env (`env_ids`) takes it in, naming such an agent
+    (`agent_names`) takes the agent in."""
     from baselines.agents import agent_names as all_agent_names
 
     notes: list[str] = []
@@ -601,8 +607,8 @@ def plan_cells(
     cells: list[PlannedCell] = []
     used: set[str] = set()
     for env_id in env_ids:
-        if not explicit_envs and not config.env_entry(env_id).get("in_default_run", True):
-            notes.append(f"{env_id}: in_default_run is false in {config.path}; skipped (name it with --envs to evaluate it)")
+        if not (explicit_envs or full) and not config.env_entry(env_id).get("in_default_run", True):
+            notes.append(f"{env_id}: in_default_run is false in {config.path}; skipped (name it with --envs, or run --full)")
             continue
         try:
             apps = applicable_agents(config, env_id)
@@ -615,6 +621,13 @@ def plan_cells(
             chosen = [(a, v) for a, v in apps if a.name in wanted]
         else:
             chosen = [(a, v) for a, v in apps if include_builtins or a.kind != "builtin"]
+            slow = set(config.env_entry(env_id).get("full_run_agents") or ())
+            if slow and not full:
+                left = sorted({a.name for a, _ in chosen} & slow)
+                chosen = [(a, v) for a, v in chosen if a.name not in slow]
+                if left:
+                    notes.append(f"{env_id}: {', '.join(left)} only in the full run (full_run_agents in {config.path}; "
+                                 "run --full or name them with --agents)")
         if not chosen:
             notes.append(f"{env_id}: no applicable agent selected; skipped")
             continue
@@ -696,6 +709,7 @@ def run_leaderboard(
     log: Callable[[str], None] | None = None,
     ray_address: str | None | bool = False,
     plugins: Iterable[str] = (),
+    full: bool = False,
 ) -> tuple[list[CellResult], RunStats]:
     """Evaluate (or reuse) every planned cell; return the cells in plan order and statistics.
 
@@ -703,16 +717,17 @@ def run_leaderboard(
     runs each cell as a Ray task on a local Ray instance (or on the one this process is
     already connected to); an address ("auto", "host:port") joins that cluster. `plugins`
     (MODULE or MODULE:FUNCTION) are what the workers import before evaluating a cell; see
-    `baselines.leaderboard.distributed`.
+    `baselines.leaderboard.distributed`. `full`: also the cells the default run leaves out
+    (`plan_cells`).
     """
     if ray_address is not False:
         from baselines.leaderboard.distributed import run_leaderboard_ray
 
         return run_leaderboard_ray(config, out, env_ids=env_ids, agent_names=agent_names, suites=suites, episodes=episodes,
                                    include_builtins=include_builtins, progress=progress, force=force, log=log,
-                                   address=ray_address, plugins=plugins)
+                                   address=ray_address, plugins=plugins, full=full)
     t0 = time.perf_counter()
-    cells, notes = plan_cells(config, env_ids, agent_names, suites, include_builtins)
+    cells, notes = plan_cells(config, env_ids, agent_names, suites, include_builtins, full)
     stats = RunStats(notes=notes)
     store = CellStore(out)
     store.clean_temporaries()

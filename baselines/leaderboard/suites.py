@@ -11,8 +11,9 @@ agent of an env sees the same starts), the perturbation parameters, and a SHA-25
 Envs without an entry in the YAML get a generic, still fixed and seeded definition
 (`_FALLBACK_ENV`): the registered env's defaults, its registered episode limit as the
 horizon, no named cases, and tolerances derived from the task's own pos_tol / ang_tol.
-An entry with `in_default_run: false` is evaluated only when named with `--envs` (for envs
-whose cells are too slow for the default run, e.g. the pymunk twin).
+An entry with `in_default_run: false` is evaluated only when named with `--envs` or in the
+full run (`--full`; for envs whose cells are too slow for the default run, e.g. the pymunk
+twin); `full_run_agents: [names]` does the same for single agents of an env.
 """
 
 from __future__ import annotations
@@ -209,13 +210,16 @@ def load_config(path: str | Path | None = None, data: dict[str, Any] | None = No
     if not isinstance(envs, dict):
         raise ValueError(f"{src}: envs must be a mapping env_id -> definition")
     allowed_env = {"env_kwargs", "horizon", "cases", "tolerances", "driving_velocity", "mismatch", "observation_variants", "perturbations",
-                   "in_default_run"}
+                   "in_default_run", "full_run_agents"}
     for env_id, e in envs.items():
         bad = set(e or {}) - allowed_env
         if bad:
             raise ValueError(f"{src}: env {env_id!r} has unknown key(s) {sorted(bad)}; allowed: {sorted(allowed_env)}")
         if not isinstance((e or {}).get("in_default_run", True), bool):
             raise ValueError(f"{src}: env {env_id!r}: in_default_run must be true or false, got {(e or {}).get('in_default_run')!r}")
+        fra = (e or {}).get("full_run_agents", []) or []
+        if not (isinstance(fra, list) and all(isinstance(a, str) for a in fra)):
+            raise ValueError(f"{src}: env {env_id!r}: full_run_agents must be a list of agent names, got {fra!r}")
         for v in (e or {}).get("observation_variants", []) or []:
             badv = set(v) - set(OBSERVATION_OPTIONS)
             if badv:

@@ -2,11 +2,13 @@
 
     nonholonomic-envs leaderboard [--suite NAME ...] [--envs ID ...] [--agents NAME ...]
                                   [--episodes N] [--out DIR] [--config FILE] [--plugin MODULE ...]
-                                  [--ray [ADDRESS]]
+                                  [--full] [--ray [ADDRESS]]
 
 Defaults: every suite of `configs/leaderboard.yaml`, every registered env that has an
 applicable non-builtin agent, every applicable classical and learned agent (the builtin `zero`
-and `random` only with `--agents` or `--include-builtins`), output in `leaderboard/`.
+and `random` only with `--agents` or `--include-builtins`), output in `leaderboard/`. The
+config keeps slow cells out of the default run (`in_default_run: false` envs,
+`full_run_agents` of an env); `--full` runs them too.
 Finished cells are reused (the run resumes after an interruption); see
 `baselines/leaderboard/runner.py`. With `--ray` every cell is a Ray task: on a new local Ray
 instance with the machine's CPUs, or with `--ray ADDRESS` (`auto`, or the HOST:PORT that
@@ -34,6 +36,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--config", type=Path, default=None, help="suites YAML (default: configs/leaderboard.yaml)")
     p.add_argument("--plugin", nargs="+", default=[], metavar="MODULE", help="import MODULE (or MODULE:FUNCTION, then call it) first, e.g. to register your own agents")
     p.add_argument("--include-builtins", action="store_true", help="also evaluate the builtin zero and random agents")
+    p.add_argument("--full", action="store_true",
+                   help="the full run: also the envs and agents the config keeps out of the default run (in_default_run, full_run_agents)")
     p.add_argument("--force", action="store_true", help="recompute every cell even if a valid one exists")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -69,6 +73,8 @@ def canonical_command(args: argparse.Namespace) -> str:
         parts += ["--config", str(args.config)]
     if args.include_builtins:
         parts.append("--include-builtins")
+    if args.full:
+        parts.append("--full")
     if str(args.out) != "leaderboard":
         parts += ["--out", str(args.out)]
     return " ".join(shlex.quote(p) for p in parts)
@@ -95,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
         cells, stats = run_leaderboard(
             config, args.out, env_ids=args.envs, agent_names=args.agents, suites=args.suite, episodes=args.episodes,
             include_builtins=args.include_builtins, progress=not args.no_progress, force=args.force, log=log,
-            ray_address=ray_address, plugins=args.plugin,
+            ray_address=ray_address, plugins=args.plugin, full=args.full,
         )
     except RuntimeError as exc:
         from baselines.leaderboard.distributed import ClusterError

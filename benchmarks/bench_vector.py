@@ -15,7 +15,6 @@ from benchmarks.common import interleaved, machine_info, save
 
 
 def stepper(venv, steps: int):
-    import numpy as np
 
     venv.action_space.seed(0)
     actions = [venv.action_space.sample() for _ in range(16)]

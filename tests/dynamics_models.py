@@ -76,7 +76,10 @@ def constrained_lagrange_rhs(model: LagrangianModel):
 
     def energy(y):
         q, qd = y[:n], y[n:]
-        return float(0.5 * qd @ np.asarray(sp.lambdify([qs], model.B.subs(to_s), "numpy")(q), dtype=float) @ qd + float(sp.lambdify([qs], sp.sympify(model.U).subs(to_s), "numpy")(q)))
+        return float(
+            0.5 * qd @ np.asarray(sp.lambdify([qs], model.B.subs(to_s), "numpy")(q), dtype=float) @ qd
+            + float(sp.lambdify([qs], sp.sympify(model.U).subs(to_s), "numpy")(q))
+        )
 
     return rhs, multiplier, energy
 
@@ -99,7 +102,7 @@ def offset_unicycle(mass=2.0, Ic=0.3, d=0.25, g_slope=1.5, symbolic=False):
     xd, yd, thd = sp.symbols("xd yd thd", real=True)
     pc = sp.Matrix([x + d * sp.cos(th), y + d * sp.sin(th)])
     pcd = pc.jacobian(sp.Matrix(q)) * sp.Matrix([xd, yd, thd])
-    T = sp.Rational(1, 2) * mass * (pcd.T * pcd)[0, 0] + sp.Rational(1, 2) * Ic * thd ** 2
+    T = sp.Rational(1, 2) * mass * (pcd.T * pcd)[0, 0] + sp.Rational(1, 2) * Ic * thd**2
     B = sp.simplify(sp.hessian(T, (xd, yd, thd)))
     G = sp.Matrix([[sp.cos(th), 0], [sp.sin(th), 0], [0, 1]])
     A = sp.Matrix([sp.sin(th), -sp.cos(th), 0])

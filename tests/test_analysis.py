@@ -5,13 +5,12 @@ from __future__ import annotations
 
 import math
 
-import gymnasium as gym
 import numpy as np
 import pytest
 import sympy as sp
+from conftest import env_system
 
 import nonholonomic_envs  # noqa: F401
-from conftest import env_system
 from nonholonomic_envs.analysis import (
     analyze,
     brockett,

@@ -5,17 +5,16 @@ from __future__ import annotations
 
 import math
 
-import gymnasium as gym
 import numpy as np
 import pytest
 import sympy as sp
+from conftest import env_system
 from scipy.integrate import solve_ivp
 
 import nonholonomic_envs  # noqa: F401
-from conftest import env_system
 from nonholonomic_envs.analysis import (
-    analyze,
     ad,
+    analyze,
     chained_form_model,
     murray_test,
     special_form,

@@ -10,7 +10,15 @@ import pytest
 
 from nonholonomic_envs.cli import SUBCOMMANDS, main
 
-REQUIRED = {"growth_vector", "relative_growth_vector", "degree_of_nonholonomy", "classification", "integrable_constraints", "chained_form_convertible", "generic"}
+REQUIRED = {
+    "growth_vector",
+    "relative_growth_vector",
+    "degree_of_nonholonomy",
+    "classification",
+    "integrable_constraints",
+    "chained_form_convertible",
+    "generic",
+}
 
 
 def _json(capsys, argv):

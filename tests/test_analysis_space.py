@@ -6,11 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sympy as sp
+from conftest import env_system
 
 import nonholonomic_envs  # noqa: F401
-from conftest import env_system
 from nonholonomic_envs.analysis import analyze, brockett, integrals, lie_bracket, murray_test
-
 
 
 def test_two_body_space_robot_is_holonomic_with_theta1_plus_half_phi1():

@@ -9,10 +9,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import sympy as sp
+from conftest import env_system
 
 import nonholonomic_envs  # noqa: F401
-from conftest import env_system
-from nonholonomic_envs.systems.base import batched_lambdify
 from nonholonomic_envs.analysis import (
     ad,
     analyze,
@@ -26,6 +25,7 @@ from nonholonomic_envs.analysis import (
     sufficient_test,
     transform_from_functions,
 )
+from nonholonomic_envs.systems.base import batched_lambdify
 
 
 # ----- rolling disk --------------------------------------------------------------------------------
@@ -145,7 +145,6 @@ def test_chained_form_env(n):
 # ----- PPR robot --------------------------------------------------------------------------------------
 def test_ppr_pseudoinverse_is_nonholonomic():
     s = env_system("PPR-v0")
-    sym = s.symbolic()
     a = analyze(s)
     assert a.growth_vector == [2, 3] and a.classification == "completely nonholonomic"
     # the bracket is proportional to (l s3, -l c3, 1), not to the printed (l s3, -l c3, 1/w)

@@ -8,13 +8,13 @@
 * batched predict equals per-env predict.
 """
 
-import numpy as np
 import gymnasium as gym
+import numpy as np
 import pytest
 import sympy as sp
+from agent_checks import check_batched_equals_single
 
 import nonholonomic_envs  # noqa: F401
-from agent_checks import check_batched_equals_single
 from baselines.agents import constants_of, make_agent
 from baselines.classical.car import CarChart
 

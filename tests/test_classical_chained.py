@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from baselines.classical.chained import IdentityChart, plan, plan_sinusoidal, sampled_inputs, sinusoidal_change
+from baselines.classical.chained import IdentityChart, plan, sampled_inputs, sinusoidal_change
 from baselines.classical.openloop import UnicycleChart
 from nonholonomic_envs.integrators import unicycle_flow
 

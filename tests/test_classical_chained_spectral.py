@@ -6,20 +6,18 @@ compared with `solve_ivp` (DOP853, rtol 1e-12) of (7.45) written out in this fil
 Chebyshev tools with numpy's exact polynomial integration.
 """
 
-import math
 
 import numpy as np
 import pytest
 from numpy.polynomial import Polynomial
 from scipy.integrate import solve_ivp
+from test_classical_chained import chain_rhs, reference_averages  # solve_ivp references of (7.45)
 
 import baselines.classical.chained as ch
 from baselines.classical import spectral
 from baselines.classical.car import CarChart
 from baselines.classical.chained import IdentityChart, plan, sampled_inputs
 from baselines.classical.openloop import UnicycleChart
-from test_classical_chained import chain_rhs, reference_averages  # solve_ivp references of (7.45)
-
 
 
 def reference_trajectory(p, z0):

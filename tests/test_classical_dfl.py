@@ -9,13 +9,13 @@
 * batched predict equals per-env predict.
 """
 
-import numpy as np
 import gymnasium as gym
+import numpy as np
 import pytest
 import sympy as sp
+from agent_checks import check_batched_equals_single
 
 import nonholonomic_envs  # noqa: F401
-from agent_checks import check_batched_equals_single
 from baselines.agents import make_agent
 from baselines.classical.dfl import dfl_law
 
@@ -45,7 +45,9 @@ def test_law_linearizes_exactly():
         gains = (1.0, 3.0, 3.0)
         zdot, a = dfl_law(e, v, np.array([vals[zeta]]), gains, 0.05)
         pd = vals[xi] * np.array([np.cos(vals[th]), np.sin(vals[th])])
-        pdd = np.array([np.cos(vals[th]) * vals[zeta] - np.sin(vals[th]) * vals[xi] * vals[w], np.sin(vals[th]) * vals[zeta] + np.cos(vals[th]) * vals[xi] * vals[w]])
+        pdd = np.array(
+            [np.cos(vals[th]) * vals[zeta] - np.sin(vals[th]) * vals[xi] * vals[w], np.sin(vals[th]) * vals[zeta] + np.cos(vals[th]) * vals[xi] * vals[w]]
+        )
         j = -gains[0] * e[0, :2] - gains[1] * pd - gains[2] * pdd
         got = np.array(p3.subs({**vals, zd: float(zdot[0]), a2: float(a[0])}).evalf(), dtype=float).ravel()
         assert np.allclose(got, j, atol=1e-9)

@@ -9,10 +9,10 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from agent_checks import check_batched_equals_single
 from scipy.integrate import solve_ivp
 
 import nonholonomic_envs  # noqa: F401
-from agent_checks import check_batched_equals_single
 from baselines.agents import make_agent
 from baselines.classical.holonomy import ppr_alpha, ppr_holonomy, ppr_side
 
@@ -124,8 +124,8 @@ def _first_principles_theta1dot(q, u, m=10.0, l=1.0, d=0.5):
 
 
 def test_space_square_holonomy_matches_solve_ivp_from_first_principles():
-    from nonholonomic_envs.systems.space_robot import SpaceRobot
     from baselines.classical.holonomy import space_square_holonomy
+    from nonholonomic_envs.systems.space_robot import SpaceRobot
 
     sysm = SpaceRobot()
     phi0 = np.radians([30.0, -30.0])

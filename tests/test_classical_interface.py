@@ -42,9 +42,8 @@ def test_kinematic_agents_refuse_other_envs():
 @pytest.mark.parametrize("name", UNICYCLE)
 def test_evaluate_policy_runs(name):
     from stable_baselines3.common.evaluation import evaluate_policy
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
     from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
 
     venv = DummyVecEnv([lambda: Monitor(gym.make("Unicycle-v0")) for _ in range(2)])
     venv.seed(0)
@@ -149,7 +148,6 @@ def test_reproduce_space_robot_fast(tmp_path, capsys):
     model of the rods (zero angular momentum, not (7.33)): theta_1(t1) by solve_ivp, the side
     and cycle count by quadrature of the holonomy along the square."""
     from scipy.integrate import solve_ivp
-
     from test_classical_holonomy import _first_principles_side, _first_principles_theta1dot
 
     assert main(["reproduce", "--out", str(tmp_path), "--fast", "--only", "space_robot"]) == 0

@@ -12,15 +12,15 @@
 
 from collections import OrderedDict
 
-import numpy as np
 import gymnasium as gym
+import numpy as np
 import pytest
+from agent_checks import check_batched_equals_single
 
 import nonholonomic_envs  # noqa: F401
-from agent_checks import check_batched_equals_single
 from baselines.agents import make_agent
 from baselines.classical import iterative, openloop
-from baselines.classical.chained import input_sampler, simulate_plan
+from baselines.classical.chained import simulate_plan
 from baselines.classical.iterative import dilate, homogeneous_norm, homogeneous_plan
 from baselines.leaderboard.runner import agent_constants, rollout
 from baselines.leaderboard.suites import load_config, make_env, resolve

@@ -12,13 +12,13 @@
 
 import itertools
 
-import numpy as np
 import gymnasium as gym
+import numpy as np
 import pytest
+from agent_checks import check_batched_equals_single
 from scipy.optimize import minimize
 
 import nonholonomic_envs  # noqa: F401
-from agent_checks import check_batched_equals_single
 from baselines.agents import make_agent
 from baselines.classical import parking
 from baselines.classical.parking import integrate_segments, rs_segments, turning_radius

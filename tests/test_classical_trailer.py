@@ -19,9 +19,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import sympy as sp
+from agent_checks import check_batched_equals_single
 
 import nonholonomic_envs  # noqa: F401
-from agent_checks import check_batched_equals_single
 from baselines.agents import agents_for, constants_of, make_agent
 from baselines.classical.trailer import TrailerChart, trailer_decode
 from nonholonomic_envs.systems.n_trailer import NTrailer

@@ -9,13 +9,13 @@
 * batched predict equals per-env predict.
 """
 
-import numpy as np
 import gymnasium as gym
+import numpy as np
 import pytest
+from agent_checks import check_batched_equals_single
 from scipy.optimize import minimize
 
 import nonholonomic_envs  # noqa: F401
-from agent_checks import check_batched_equals_single
 from baselines.agents import make_agent
 from baselines.classical.dubins import dubins_segments, steady_state_radius
 from baselines.classical.parking import integrate_segments

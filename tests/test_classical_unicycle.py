@@ -38,7 +38,10 @@ N_RANDOM = 8
 
 def run_batch(name, options, horizon, **env_kw):
     """Step len(options) envs in lockstep with ONE batched agent; return final |e| and info."""
-    envs = [gym.make("Unicycle-v0", terminate_on_success=False, max_episode_steps=10**6, goal_low=[-3, -3, -np.pi], goal_high=[3, 3, np.pi], **env_kw) for _ in options]
+    envs = [
+        gym.make("Unicycle-v0", terminate_on_success=False, max_episode_steps=10**6, goal_low=[-3, -3, -np.pi], goal_high=[3, 3, np.pi], **env_kw)
+        for _ in options
+    ]
     agent = make_agent(name, envs[0])
     obs = np.stack([e.reset(seed=100 + i, options=o)[0] for i, (e, o) in enumerate(zip(envs, options))])
     start = np.ones(len(envs), dtype=bool)
@@ -115,14 +118,14 @@ def test_polar_law_lyapunov_derivative():
 
     def V(e):
         rho, g, d = parts(e)
-        return 0.5 * (rho ** 2 + g ** 2 + k3 * d ** 2)
+        return 0.5 * (rho**2 + g**2 + k3 * d**2)
 
     rng = np.random.default_rng(1)
     for _ in range(20):
         e = rng.uniform([-3, -3, -3], [3, 3, 3])
         u = polar_law(e[None], k1, k2, k3)[0]
         rho, g, _ = parts(e)
-        assert _vdot(V, e, u) == pytest.approx(-k1 * math.cos(g) ** 2 * rho ** 2 - k2 * g ** 2, rel=1e-5, abs=1e-6)
+        assert _vdot(V, e, u) == pytest.approx(-k1 * math.cos(g) ** 2 * rho**2 - k2 * g**2, rel=1e-5, abs=1e-6)
 
 
 def test_canudas_law_decay_rates():
@@ -145,7 +148,7 @@ def test_canudas_law_decay_rates():
         a = a_of(e)
         h = 1e-6
         b1 = (a_of(e + h * np.array([math.cos(e[2]), math.sin(e[2]), 0])) - a_of(e - h * np.array([math.cos(e[2]), math.sin(e[2]), 0]))) / (2 * h)
-        assert _vdot(a_of, e, u) == pytest.approx(-k1 * b1 ** 2 * a, rel=1e-4, abs=1e-6)
+        assert _vdot(a_of, e, u) == pytest.approx(-k1 * b1**2 * a, rel=1e-4, abs=1e-6)
         assert _vdot(alpha_of, e, u) == pytest.approx(-k2 * alpha_of(e), rel=1e-4, abs=1e-6)
     # on the x axis the smooth form is used: a = x, and the law is finite
     assert np.all(np.isfinite(canudas_law(np.array([[1.0, 0.0, 0.3], [-2.0, 0.0, -0.1], [0.0, 0.0, 0.5]]))))

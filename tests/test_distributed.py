@@ -27,7 +27,7 @@ import yaml
 
 ray = pytest.importorskip("ray", reason='Ray is not installed (pip install -e ".[distributed]")')
 
-from baselines.leaderboard.runner import CellStore, plan_cells, run_leaderboard  # noqa: E402
+from baselines.leaderboard.runner import plan_cells, run_leaderboard  # noqa: E402
 from baselines.leaderboard.suites import load_config  # noqa: E402
 from nonholonomic_envs.cli import main  # noqa: E402
 from nonholonomic_envs.cli.leaderboard import load_plugin  # noqa: E402

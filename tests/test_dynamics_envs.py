@@ -11,10 +11,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import sympy as sp
+from conftest import registered_variants, variant_id
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from scipy.integrate import solve_ivp
 
-from conftest import registered_variants, variant_id
 from nonholonomic_envs.cli import main
 from nonholonomic_envs.envs.registry import ENVS
 

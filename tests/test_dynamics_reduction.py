@@ -11,9 +11,9 @@ from functools import lru_cache
 import numpy as np
 import pytest
 import sympy as sp
+from dynamics_models import constrained_lagrange_rhs, offset_unicycle, space_robot
 from scipy.integrate import solve_ivp
 
-from dynamics_models import constrained_lagrange_rhs, offset_unicycle, space_robot
 from nonholonomic_envs.systems.dynamics import LagrangianModel, fused_lambdify, reduce, solve_small
 from nonholonomic_envs.systems.second_order import SecondOrder
 from nonholonomic_envs.systems.unicycle import Unicycle

@@ -6,9 +6,8 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env as gym_check_env
-
 from conftest import flat_obs, registered_variants, variant_id
+from gymnasium.utils.env_checker import check_env as gym_check_env
 
 VARIANTS = registered_variants()
 

@@ -19,7 +19,6 @@ from __future__ import annotations
 import mpmath
 import pytest
 import sympy as sp
-
 from errata_models import exact_dims, singular_values, sufficient_condition, trailer_fields
 
 R = sp.Rational

@@ -485,7 +485,8 @@ def test_unicycle_bracket_sign_in_section_7_5_1():
 # ---------------------------------------------------------------------------------------------
 # goal frames: the error is a configuration with the same kinematics (rotate the inputs)
 # ---------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("sysm", [RollingDisk(), CarLike(), CarLike(drive="front"), NTrailer(n_trailers=2), PPR()], ids=["disk", "car", "front", "trailer", "ppr"])
+@pytest.mark.parametrize("sysm", [RollingDisk(), CarLike(), CarLike(drive="front"), NTrailer(n_trailers=2), PPR()],
+                         ids=["disk", "car", "front", "trailer", "ppr"])
 def test_goal_frame_error_is_equivariant(sysm):
     for _ in range(5):
         q = np.zeros(sysm.n)
@@ -609,7 +610,6 @@ def test_ppr_chapter_square_path_reaches_the_reconfiguration():
 
 def test_holonomic_ppr_preserves_h_along_trajectories():
     env = gym.make("PPR-v0", inverse="holonomic", terminate_on_success=False, l=0.7, w=1.2)
-    sysm = env.unwrapped.system
     env.reset(seed=0)
     env.action_space.seed(0)
     q = env.unwrapped.state.copy()

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import test_leaderboard_agents as lba
 import yaml
 
-import test_leaderboard_agents as lba
 from baselines.leaderboard.report import CSV_COLUMNS
 from baselines.leaderboard.runner import CellStore, run_leaderboard
 from baselines.leaderboard.suites import load_config, resolve

@@ -9,11 +9,10 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
-
 import yaml
+from test_leaderboard import ROOT, small_config
 
 from nonholonomic_envs.cli import main
-from test_leaderboard import ROOT, small_config
 
 
 def _ppr_config(tmp_path, horizon: int = 20, episodes: int = 3):

@@ -19,9 +19,9 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import registered_variants, variant_id
 from gymnasium.utils.env_checker import data_equivalence
 
-from conftest import registered_variants, variant_id
 from nonholonomic_envs.pickling import Rebuildable, is_generated_code
 from nonholonomic_envs.scalar import compile_function
 

@@ -22,9 +22,6 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
-from hypothesis import strategies as st
-
 from _reliability import (
     VARIANT_IDS,
     VARIANTS,
@@ -39,6 +36,8 @@ from _reliability import (
     random_valid_params,
     registered_kwargs,
 )
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
 
 SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much, HealthCheck.function_scoped_fixture])
 
@@ -164,7 +163,9 @@ def test_property_system_kernels(variant, seed, fracs):
     q = _random_configurations(system, task, rng)
     if len(q) == 0:
         return
-    u = rng.uniform(-3.0, 3.0, size=(len(q), system.m)) * u_env.u_max[: system.m] if plant_of(u_env) is system else rng.uniform(-3.0, 3.0, size=(len(q), system.m))
+    u = rng.uniform(-3.0, 3.0, size=(len(q), system.m))
+    if plant_of(u_env) is system:
+        u = u * u_env.u_max[: system.m]
     # A(q)^T G(q) = 0 (7.2) and the model velocity is admissible
     check_annihilation(system, q)
     qd = system.qdot(q, u)

@@ -21,8 +21,8 @@ from pathlib import Path
 
 import gymnasium as gym
 import pytest
-
 from _reliability import VARIANTS, agent_signature, variant_id
+
 from nonholonomic_envs.envs.registry import ENVS
 
 PROBE = Path(__file__).with_name("_determinism_probe.py")

@@ -23,7 +23,6 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
-
 from _reliability import (
     VARIANT_IDS,
     VARIANTS,

@@ -23,9 +23,6 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
-
 from _reliability import (
     ENV_IDS,
     VARIANT_IDS,
@@ -41,6 +38,9 @@ from _reliability import (
     plant_of,
     range_texts,
 )
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
 from nonholonomic_envs.envs.core import ENV_OPTIONS
 from nonholonomic_envs.envs.tasks import TaskConfig
 

@@ -9,10 +9,9 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize  # noqa: E402
+from test_vector import NATIVE_IDS, NATIVE_VARIANTS, _exact_twins, _flat, _small_arena  # noqa: E402
 
 from baselines.sb3.vec_adapter import NativeVecEnv, make_native_vec_env  # noqa: E402
-from conftest import registered_variants, variant_id  # noqa: E402
-from test_vector import NATIVE_VARIANTS, NATIVE_IDS, _exact_twins, _flat, _small_arena  # noqa: E402
 
 
 def _pair(env_id, kw, n, max_steps):

@@ -146,7 +146,6 @@ def brute_force_momentum(n: int):
     for i in range(n):
         rs.append((px + d[i] * sp.cos(theta[i]), py + d[i] * sp.sin(theta[i])))
         px, py = px + l[i] * sp.cos(theta[i]), py + l[i] * sp.sin(theta[i])
-    mt = sum(m)
     sol = sp.solve([sum(m[i] * rs[i][0] for i in range(n)), sum(m[i] * rs[i][1] for i in range(n))], [x0, y0], dict=True)[0]
     L = 0
     for i in range(n):

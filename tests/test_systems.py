@@ -4,9 +4,8 @@ A^T G = 0, and the integrator vs scipy's solve_ivp."""
 import gymnasium as gym
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
-
 from conftest import registered_variants, variant_id
+from scipy.integrate import solve_ivp
 
 VARIANTS = [v for v in registered_variants() if not v[1].get("clock")]
 

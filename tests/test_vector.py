@@ -11,8 +11,8 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
-
 from conftest import registered_variants, variant_id
+
 from nonholonomic_envs.scalar import np_sum
 from nonholonomic_envs.systems.base import System
 

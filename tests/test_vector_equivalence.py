@@ -22,10 +22,10 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import registered_variants, variant_id
 from gymnasium.utils.env_checker import data_equivalence
 from gymnasium.vector import AutoresetMode
 
-from conftest import registered_variants, variant_id
 from nonholonomic_envs.envs.vector import NonholonomicVectorEnv
 
 VARIANTS = registered_variants()
@@ -117,8 +117,10 @@ def _compare(env_id: str, kw: dict, mode: AutoresetMode, reference: type, render
             info = rr[4]
             seen["keys"] |= {key for key in info if not key.startswith("_")}
             seen["final_info"] |= set(info.get("final_info", {}))
-            seen["true"] |= {key for key, v in info.items() if not key.startswith("_") and getattr(v, "dtype", None) == bool and v.any()}
-            seen["true"] |= {key for key, v in info.get("final_info", {}).items() if not key.startswith("_") and getattr(v, "dtype", None) == bool and v.any()}
+            seen["true"] |= {key for key, v in info.items() if not key.startswith("_") and getattr(v, "dtype", None) == np.dtype(bool) and v.any()}
+            seen["true"] |= {
+                key for key, v in info.get("final_info", {}).items() if not key.startswith("_") and getattr(v, "dtype", None) == np.dtype(bool) and v.any()
+            }
     finally:
         native.close()
         ref.close()

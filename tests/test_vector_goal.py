@@ -12,12 +12,12 @@ goals.
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import variant_id
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
-
-from conftest import variant_id
-from nonholonomic_envs.envs.vector import NonholonomicVectorEnv
 from test_vector import GOAL_VARIANTS, _small_arena
+
+from nonholonomic_envs.envs.vector import NonholonomicVectorEnv
 
 GOAL_IDS = [variant_id(v) for v in GOAL_VARIANTS]
 MODES = [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, AutoresetMode.DISABLED]

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import hashlib
-import math
 import json
+import math
 import shutil
 
 import gymnasium as gym
@@ -189,7 +189,6 @@ def test_zoo_model_is_not_offered_for_another_system_option():
     not trained on it: the variant match compares the system options too."""
     import gymnasium as gym
 
-    import nonholonomic_envs  # noqa: F401
     from baselines.agents import agents_for, constants_of
 
     names = lambda **kw: {a.name for a in agents_for(constants_of(gym.make("CarLike-v0", **kw)))}  # noqa: E731

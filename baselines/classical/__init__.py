@@ -95,20 +95,40 @@ add_variant("hybrid", is_kinematic_unicycle, HybridAgent, "polar law far, homoge
 add_variant("rtr", is_kinematic_unicycle, RTRAgent, "rotate-translate-rotate switching feedback of s. 7.8.3 (signed longitudinal error)")
 add_variant("polar", is_kinematic_unicycle, PolarAgent, "discontinuous polar-coordinate feedback (Aicardi et al. 1995); exponential")
 add_variant("canudas", is_kinematic_unicycle, CanudasAgent, "exponential discontinuous law along circles, Canudas de Wit-Sordalen type (ref. [64])")
-add_variant("sinusoidal", is_kinematic_unicycle, _open_loop("sinusoidal", lambda c: UnicycleChart()), "open-loop sinusoidal steering in chained form (s. 7.8.1, after ref. [54])")
-add_variant("piecewise", is_kinematic_unicycle, _open_loop("piecewise", lambda c: UnicycleChart()), "open-loop piecewise-constant steering in chained form (s. 7.8.1, after ref. [61])")
-add_variant("polynomial", is_kinematic_unicycle, _open_loop("polynomial", lambda c: UnicycleChart()), "open-loop polynomial steering in chained form (s. 7.8.1, after ref. [56])")
+add_variant(
+    "sinusoidal",
+    is_kinematic_unicycle,
+    _open_loop("sinusoidal", lambda c: UnicycleChart()),
+    "open-loop sinusoidal steering in chained form (s. 7.8.1, after ref. [54])",
+)
+add_variant(
+    "piecewise",
+    is_kinematic_unicycle,
+    _open_loop("piecewise", lambda c: UnicycleChart()),
+    "open-loop piecewise-constant steering in chained form (s. 7.8.1, after ref. [61])",
+)
+add_variant(
+    "polynomial",
+    is_kinematic_unicycle,
+    _open_loop("polynomial", lambda c: UnicycleChart()),
+    "open-loop polynomial steering in chained form (s. 7.8.1, after ref. [56])",
+)
 
 _chained = lambda c: IdentityChart(c.n)  # noqa: E731
 add_variant("samson", is_kinematic_chained, lambda c, **kw: ChainedSamsonAgent(c, _chained(c), **kw), "")
-add_variant("exponential", lambda c: is_kinematic_chained(c) and c.n <= 6, lambda c, **kw: SigmaExponentialAgent(c, _chained(c), **kw), "exponential nonsmooth feedback of the chained form, sigma-process (Astolfi 1996; cf. ref. [74])")
+add_variant(
+    "exponential",
+    lambda c: is_kinematic_chained(c) and c.n <= 6,
+    lambda c, **kw: SigmaExponentialAgent(c, _chained(c), **kw),
+    "exponential nonsmooth feedback of the chained form, sigma-process (Astolfi 1996; cf. ref. [74])",
+)
 for _m in ("sinusoidal", "piecewise", "polynomial"):
     add_variant(_m, is_kinematic_chained, _open_loop(_m, _chained), "")
 
 
 add_variant("samson", is_kinematic_rear_car, CarSamsonAgent, "")
 for _m in ("sinusoidal", "piecewise", "polynomial"):
-    add_variant(_m, is_kinematic_rear_car, (lambda m: (lambda c, **kw: CarOpenLoopAgent(c, m, **kw)))(_m), "")
+    add_variant(_m, is_kinematic_rear_car, (lambda m: lambda c, **kw: CarOpenLoopAgent(c, m, **kw))(_m), "")
 
 
 from baselines.classical.trailer import TrailerExponentialAgent, TrailerOpenLoopAgent, TrailerSamsonAgent, is_kinematic_trailer  # noqa: E402
@@ -116,10 +136,12 @@ from baselines.classical.trailer import TrailerExponentialAgent, TrailerOpenLoop
 add_variant("samson", is_kinematic_trailer, TrailerSamsonAgent, "")
 add_variant("exponential", lambda c: is_kinematic_trailer(c) and c.n <= 4, TrailerExponentialAgent, "")
 for _m in ("sinusoidal", "piecewise", "polynomial"):
-    add_variant(_m, is_kinematic_trailer, (lambda m: (lambda c, **kw: TrailerOpenLoopAgent(c, m, **kw)))(_m), "")
+    add_variant(_m, is_kinematic_trailer, (lambda m: lambda c, **kw: TrailerOpenLoopAgent(c, m, **kw))(_m), "")
 
 
-add_variant("dfl", is_second_order_unicycle, DFLAgent, "dynamic feedback linearization of the unicycle, position stabilizer (s. 7.6; De Luca-Oriolo-Vendittelli)")
+add_variant(
+    "dfl", is_second_order_unicycle, DFLAgent, "dynamic feedback linearization of the unicycle, position stabilizer (s. 7.6; De Luca-Oriolo-Vendittelli)"
+)
 
 
 def is_ppr_pseudoinverse(c: EnvConstants) -> bool:
@@ -127,7 +149,9 @@ def is_ppr_pseudoinverse(c: EnvConstants) -> bool:
     return c.system == "ppr" and c.order == 1 and c.extra.get("inverse", "pseudoinverse") == "pseudoinverse"
 
 
-add_variant("holonomy", is_ppr_pseudoinverse, HolonomyPPRAgent, "holonomy-angle method: square cycle with the side from the holonomy equation (s. 7.8.2 / 7.8.4)")
+add_variant(
+    "holonomy", is_ppr_pseudoinverse, HolonomyPPRAgent, "holonomy-angle method: square cycle with the side from the holonomy equation (s. 7.8.2 / 7.8.4)"
+)
 
 
 def is_three_body_space_robot(c: EnvConstants) -> bool:
@@ -136,31 +160,47 @@ def is_three_body_space_robot(c: EnvConstants) -> bool:
 
 
 add_variant("holonomy", is_three_body_space_robot, HolonomySpaceRobotAgent, "")
-add_variant("holonomy+lift", is_three_body_space_robot_order2, HolonomyLiftAgent,
-            "holonomy method of s. 7.8.4 at the torque level: computed-torque tracking of the shape move and square cycle, corrected per cycle (s. 7.6)")
+add_variant(
+    "holonomy+lift",
+    is_three_body_space_robot_order2,
+    HolonomyLiftAgent,
+    "holonomy method of s. 7.8.4 at the torque level: computed-torque tracking of the shape move and square cycle, corrected per cycle (s. 7.6)",
+)
 
 
 from baselines.classical.lift import LiftAgent, is_unicycle_order2  # noqa: E402
 
 for _name, _cls in (("hybrid", HybridAgent), ("polar", PolarAgent), ("canudas", CanudasAgent)):
-    add_variant(f"{_name}+lift", is_unicycle_order2, (lambda cls: lambda c, **kw: LiftAgent(c, cls, **kw))(_cls),
-                f"{_name} lifted to the second-order/dynamic unicycle by backstepping (s. 7.6; computed torque for UnicycleDynamic-v0)")
+    add_variant(
+        f"{_name}+lift",
+        is_unicycle_order2,
+        (lambda cls: lambda c, **kw: LiftAgent(c, cls, **kw))(_cls),
+        f"{_name} lifted to the second-order/dynamic unicycle by backstepping (s. 7.6; computed torque for UnicycleDynamic-v0)",
+    )
 
 
 # (iterative.TrailerIterativeAgent is not registered: its plans need time scales of 1.8e3 (N = 1)
 # and 9.5e4 (N = 2) to respect u_max from a default start, see its docstring)
 from baselines.classical.iterative import CarIterativeAgent, chained_iterative, unicycle_iterative  # noqa: E402
 
-add_variant("iterative", is_kinematic_unicycle, unicycle_iterative,
-            "iterative steering: the chained-form open-loop plan (s. 7.8.1) re-planned from each measurement with homogeneous effort (Lucibello-Oriolo 2001)")
+add_variant(
+    "iterative",
+    is_kinematic_unicycle,
+    unicycle_iterative,
+    "iterative steering: the chained-form open-loop plan (s. 7.8.1) re-planned from each measurement with homogeneous effort (Lucibello-Oriolo 2001)",
+)
 add_variant("iterative", is_kinematic_chained, chained_iterative, "")
 add_variant("iterative", is_kinematic_rear_car, CarIterativeAgent, "")
 
 
 from baselines.classical.parking import CarParkingAgent  # noqa: E402
 
-add_variant("parking", lambda c: c.system == "car_like" and c.order == 1 and c.m == 2, CarParkingAgent,
-            "global parking: shortest Reeds-Shepp path at the steering stop, stop-and-steer at the joins, re-planned per segment; iterative steering near the goal")
+add_variant(
+    "parking",
+    lambda c: c.system == "car_like" and c.order == 1 and c.m == 2,
+    CarParkingAgent,
+    "global parking: shortest Reeds-Shepp path at the steering stop, stop-and-steer at the joins, re-planned per segment; iterative steering near the goal",
+)
 
 from baselines.classical.trailer_parking import TrailerParkingAgent  # noqa: E402
 

@@ -152,7 +152,9 @@ def _phi(a: float, t: float, dim: int) -> np.ndarray:
     return out
 
 
-def _chain_response(a: float, T: float, w0: np.ndarray, basis: Sequence[Callable[[np.ndarray], np.ndarray]], breaks: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+def _chain_response(
+    a: float, T: float, w0: np.ndarray, basis: Sequence[Callable[[np.ndarray], np.ndarray]], breaks: Sequence[float]
+) -> tuple[np.ndarray, np.ndarray]:
     """w(T) = Phi(T) w0 + M c for v2 = sum_j c_j basis_j(t), w = (z2..zn), v1 = a.
 
     Returns (free response, M). `breaks` are the points in [0, T] where a basis function may
@@ -181,7 +183,7 @@ def _constant(v1: float, v2: float) -> InputFn:
 def _leg_polynomial(z0: np.ndarray, zf: np.ndarray, T: float) -> list[Segment]:
     n = z0.shape[0]
     a = (zf[0] - z0[0]) / T
-    basis = [(lambda j: (lambda t: np.asarray(t, dtype=float) ** j))(j) for j in range(n - 1)]
+    basis = [(lambda j: lambda t: np.asarray(t, dtype=float) ** j)(j) for j in range(n - 1)]
     free, M = _chain_response(a, T, z0[1:], basis, [])
     c = np.linalg.solve(M, zf[1:] - free)
     return [Segment(T, lambda t, c=c, a=a: (a, np.polyval(c[::-1], t)))]
@@ -191,7 +193,7 @@ def _leg_piecewise(z0: np.ndarray, zf: np.ndarray, T: float) -> list[Segment]:
     n = z0.shape[0]
     a = (zf[0] - z0[0]) / T
     d = T / (n - 1)
-    basis = [(lambda k: (lambda t: ((np.asarray(t) >= k * d) & (np.asarray(t) < (k + 1) * d)).astype(float)))(k) for k in range(n - 1)]
+    basis = [(lambda k: lambda t: ((np.asarray(t) >= k * d) & (np.asarray(t) < (k + 1) * d)).astype(float))(k) for k in range(n - 1)]
     free, M = _chain_response(a, T, z0[1:], basis, [k * d for k in range(1, n - 1)])
     c = np.linalg.solve(M, zf[1:] - free)
     return [Segment(d, _constant(a, float(ck))) for ck in c]
@@ -229,7 +231,7 @@ def plan_piecewise(z0, zf, T: float = 6.0, min_dz1: float = 0.5, z1_detour: floa
 def sinusoidal_change(a: float, b: float, k: int, w: float) -> float:
     """Change of z_{k+2} over one period T = 2 pi / w of v1 = a sin(w t), v2 = b cos(k w t)."""
     T = 2.0 * math.pi / w
-    return a ** k * b * T / (math.factorial(k) * (2.0 * w) ** k)
+    return a**k * b * T / (math.factorial(k) * (2.0 * w) ** k)
 
 
 def _integrate(z0: np.ndarray, seg: Segment) -> np.ndarray:
@@ -280,6 +282,7 @@ def simulate_plan(p: Plan, z0, chart: ChainedChart | None = None, dense: bool = 
     state = np.concatenate([z, np.zeros(m)])
     sols, t0 = [], 0.0
     for seg in p.segments:
+
         def rhs(t, s, seg=seg):
             v1, v2 = seg.v(t)
             zz = s[:n]
@@ -391,8 +394,9 @@ def sampled_inputs(p: Plan, z0, chart: ChainedChart, dt: float) -> np.ndarray:
     return input_sampler(p, z0, chart)(dt, 1.0)
 
 
-def _refine_inputs(p: Plan, chart: ChainedChart, todo: list[_Piece], budget: list[int], tol: float,
-                   known: np.ndarray | None = None) -> list[tuple[_Piece, np.ndarray]]:
+def _refine_inputs(
+    p: Plan, chart: ChainedChart, todo: list[_Piece], budget: list[int], tol: float, known: np.ndarray | None = None
+) -> list[tuple[_Piece, np.ndarray]]:
     """Pieces of p's chained trajectory with the physical inputs u = chart.inputs(z, v) at
     their nodes ((N, m) each), bisected until u is resolved to `tol` as well (z on the halves
     of a piece is its resolved interpolant there, v is evaluated afresh); in time order.
@@ -522,7 +526,7 @@ def _sampler(p: Plan, done: list[tuple[_Piece, np.ndarray]]) -> Callable[[float,
             for j in range(piece[c0], piece[c1 - 1] + 1):
                 lo, hi = max(bounds[j], c0), min(bounds[j + 1], c1)
                 if lo < hi:
-                    Ul[lo:hi] = (A[j].T @ T[:, lo - c0:hi - c0]).T
+                    Ul[lo:hi] = (A[j].T @ T[:, lo - c0 : hi - c0]).T
         # U(g_{k+1}) - U(g_k), with the piece offsets apart (0 within a piece)
         return ((U0[piece[1:]] - U0[piece[:-1]]) + (Ul[1:] - Ul[:-1])) / dt
 

@@ -124,8 +124,16 @@ class SigmaExponentialAgent(ClassicalAgent):
 
     name = "exponential"
 
-    def __init__(self, constants: EnvConstants, chart: ChainedChart, k: float = 1.0, poles: tuple[float, ...] | None = None, z1_min: float = 0.3, xi_max: float | None = None,
-                 peak_max: float = 8.0) -> None:
+    def __init__(
+        self,
+        constants: EnvConstants,
+        chart: ChainedChart,
+        k: float = 1.0,
+        poles: tuple[float, ...] | None = None,
+        z1_min: float = 0.3,
+        xi_max: float | None = None,
+        peak_max: float = 8.0,
+    ) -> None:
         super().__init__(constants)
         self.chart = chart
         n = chart.n

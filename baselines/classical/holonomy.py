@@ -143,7 +143,9 @@ class HolonomyPPRAgent(ClassicalAgent):
 
     name = "holonomy"
 
-    def __init__(self, constants: EnvConstants, period: float = 4.0, approach_speed: float = 0.5, heading: float = 0.0, delta_max: float = 4.0, probe_speed: float = 0.5) -> None:
+    def __init__(
+        self, constants: EnvConstants, period: float = 4.0, approach_speed: float = 0.5, heading: float = 0.0, delta_max: float = 4.0, probe_speed: float = 0.5
+    ) -> None:
         super().__init__(constants)
         p = constants.params
         self.l, self.alpha = float(p.l), ppr_alpha(float(p.l), float(p.w))
@@ -448,8 +450,20 @@ class HolonomyLiftAgent(ClassicalAgent):
 
     name = "holonomy+lift"
 
-    def __init__(self, constants: EnvConstants, goal=None, k_p: float = 25.0, k_d: float = 10.0, t_min: float = 1.0, accel_fraction: float = 0.5,
-                 theta_tol: float = 1e-3, max_corrections: int = 3, settle: float = 1e-3, settle_timeout: float = 2.0, delta_max: float = math.pi) -> None:
+    def __init__(
+        self,
+        constants: EnvConstants,
+        goal=None,
+        k_p: float = 25.0,
+        k_d: float = 10.0,
+        t_min: float = 1.0,
+        accel_fraction: float = 0.5,
+        theta_tol: float = 1e-3,
+        max_corrections: int = 3,
+        settle: float = 1e-3,
+        settle_timeout: float = 2.0,
+        delta_max: float = math.pi,
+    ) -> None:
         super().__init__(constants)
         from nonholonomic_envs.systems.space_robot import SpaceRobot
         from nonholonomic_envs.systems.space_robot_dynamics import SpaceRobotDynamic

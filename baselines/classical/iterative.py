@@ -266,8 +266,8 @@ class IterativeAgent(OpenLoopAgent):
 
 # ----- the systems' charts --------------------------------------------------------------------
 from baselines.classical.car import CarChart, _CarDecode  # noqa: E402
-from baselines.classical.openloop import UnicycleChart  # noqa: E402
 from baselines.classical.chained import IdentityChart  # noqa: E402
+from baselines.classical.openloop import UnicycleChart  # noqa: E402
 from baselines.classical.trailer import _TrailerDecode, trailer_chart  # noqa: E402
 
 

@@ -208,7 +208,8 @@ class TrailerChart(ChainedChart):
                 pos = (X[:, 0], Y[:, 0])
                 # curvature of the car's path: (x'y'' - y'x'') / |p'|^3
                 ddX, ddY = jets.deriv(dX), jets.deriv(dY)
-                kappa = jets.mul(jets.mul(dX[:, : ddX.shape[-1]], ddY) - jets.mul(dY[:, : ddX.shape[-1]], ddX), jets.mul(jets.mul(inv, inv), inv)[:, : ddX.shape[-1]])
+                k2 = ddX.shape[-1]
+                kappa = jets.mul(jets.mul(dX[:, :k2], ddY) - jets.mul(dY[:, :k2], ddX), jets.mul(jets.mul(inv, inv), inv)[:, :k2])
                 break
             X = X[:, :-1] + self.lengths[i - 1] * Tx
             Y = Y[:, :-1] + self.lengths[i - 1] * Ty
@@ -219,7 +220,7 @@ class TrailerChart(ChainedChart):
             th[:, i - 1] = th[:, i] + wrap(thetas[i - 1] - thetas[i])
         lk = self.l * kappa[:, 0]
         phi = np.arctan(lk)
-        dphi = self.l * kappa[:, 1] / (1.0 + lk ** 2) if top is not None else None
+        dphi = self.l * kappa[:, 1] / (1.0 + lk**2) if top is not None else None
         q = np.concatenate([pos[0][:, None], pos[1][:, None], phi[:, None], th], axis=-1)
         return q, phi, dphi
 
@@ -255,7 +256,7 @@ class TrailerChart(ChainedChart):
         """
         _, _, psi, beta = self.shape_coords(q)
         c = np.cos(psi)
-        d = 1.0 / c ** 2
+        d = 1.0 / c**2
         total = d.copy()
         tail = c
         for i in range(self.N, -1, -1):  # z coordinate driven by beta_i

@@ -226,7 +226,8 @@ class RTRAgent(ClassicalAgent):
 
     name = "rtr"
 
-    def __init__(self, constants: EnvConstants, k_theta: float = 2.0, k_p: float = 1.0, tol_theta: float = 1e-3, tol_p: float = 1e-3, signed: bool = True) -> None:
+    def __init__(self, constants: EnvConstants, k_theta: float = 2.0, k_p: float = 1.0, tol_theta: float = 1e-3, tol_p: float = 1e-3,
+                 signed: bool = True) -> None:
         super().__init__(constants)
         self.signed = bool(signed)
         self.k_theta, self.k_p, self.tol_theta, self.tol_p = float(k_theta), float(k_p), float(tol_theta), float(tol_p)

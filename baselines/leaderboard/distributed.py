@@ -32,7 +32,6 @@ the default install imports it.
 
 from __future__ import annotations
 
-import importlib
 import os
 import socket
 import sys

@@ -54,7 +54,7 @@ import numpy as np
 
 from baselines.agents import AgentEntry, EnvConstants, agents_for, constants_of, make_agent
 from baselines.leaderboard import metrics as M
-from baselines.leaderboard.suites import CellSpec, LeaderboardConfig, TOLERANCE_LEVELS, make_env, resolve
+from baselines.leaderboard.suites import TOLERANCE_LEVELS, CellSpec, LeaderboardConfig, make_env, resolve
 
 __all__ = [
     "Rollout",
@@ -493,7 +493,8 @@ def _variant_label(variant: dict[str, Any]) -> str:
     return ",".join(f"{k}={v}" for k, v in sorted(variant.items()))
 
 
-def evaluate_cell(spec: CellSpec, agent_name: str, entry: AgentEntry, variant: dict[str, Any], progress: Callable[[int], None] | None = None) -> tuple[dict[str, Any], str]:
+def evaluate_cell(spec: CellSpec, agent_name: str, entry: AgentEntry, variant: dict[str, Any],
+                  progress: Callable[[int], None] | None = None) -> tuple[dict[str, Any], str]:
     """(payload, agent version) of one cell; an exception inside the agent is recorded, not raised."""
     env = make_env(spec.env_id, {**spec.env_kwargs, **variant})
     t0 = time.perf_counter()
@@ -626,8 +627,7 @@ def plan_cells(
                 left = sorted({a.name for a, _ in chosen} & slow)
                 chosen = [(a, v) for a, v in chosen if a.name not in slow]
                 if left:
-                    notes.append(f"{env_id}: {', '.join(left)} only in the full run (full_run_agents in {config.path}; "
-                                 "run --full or name them with --agents)")
+                    notes.append(f"{env_id}: {', '.join(left)} only in the full run (full_run_agents in {config.path}; run --full or name them with --agents)")
         if not chosen:
             notes.append(f"{env_id}: no applicable agent selected; skipped")
             continue
@@ -723,15 +723,26 @@ def run_leaderboard(
     if ray_address is not False:
         from baselines.leaderboard.distributed import run_leaderboard_ray
 
-        return run_leaderboard_ray(config, out, env_ids=env_ids, agent_names=agent_names, suites=suites, episodes=episodes,
-                                   include_builtins=include_builtins, progress=progress, force=force, log=log,
-                                   address=ray_address, plugins=plugins, full=full)
+        return run_leaderboard_ray(
+            config,
+            out,
+            env_ids=env_ids,
+            agent_names=agent_names,
+            suites=suites,
+            episodes=episodes,
+            include_builtins=include_builtins,
+            progress=progress,
+            force=force,
+            log=log,
+            address=ray_address,
+            plugins=plugins,
+            full=full,
+        )
     t0 = time.perf_counter()
     cells, notes = plan_cells(config, env_ids, agent_names, suites, include_builtins, full)
     stats = RunStats(notes=notes)
     store = CellStore(out)
     store.clean_temporaries()
-    specs = stats.specs
     versions: dict[tuple[str, str, str], str] = {}
     results: list[CellResult] = []
     bar = _Progress(len(cells), progress)
@@ -757,8 +768,14 @@ def run_leaderboard(
 
 
 def triage_cell(
-    c: PlannedCell, config: LeaderboardConfig, episodes: int | None, store: CellStore, stats: RunStats,
-    versions: dict[tuple[str, str, str], str], force: bool, log: Callable[[str], None] | None,
+    c: PlannedCell,
+    config: LeaderboardConfig,
+    episodes: int | None,
+    store: CellStore,
+    stats: RunStats,
+    versions: dict[tuple[str, str, str], str],
+    force: bool,
+    log: Callable[[str], None] | None,
 ) -> tuple[CellSpec, str, CellResult | None]:
     """(spec, agent version, the reusable cell or None) of a planned cell; records reuse in stats."""
     key = (c.env_id, c.agent, c.suite)
@@ -796,7 +813,7 @@ def _agent_version_for(c: PlannedCell, spec: CellSpec, cache: dict[tuple[str, st
         try:
             agent = make_agent(c.agent, agent_constants(env, spec))
             cache[key] = agent_version(agent)
-        except Exception as exc:  # an agent that cannot be built: its cell records the error
+        except Exception:  # an agent that cannot be built: its cell records the error
             cache[key] = "unbuilt"
         finally:
             env.close()

@@ -210,10 +210,10 @@ def _final_metrics(summary: dict[str, Any], run_dir: Path) -> dict[str, Any]:
 def run_trial(config: dict[str, Any], trials: Sequence[dict[str, Any]] = ()) -> None:
     """Tune function trainable: one `train` run, trial `trials[config["trial"]]` (or `config`
     itself when no list is bound); reports after each fixed-set evaluation."""
-    import nonholonomic_envs  # noqa: F401  (registers the envs in this worker)
     from ray import tune
     from stable_baselines3.common.callbacks import BaseCallback
 
+    import nonholonomic_envs  # noqa: F401  (registers the envs in this worker)
     from baselines.sb3.train import _latest_checkpoint, train
 
     t = trials[int(config["trial"])] if trials else config
@@ -432,7 +432,8 @@ def _markdown(spec: dict[str, Any], rows: list[dict[str, Any]], per_variant: lis
         per_seed = ", ".join(f"s{x['seed']}: {_fmt(x['final_success_rate'], True)}" if x["status"] == "finished" else f"s{x['seed']}: {x['status']}"
                              for x in pv["runs"])
         lines.append(f"| `{r['variant']}` | {r['finished']} / {r['seeds']} | {_fmt(r['success_mean'], True)} ± {_fmt(r['success_std'], True)} "
-                     f"[{_fmt(r['success_min'], True)}–{_fmt(r['success_max'], True)}] | {_fmt(r['wall_time_s_mean'])} ± {_fmt(r['wall_time_s_std'])} | {per_seed} |")
+                     f"[{_fmt(r['success_min'], True)}–{_fmt(r['success_max'], True)}] | "
+                     f"{_fmt(r['wall_time_s_mean'])} ± {_fmt(r['wall_time_s_std'])} | {per_seed} |")
     lines += ["", "Learning curves (fixed-set success rate over training steps, every seed and their mean at each step): `learning_curves.png`.", ""]
     return "\n".join(lines)
 
@@ -454,8 +455,7 @@ def _plot(png: Path, spec: dict[str, Any], per_variant: list[dict[str, Any]]) ->
             # mean at each evaluation step over the seeds that reached it (ASHA stops some early)
             steps_all = sorted(set().union(*(set(s) for s, _ in curves)))
             m = [np.mean([r[s.index(c)] for s, r in curves if c in s]) for c in steps_all]
-            ax.plot(steps_all, 100 * np.asarray(m), "o-", color=color, ms=3, lw=1.8,
-                    label=f"{pv['variant']} (mean of {len(curves)} seeds)")
+            ax.plot(steps_all, 100 * np.asarray(m), "o-", color=color, ms=3, lw=1.8, label=f"{pv['variant']} (mean of {len(curves)} seeds)")
     ax.set_xlabel("training steps")
     ax.set_ylabel("success on the fixed set [%]")
     ax.set_ylim(-3, 103)

@@ -464,11 +464,12 @@ def train(
     import torch
 
     torch.set_num_threads(1)  # the machine is shared; one core per run
-    import nonholonomic_envs  # noqa: F401
     from stable_baselines3 import HerReplayBuffer
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
     from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    import nonholonomic_envs  # noqa: F401
 
     cls = _algo_class(algo)
     cfg_path = Path(config) if config is not None else config_path(algo)

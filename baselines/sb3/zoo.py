@@ -344,17 +344,22 @@ def reevaluate(zoo_dir: Path = ZOO_DIR, write: bool = False) -> dict[str, list[s
 def write_table(zoo_dir: Path = ZOO_DIR) -> str:
     """Rewrite the results table of the zoo README (between the TABLE markers)."""
     zoo_dir = Path(zoo_dir)
-    rows = ["| env | model | algo | env kwargs | seed | timesteps | wall time | success, deterministic | success, stochastic | median final error (det.) | command |",
-            "|---|---|---|---|---|---|---|---|---|---|---|"]
+    rows = [
+        "| env | model | algo | env kwargs | seed | timesteps | wall time | success, deterministic | success, stochastic "
+        "| median final error (det.) | command |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for m in _manifest(zoo_dir)["models"]:
         d = zoo_dir / m["dir"]
         s = json.loads((d / "summary.json").read_text())
         ev = json.loads((d / "eval.json").read_text())
         kw = ", ".join(f"{k}={v}" for k, v in m["env_kwargs"].items()) or "-"
-        rows.append(f"| {m['env_id']} | {m['name']} | {m['algo']} | {kw} | {s['seed']} | {s['timesteps']:,} | "
-                    f"{s['wall_time_s'] / 60:.1f} min | {100 * ev['success_rate']:.0f} % of {ev['n_episodes']} | "
-                    f"{'-' if not ev.get('stochastic') else format(100 * ev['stochastic']['success_rate'], '.0f') + ' %'} | "
-                    f"{ev['median_final_error']:.3g} | `{s['command']}` |")
+        rows.append(
+            f"| {m['env_id']} | {m['name']} | {m['algo']} | {kw} | {s['seed']} | {s['timesteps']:,} | "
+            f"{s['wall_time_s'] / 60:.1f} min | {100 * ev['success_rate']:.0f} % of {ev['n_episodes']} | "
+            f"{'-' if not ev.get('stochastic') else format(100 * ev['stochastic']['success_rate'], '.0f') + ' %'} | "
+            f"{ev['median_final_error']:.3g} | `{s['command']}` |"
+        )
     table = "\n".join(rows)
     readme = zoo_dir / "README.md"
     text = readme.read_text() if readme.exists() else "# Model zoo\n\n<!-- TABLE -->\n<!-- /TABLE -->\n"

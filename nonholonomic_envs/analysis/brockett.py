@@ -21,7 +21,6 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-import sympy as sp
 
 from nonholonomic_envs.analysis.filtration import generators
 from nonholonomic_envs.analysis.lie import FieldJets
@@ -78,7 +77,14 @@ def brockett(target, x_e: Sequence[float] | None = None, u_e: Sequence[float] | 
     rank_G = int(np.linalg.matrix_rank(B, tol=1e-9 * max(1.0, np.abs(B).max(initial=0.0))))
     residual = f0 + B @ u
     if np.linalg.norm(residual) > 1e-9 * max(1.0, np.linalg.norm(f0)):
-        return BrockettResult(None, f"x_e is not an equilibrium for u_e (|f + G u_e| = {np.linalg.norm(residual):.3g}); stabilization of a point needs one", x.tolist(), rank_G, n, m)
+        return BrockettResult(
+            None,
+            f"x_e is not an equilibrium for u_e (|f + G u_e| = {np.linalg.norm(residual):.3g}); stabilization of a point needs one",
+            x.tolist(),
+            rank_G,
+            n,
+            m,
+        )
     if not gens.has_drift:
         if rank_G == m:
             if m == n:
@@ -93,7 +99,14 @@ def brockett(target, x_e: Sequence[float] | None = None, u_e: Sequence[float] | 
                 n,
                 m,
             )
-        return BrockettResult(None, f"the fields are dependent at x_e (rank G = {rank_G} < m = {m}): Theorem 4 is not decided by the independence argument here", x.tolist(), rank_G, n, m)
+        return BrockettResult(
+            None,
+            f"the fields are dependent at x_e (rank G = {rank_G} < m = {m}): Theorem 4 is not decided by the independence argument here",
+            x.tolist(),
+            rank_G,
+            n,
+            m,
+        )
     kin = _kinematic_model(gens.system)
     if kin is not None:
         k = brockett(kin, x[: kin.n])
@@ -112,7 +125,9 @@ def brockett(target, x_e: Sequence[float] | None = None, u_e: Sequence[float] | 
     Jx = Jf + sum(u[j] * Jg[j] for j in range(m))
     J = np.hstack([Jx, B])
     if np.linalg.matrix_rank(J) == n:
-        return BrockettResult(True, "the map (x, u) -> f(x) + G(x) u is a submersion at (x_e, u_e): its image contains a neighbourhood of 0", x.tolist(), rank_G, n, m)
+        return BrockettResult(
+            True, "the map (x, u) -> f(x) + G(x) u is a submersion at (x_e, u_e): its image contains a neighbourhood of 0", x.tolist(), rank_G, n, m
+        )
     return BrockettResult(None, "with drift and a rank-deficient Jacobian of (x, u) -> f + G u, this test does not decide Theorem 4", x.tolist(), rank_G, n, m)
 
 

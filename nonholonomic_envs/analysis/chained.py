@@ -30,8 +30,8 @@ import numpy as np
 import sympy as sp
 
 from nonholonomic_envs.analysis.filtration import RANK_TOL, Generators, _RankAccumulator, generators, sample_points
-from nonholonomic_envs.analysis.lie import FieldJets, Word, lie_derivative, lyndon_words, word_length, word_str
-from nonholonomic_envs.systems.base import SymbolicModel, System, batched_lambdify
+from nonholonomic_envs.analysis.lie import FieldJets, Word, lie_derivative, lyndon_words, word_length
+from nonholonomic_envs.systems.base import SymbolicModel, batched_lambdify
 
 __all__ = [
     "chained_form_model",

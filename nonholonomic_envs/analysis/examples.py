@@ -15,7 +15,6 @@ toolkit treats them exactly like the registered systems:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

@@ -36,7 +36,6 @@ from typing import Any, Sequence
 import numpy as np
 import sympy as sp
 
-from nonholonomic_envs.analysis.jets import JetEvaluationError
 from nonholonomic_envs.analysis.lie import FieldJets, Word, lie_bracket, lie_derivative, lyndon_words, symbolic_word, word_length, word_str
 from nonholonomic_envs.systems.base import SymbolicModel, System
 
@@ -496,7 +495,8 @@ class Involutivity:
     offending: list[tuple[int, int]]
 
 
-def is_involutive(fields: Sequence[sp.Matrix], q: Sequence[sp.Symbol], at: Sequence[float] | None = None, samples: int = 3, seed: int = 0, angle_mask: Sequence[bool] | None = None, tol: float = RANK_TOL) -> Involutivity:
+def is_involutive(fields: Sequence[sp.Matrix], q: Sequence[sp.Symbol], at: Sequence[float] | None = None, samples: int = 3,
+                  seed: int = 0, angle_mask: Sequence[bool] | None = None, tol: float = RANK_TOL) -> Involutivity:
     """Is span{fields} closed under brackets (section 7.3.1)? Numeric, at random points or `at`.
 
     Returns the pairs (i, j) whose bracket leaves the span. At a point, involutivity of a

@@ -85,7 +85,10 @@ def report(
             out["sufficient_condition_special_form"] = {"satisfied": None, "reason": str(exc)}
     else:
         out["chained_form_convertible"] = False
-        out["murray"] = {"convertible": False, "reason": "the chained form (7.45) is a driftless two-input form; this system has " + (f"m = {gens.m}" if not gens.has_drift else "a drift")}
+        out["murray"] = {
+            "convertible": False,
+            "reason": "the chained form (7.45) is a driftless two-input form; this system has " + (f"m = {gens.m}" if not gens.has_drift else "a drift"),
+        }
     # stabilizability at the point (or the origin)
     x_e = np.zeros(gens.n) if at is None else np.asarray(at, dtype=float)
     try:

@@ -77,7 +77,10 @@ def run(args: argparse.Namespace) -> int:
         extra = f" = ({', '.join(fields[b])})" if b in fields else ""
         print(f"    {b}{extra}")
     print(f"  growth vector r = {tuple(rep['growth_vector'])}, relative growth vector sigma = {tuple(rep['relative_growth_vector'])}")
-    print(f"  degree of nonholonomy kappa = {rep['degree_of_nonholonomy']}, dim Delta_C = {rep['accessibility_rank']} (accessible: {_fmt_bool(rep['accessible'])})")
+    print(
+        f"  degree of nonholonomy kappa = {rep['degree_of_nonholonomy']}, dim Delta_C = {rep['accessibility_rank']} "
+        f"(accessible: {_fmt_bool(rep['accessible'])})"
+    )
     if rep.get("regular") is not None:
         print(f"  filtration regular {'near the point' if not rep['generic'] else 'at the samples'}: {_fmt_bool(rep['regular'])}")
     print(f"  class: {rep['classification']}, integrable constraints p = {rep['integrable_constraints']}")

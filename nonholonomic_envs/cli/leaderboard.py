@@ -34,16 +34,25 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=None, metavar="N", help="random starts per env besides the named cases (default: from the config)")
     p.add_argument("--out", type=Path, default=Path("leaderboard"), help="output directory (default: leaderboard/)")
     p.add_argument("--config", type=Path, default=None, help="suites YAML (default: configs/leaderboard.yaml)")
-    p.add_argument("--plugin", nargs="+", default=[], metavar="MODULE", help="import MODULE (or MODULE:FUNCTION, then call it) first, e.g. to register your own agents")
+    p.add_argument(
+        "--plugin", nargs="+", default=[], metavar="MODULE", help="import MODULE (or MODULE:FUNCTION, then call it) first, e.g. to register your own agents"
+    )
     p.add_argument("--include-builtins", action="store_true", help="also evaluate the builtin zero and random agents")
-    p.add_argument("--full", action="store_true",
-                   help="the full run: also the envs and agents the config keeps out of the default run (in_default_run, full_run_agents)")
+    p.add_argument(
+        "--full", action="store_true", help="the full run: also the envs and agents the config keeps out of the default run (in_default_run, full_run_agents)"
+    )
     p.add_argument("--force", action="store_true", help="recompute every cell even if a valid one exists")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    p.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
-                   help="run each cell as a Ray task: alone, on a new local Ray instance with this machine's CPUs; with "
-                        "ADDRESS ('auto' or HOST:PORT of `ray start --head`), on that cluster (needs the distributed extra)")
+    p.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="ADDRESS",
+        help="run each cell as a Ray task: alone, on a new local Ray instance with this machine's CPUs; with "
+        "ADDRESS ('auto' or HOST:PORT of `ray start --head`), on that cluster (needs the distributed extra)",
+    )
     return p
 
 
@@ -99,9 +108,19 @@ def run(args: argparse.Namespace) -> int:
     log = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
     try:
         cells, stats = run_leaderboard(
-            config, args.out, env_ids=args.envs, agent_names=args.agents, suites=args.suite, episodes=args.episodes,
-            include_builtins=args.include_builtins, progress=not args.no_progress, force=args.force, log=log,
-            ray_address=ray_address, plugins=args.plugin, full=args.full,
+            config,
+            args.out,
+            env_ids=args.envs,
+            agent_names=args.agents,
+            suites=args.suite,
+            episodes=args.episodes,
+            include_builtins=args.include_builtins,
+            progress=not args.no_progress,
+            force=args.force,
+            log=log,
+            ray_address=ray_address,
+            plugins=args.plugin,
+            full=args.full,
         )
     except RuntimeError as exc:
         from baselines.leaderboard.distributed import ClusterError
@@ -117,9 +136,11 @@ def run(args: argparse.Namespace) -> int:
     command = canonical_command(args)
     paths = write_report(cells, stats.specs, args.out, plots=not args.no_plots, command=command)
     failed = [c for c in cells if not c.ok]
-    print(f"{len(cells)} cells ({len(stats.computed)} computed, {len(stats.reused)} reused"
-          + (f", {len(stats.recomputed)} stale or corrupt recomputed" if stats.recomputed else "")
-          + f") in {stats.wall_time:.1f} s; wrote {paths['markdown']}, {paths['csv']} and {paths['excerpt']}")
+    print(
+        f"{len(cells)} cells ({len(stats.computed)} computed, {len(stats.reused)} reused"
+        + (f", {len(stats.recomputed)} stale or corrupt recomputed" if stats.recomputed else "")
+        + f") in {stats.wall_time:.1f} s; wrote {paths['markdown']}, {paths['csv']} and {paths['excerpt']}"
+    )
     for c in failed:
         print(f"warning: {c.env_id} {c.agent} {c.suite}: agent failed: {c.payload['message'].splitlines()[0]}", file=sys.stderr)
     return 0

@@ -315,15 +315,25 @@ def reproduce_space_robot(out: Path, fast: bool) -> dict[str, Any]:
     gamma = float(qf[0] - theta1_t1)
     delta, cycles = float(agent.delta[0]), int(agent.cycles[0])
     # independent check of phase 1: solve_ivp of (7.52)-(7.54) under u = (1, -1) until the shape
-    ivp = solve_ivp(lambda tt, x: [float(system.s(x[None])[0] @ [1.0, -1.0]), 1.0, -1.0], (0.0, math.radians(60.0)), q0, method="DOP853", rtol=1e-12, atol=1e-13)
+    ivp = solve_ivp(lambda tt, x: [float(system.s(x[None])[0] @ [1.0, -1.0]), 1.0, -1.0], (0.0, math.radians(60.0)), q0,
+                    method="DOP853", rtol=1e-12, atol=1e-13)
     final_err = np.degrees(np.abs((q[-1] - qf + np.pi) % (2 * np.pi) - np.pi))
     res = {
-        "q0_deg": list(SPACE_Q0_DEG), "qf_deg": list(SPACE_QF_DEG), "dt": dt, "k_phi": agent.k_phi, "k_theta": agent.k_theta,
-        "t1": t1, "theta1_t1_deg": math.degrees(theta1_t1),
-        "t1_continuous": math.radians(60.0), "theta1_t1_deg_solve_ivp": math.degrees(ivp.y[0, -1]),
-        "holonomy_needed_deg": math.degrees(gamma), "delta_deg": math.degrees(delta), "n_cycles": cycles,
+        "q0_deg": list(SPACE_Q0_DEG),
+        "qf_deg": list(SPACE_QF_DEG),
+        "dt": dt,
+        "k_phi": agent.k_phi,
+        "k_theta": agent.k_theta,
+        "t1": t1,
+        "theta1_t1_deg": math.degrees(theta1_t1),
+        "t1_continuous": math.radians(60.0),
+        "theta1_t1_deg_solve_ivp": math.degrees(ivp.y[0, -1]),
+        "holonomy_needed_deg": math.degrees(gamma),
+        "delta_deg": math.degrees(delta),
+        "n_cycles": cycles,
         "holonomy_per_cycle_deg": math.degrees(space_square_holonomy(system, qf[1:], delta)),
-        "final_error_deg": float(np.linalg.norm(final_err)), "duration": float(t[-1]),
+        "final_error_deg": float(np.linalg.norm(final_err)),
+        "duration": float(t[-1]),
     }
     out.mkdir(parents=True, exist_ok=True)
     names = ("theta_1", "phi_1", "phi_2")
@@ -332,21 +342,35 @@ def reproduce_space_robot(out: Path, fast: bool) -> dict[str, Any]:
         fig, ax = plt.subplots(figsize=(6.4, 4))
         for j in range(3):
             ax.plot(t[mask], np.degrees(q[mask, j]), label=names[j])
-        ax.set_xlabel("t [s]"); ax.set_ylabel("[deg]"); ax.grid(alpha=0.3); ax.legend(fontsize=8)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("[deg]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
         ax.set_title(title, fontsize=9)
-        fig.tight_layout(); fig.savefig(out / fname, dpi=100); plt.close(fig)
+        fig.tight_layout()
+        fig.savefig(out / fname, dpi=100)
+        plt.close(fig)
 
     idx = np.arange(len(t))
-    evolution(idx <= k1, "space_robot_phase1.png", f"Three-body space robot, phase 1 (cf. Fig. 7.15): t1 = {t1:.3f} s, theta_1(t1) = {math.degrees(theta1_t1):.2f} deg")
+    evolution(
+        idx <= k1,
+        "space_robot_phase1.png",
+        f"Three-body space robot, phase 1 (cf. Fig. 7.15): t1 = {t1:.3f} s, theta_1(t1) = {math.degrees(theta1_t1):.2f} deg",
+    )
     evolution(idx >= k1, "space_robot_phase2.png", f"Phase 2 (cf. Fig. 7.17): {cycles} square cycle(s) of side {math.degrees(delta):.2f} deg")
     fig, ax = plt.subplots(figsize=(6.4, 4))
     ds = np.radians(np.linspace(-180, 180, 181))
     ax.plot(np.degrees(ds), [math.degrees(space_square_holonomy(system, qf[1:], d)) for d in ds], color="tab:purple", label="one square cycle")
     ax.axhline(math.degrees(gamma) / cycles, color="0.5", ls="--", lw=1, label=f"needed per cycle: {math.degrees(gamma):.2f}/{cycles} deg")
     ax.plot([math.degrees(delta)], [res["holonomy_per_cycle_deg"]], "o", color="tab:red", label=f"Delta = {math.degrees(delta):.2f} deg")
-    ax.set_xlabel("Delta [deg]"); ax.set_ylabel("holonomy angle of theta_1 [deg]"); ax.grid(alpha=0.3); ax.legend(fontsize=8)
+    ax.set_xlabel("Delta [deg]")
+    ax.set_ylabel("holonomy angle of theta_1 [deg]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
     ax.set_title("Holonomy angle vs square side from phi_f = (30, -30) deg (cf. Fig. 7.16)", fontsize=9)
-    fig.tight_layout(); fig.savefig(out / "space_robot_holonomy.png", dpi=100); plt.close(fig)
+    fig.tight_layout()
+    fig.savefig(out / "space_robot_holonomy.png", dpi=100)
+    plt.close(fig)
     fig, ax = plt.subplots(figsize=(6.4, 6.4))
     frames = np.unique(np.concatenate([np.linspace(0, k1, 6).astype(int), np.linspace(k1, len(t) - 1, 9).astype(int)]))
     cmap = plt.get_cmap("viridis")
@@ -354,9 +378,14 @@ def reproduce_space_robot(out: Path, fast: bool) -> dict[str, Any]:
         pts = _chain_points(system, q[i])
         ax.plot(pts[:, 0], pts[:, 1], "-o", color=cmap(n_f / max(1, len(frames) - 1)), lw=2, ms=3, alpha=0.8)
         ax.text(*(0.5 * (pts[0] + pts[1])), str(n_f + 1), fontsize=8)
-    ax.set_aspect("equal"); ax.grid(alpha=0.3); ax.set_xlabel("x [m]"); ax.set_ylabel("y [m]")
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
     ax.set_title("Stroboscopic view (cf. Fig. 7.18); labels on body 1", fontsize=9)
-    fig.tight_layout(); fig.savefig(out / "space_robot_strobe.png", dpi=100); plt.close(fig)
+    fig.tight_layout()
+    fig.savefig(out / "space_robot_strobe.png", dpi=100)
+    plt.close(fig)
     res["figures"] = ["space_robot_phase1.png", "space_robot_holonomy.png", "space_robot_phase2.png", "space_robot_strobe.png"]
     return res
 
@@ -400,8 +429,10 @@ def _summary(data: dict) -> list[str]:
         lines.append(f"ppr delta {ppr['delta']:.5f}  gamma at delta {ppr['gamma_at_delta_deg']:.5f} deg  final error {ppr['final_error']:.3g}")
     sr = data.get("space_robot")
     if sr:
-        lines.append(f"space robot t1 {sr['t1']:.3f} s  theta1(t1) {sr['theta1_t1_deg']:.3f} deg  holonomy needed {sr['holonomy_needed_deg']:.3f} deg  "
-                     f"delta {sr['delta_deg']:.3f} deg x {sr['n_cycles']}  final error {sr['final_error_deg']:.3g} deg")
+        lines.append(
+            f"space robot t1 {sr['t1']:.3f} s  theta1(t1) {sr['theta1_t1_deg']:.3f} deg  holonomy needed {sr['holonomy_needed_deg']:.3f} deg  "
+            f"delta {sr['delta_deg']:.3f} deg x {sr['n_cycles']}  final error {sr['final_error_deg']:.3g} deg"
+        )
     for k, v in data.get("skipped", {}).items():
         lines.append(f"skipped {k}: {v}")
     return lines

@@ -49,8 +49,9 @@ def run(args: argparse.Namespace) -> int:
 
     require_ray()
     try:
-        from baselines.sb3.sweep import sweep
         import stable_baselines3  # noqa: F401
+
+        from baselines.sb3.sweep import sweep
     except ImportError as exc:  # pragma: no cover - depends on the installed extras
         raise ValueError(f"sweep needs stable-baselines3 and torch: pip install -e '.[train,distributed]' ({exc})") from exc
     res = sweep(

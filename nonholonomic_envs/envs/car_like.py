@@ -39,7 +39,9 @@ class SteeredStabilization(PointStabilization):
         self.phi_max = float(system.params.phi_max)
         i = self.phi_index
         if max(abs(self.start_low[i]), abs(self.start_high[i])) > self.phi_max:
-            raise ValueError(f"start_low/start_high of phi must lie within the steering stop phi_max={self.phi_max:g}, got [{self.start_low[i]:g}, {self.start_high[i]:g}]")
+            raise ValueError(
+                f"start_low/start_high of phi must lie within the steering stop phi_max={self.phi_max:g}, got [{self.start_low[i]:g}, {self.start_high[i]:g}]"
+            )
         self._check_phi(self.goal, "goal")
         if self.goal_low is not None and max(abs(self.goal_low[i]), abs(self.goal_high[i])) > self.phi_max:
             raise ValueError(f"goal_low/goal_high of phi must lie within the steering stop phi_max={self.phi_max:g}")

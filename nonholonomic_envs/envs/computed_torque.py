@@ -42,7 +42,9 @@ class ComputedTorque(gym.Wrapper, gym.utils.RecordConstructorArgs):
         gym.Wrapper.__init__(self, env)
         plant = env.unwrapped.plant
         if not hasattr(plant, "computed_torque"):
-            raise ValueError(f"ComputedTorque needs a dynamic env (a plant with forces/torques as inputs); {env.spec.id if env.spec else env} has plant {plant!r}")
+            raise ValueError(
+                f"ComputedTorque needs a dynamic env (a plant with forces/torques as inputs); {env.spec.id if env.spec else env} has plant {plant!r}"
+            )
         if not plant.reduced.fully_actuated:
             raise ValueError("ComputedTorque needs G^T S square and invertible (the assumption behind (7.42))")
         m = plant.system.m

@@ -65,10 +65,10 @@ from nonholonomic_envs.envs.tasks import ORDER2_TASK_FIELDS, PointStabilization,
 from nonholonomic_envs.pickling import Rebuildable
 from nonholonomic_envs.scalar import compile_function, provided_by, twin_is_current
 from nonholonomic_envs.systems.base import System, check_positive, check_range, real_array
+from nonholonomic_envs.systems.second_order import SecondOrder
 
 #: Largest accepted control period dt [s].
 MAX_DT = 1.0
-from nonholonomic_envs.systems.second_order import SecondOrder
 
 __all__ = ["NonholonomicEnv", "ENV_OPTIONS", "Transition", "validate_action"]
 
@@ -318,7 +318,8 @@ class NonholonomicEnv(Rebuildable, gym.Env):
         for other in ("u_max", "a_max", "tau_max"):
             if other != name and other in explicit:
                 meaning = {"u_max": "velocity inputs u (order=1)", "a_max": "accelerations a (order=2)", "tau_max": "forces/torques tau (dynamic envs)"}
-                raise ValueError(f"{other} bounds the {meaning[other]}; this env's actions are bounded by {name} (order={self.order}), the only action bound allowed here")
+                raise ValueError(f"{other} bounds the {meaning[other]}; this env's actions are bounded by {name} "
+                                 f"(order={self.order}), the only action bound allowed here")
         try:
             u_max = real_array(opts[name])
         except (TypeError, ValueError) as exc:
@@ -425,8 +426,16 @@ class NonholonomicEnv(Rebuildable, gym.Env):
         if self.terminate_on_success:
             terminated = terminated | success
         return Transition(
-            state=state_new, t=t_new, reward=reward, terminated=terminated, error=error,
-            success=success, out_of_bounds=oob, singular=singular, fault=fault, e=e,
+            state=state_new,
+            t=t_new,
+            reward=reward,
+            terminated=terminated,
+            error=error,
+            success=success,
+            out_of_bounds=oob,
+            singular=singular,
+            fault=fault,
+            e=e,
         )
 
     def clip_action(self, a: np.ndarray) -> np.ndarray:
@@ -445,16 +454,25 @@ class NonholonomicEnv(Rebuildable, gym.Env):
     # ----- scalar twins of transition/observe (the single env's fast path) ----------------
     #: (object attribute, batched method, scalar twin) pairs the fast path relies on.
     SCALAR_TWINS: ClassVar[tuple[tuple[str, str, str], ...]] = (
-        ("system", "step", "step_scalar"), ("system", "flow", "step_scalar"),
-        ("system", "relative", "relative_scalar"), ("system", "singular", "singular_scalar"),
-        ("task", "error", "error_scalar"), ("task", "observe", "observe_scalar"),
+        ("system", "step", "step_scalar"),
+        ("system", "flow", "step_scalar"),
+        ("system", "relative", "relative_scalar"),
+        ("system", "singular", "singular_scalar"),
+        ("task", "error", "error_scalar"),
+        ("task", "observe", "observe_scalar"),
         ("task", "observe_error", "observe_error_scalar"),
-        ("task", "error_norm", "error_norm_scalar"), ("task", "is_success", "is_success_scalar"),
-        ("task", "out_of_bounds", "out_of_bounds_scalar"), ("task", "reward", "reward_scalar"),
-        ("task", "error_norm", "evaluate_scalar"), ("task", "is_success", "evaluate_scalar"),
-        ("task", "out_of_bounds", "evaluate_scalar"), ("task", "reward", "evaluate_scalar"),
-        ("self", "transition", "transition_scalar"), ("self", "observe", "observe_scalar"),
-        ("self", "clip_action", "clip_action_scalar"), ("self", "step", "_step_scalar"),
+        ("task", "error_norm", "error_norm_scalar"),
+        ("task", "is_success", "is_success_scalar"),
+        ("task", "out_of_bounds", "out_of_bounds_scalar"),
+        ("task", "reward", "reward_scalar"),
+        ("task", "error_norm", "evaluate_scalar"),
+        ("task", "is_success", "evaluate_scalar"),
+        ("task", "out_of_bounds", "evaluate_scalar"),
+        ("task", "reward", "evaluate_scalar"),
+        ("self", "transition", "transition_scalar"),
+        ("self", "observe", "observe_scalar"),
+        ("self", "clip_action", "clip_action_scalar"),
+        ("self", "step", "_step_scalar"),
     )
 
     def _init_scalar_path(self) -> None:
@@ -463,7 +481,9 @@ class NonholonomicEnv(Rebuildable, gym.Env):
         Only the kinematic model (order 1, the plant is the system) has scalar twins."""
         objs = {"self": self, "system": self.system, "task": self.task}
         self._scalar_ok = (
-            self.order == 1 and self.plant is self.system and getattr(self, "goal_mode", None) is None
+            self.order == 1
+            and self.plant is self.system
+            and getattr(self, "goal_mode", None) is None
             and all(twin_is_current(objs[o], [(b, s)]) for o, b, s in self.SCALAR_TWINS)
         )
         # names whose instance-level override (a monkeypatch) must disable the fast path
@@ -573,7 +593,6 @@ class NonholonomicEnv(Rebuildable, gym.Env):
         """Scalar twin of `clip_action` (min(max(a_i, -u_max_i), u_max_i))."""
         return self._clip_action_fn(a)
 
-
     def transition_scalar(self, state: list[float], goal: list[float], t: float, u: list[float]) -> tuple:
         """Scalar twin of `transition` for one configuration: (state, t, reward, terminated,
         e, error, success, out_of_bounds, singular, fault), with Python floats/bools."""
@@ -609,9 +628,7 @@ class NonholonomicEnv(Rebuildable, gym.Env):
         u = self._sc_clip(a)
         # lists from the arrays each step (cheap), so a user's assignment to env.state holds
         goal = self.goal.tolist()
-        state, t, reward, terminated, e, err, success, oob, singular, fault = self.transition_scalar(
-            self.state.tolist(), goal, float(self.t), u
-        )
+        state, t, reward, terminated, e, err, success, oob, singular, fault = self.transition_scalar(self.state.tolist(), goal, float(self.t), u)
         self.state = np.array(state)
         self.t = t
         info = {"error": err, "is_success": success, "t": t, "out_of_bounds": oob}

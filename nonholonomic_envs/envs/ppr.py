@@ -39,7 +39,10 @@ class PPRReconfiguration(PointStabilization):
     def __init__(self, system: System, config=None, **kwargs: Any) -> None:
         given = set(kwargs)
         if given & {"start_low", "start_high"}:
-            raise ValueError("start_low/start_high are not allowed (not used) by the PPR reconfiguration task: the start is determined by the goal (k(q_0) = k(q_f)); set goal, goal_low/goal_high instead")
+            raise ValueError(
+                "start_low/start_high are not allowed (not used) by the PPR reconfiguration task: the start is determined "
+                "by the goal (k(q_0) = k(q_f)); set goal, goal_low/goal_high instead"
+            )
         if "goal" in given and not given & {"goal_low", "goal_high"}:
             kwargs = {**kwargs, "goal_low": None, "goal_high": None}
         super().__init__(system, config, **kwargs)

@@ -20,7 +20,7 @@ Conventions shared by every env of the suite:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from typing import Any, Sequence
 
 import numpy as np

@@ -172,7 +172,8 @@ class PymunkSpaceRobot(Rebuildable):
                     mo = pymunk.SimpleMotor(a, b, 0.0)
                     self.space.add(mo)
                     self.motors.append(mo)
-            assert np.allclose([(self.bodies[i].local_to_world((float(sysm.lengths[i] - sysm.com_offsets[i]), 0.0))) for i in range(self.n - 1)], pts[1:-1], atol=1e-12)
+            ends = [self.bodies[i].local_to_world((float(sysm.lengths[i] - sysm.com_offsets[i]), 0.0)) for i in range(self.n - 1)]
+            assert np.allclose(ends, pts[1:-1], atol=1e-12)
 
     @property
     def theta(self) -> np.ndarray:

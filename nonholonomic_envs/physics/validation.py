@@ -25,7 +25,16 @@ from nonholonomic_envs.physics.space_robot import DEFAULT_ITERATIONS, DEFAULT_SU
 from nonholonomic_envs.systems.space_robot import SpaceRobot
 from nonholonomic_envs.systems.space_robot_dynamics import SpaceRobotDynamics
 
-__all__ = ["joint_profile", "kinematic_cross_check", "torque_sequence", "simulate_reduced", "simulate_theta", "simulate_pymunk", "CrossValidation", "cross_validate"]
+__all__ = [
+    "joint_profile",
+    "kinematic_cross_check",
+    "torque_sequence",
+    "simulate_reduced",
+    "simulate_theta",
+    "simulate_pymunk",
+    "CrossValidation",
+    "cross_validate",
+]
 
 
 def joint_profile(n_bodies: int):
@@ -74,6 +83,7 @@ def simulate_theta(dyn: SpaceRobotDynamics, x0: np.ndarray, taus: np.ndarray, dt
     y = np.concatenate([dyn.chain.theta(q0), dyn.thetadot(q0, v0), [0.0]])
     ys = [y]
     for tau in taus:
+
         def f(t, z, tau=tau):
             d = rhs(z[:-1], tau)
             return np.concatenate([d, [tau @ (P @ z[n : 2 * n])]])  # dW/dt = tau^T phidot
@@ -128,7 +138,14 @@ def _momentum_scale(dyn: SpaceRobotDynamics, xs: np.ndarray) -> float:
 
 
 def cross_validate(
-    n_bodies: int = 3, *, duration: float = 5.0, dt: float = 0.05, tau_max: float = 2.0, seed: int = 0, substep: float = DEFAULT_SUBSTEP, theta_form: bool = True
+    n_bodies: int = 3,
+    *,
+    duration: float = 5.0,
+    dt: float = 0.05,
+    tau_max: float = 2.0,
+    seed: int = 0,
+    substep: float = DEFAULT_SUBSTEP,
+    theta_form: bool = True,
 ) -> CrossValidation:
     """Run the three simulations from a seeded random rest configuration and compare."""
     dyn = SpaceRobotDynamics(n_bodies=n_bodies)
@@ -183,7 +200,10 @@ def main(argv: list[str] | None = None) -> None:
             print(f"| {n} | {h:g} | {abs(got[0] - ref[0]):.2e} | {np.max(np.abs(got[1:] - ref[1:])):.2e} | {ref[0] - q0[0]:.3f} |")
     print()
     print("Reduced Lagrangian model (7.7) vs theta-form Euler-Lagrange vs pymunk, random torques, 5 s")
-    print("| n | substep [s] | max dtheta_1 [rad] | max dphi [rad] | max dv [rad/s] | L drift [kg m^2/s] | L scale | reduced vs theta form [rad] | max |1^T B thetadot| | max |T - T0 - W| [J] | max T [J] |")
+    print(
+        "| n | substep [s] | max dtheta_1 [rad] | max dphi [rad] | max dv [rad/s] | L drift [kg m^2/s] | L scale "
+        "| reduced vs theta form [rad] | max |1^T B thetadot| | max |T - T0 - W| [J] | max T [J] |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for n in args.n_bodies:
         for h in args.substep:

@@ -73,7 +73,7 @@ import sympy as sp
 
 from nonholonomic_envs.pickling import Rebuildable
 from nonholonomic_envs.systems.base import Params, SymbolicModel, System
-from nonholonomic_envs.systems.second_order import SecondOrder, velocity_names
+from nonholonomic_envs.systems.second_order import SecondOrder
 
 __all__ = [
     "LagrangianModel",
@@ -356,7 +356,8 @@ class ReducedModel:
     def computed_torque(self) -> sp.Matrix:
         """tau = (G^T S)^{-1} (M a + m) of (7.42) (p x 1); requires `fully_actuated`."""
         if not self.fully_actuated:
-            raise ValueError(f"the computed-torque map (7.42) needs G^T S square and invertible; G^T S is {self.GtS.shape} of generic rank {_numeric_rank(self.GtS, self.q + self.lagrangian.parameters)}")
+            rank = _numeric_rank(self.GtS, self.q + self.lagrangian.parameters)
+            raise ValueError(f"the computed-torque map (7.42) needs G^T S square and invertible; G^T S is {self.GtS.shape} of generic rank {rank}")
         if "ct" not in self._cache:
             self._cache["ct"] = self.GtS.LUsolve(self.M * sp.Matrix(self.a) + self.m)
         return self._cache["ct"]
@@ -404,9 +405,7 @@ def reduce(
         raise ValueError("G must have full column rank")
     if model.A is not None:
         # numeric check first (cheap for large models), symbolic only when simplifying
-        if _numeric_max(model.A.T * G, model.q + model.parameters) > 1e-9 or (
-            simplify and sp.simplify(model.A.T * G) != sp.zeros(model.A.shape[1], m)
-        ):
+        if _numeric_max(model.A.T * G, model.q + model.parameters) > 1e-9 or (simplify and sp.simplify(model.A.T * G) != sp.zeros(model.A.shape[1], m)):
             raise ValueError("G must span ker A^T: A^T G != 0")
         k = _numeric_rank(model.A, model.q + model.parameters)
         if n - k != m:
@@ -431,9 +430,17 @@ def reduce(
     mvec = G.T * model.B * Gdot_v + G.T * n_qdot
     GtS = G.T * model.S
     return ReducedModel(
-        lagrangian=model, q=tuple(model.q), v=v, tau=tau, a=a, G=G,
-        M=_simp(M, simplify), m=_simp(mvec, simplify), GtS=_simp(GtS, simplify),
-        Gdot_v=_simp(Gdot_v, simplify), n_qdot=_simp(n_qdot, simplify),
+        lagrangian=model,
+        q=tuple(model.q),
+        v=v,
+        tau=tau,
+        a=a,
+        G=G,
+        M=_simp(M, simplify),
+        m=_simp(mvec, simplify),
+        GtS=_simp(GtS, simplify),
+        Gdot_v=_simp(Gdot_v, simplify),
+        n_qdot=_simp(n_qdot, simplify),
     )
 
 

@@ -12,11 +12,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 import sympy as sp
-
-from typing import Sequence
 
 from nonholonomic_envs.integrators import sinc_scalar, unicycle_flow
 from nonholonomic_envs.scalar import TWO_PI

@@ -198,6 +198,23 @@ def test_td3bc_smoke(polar_suite):
     assert torch.all(a.abs() <= 1.0)
 
 
+def test_training_leaves_the_multiprocessing_start_method_alone():
+    """torchrl sets multiprocessing's start method to 'spawn' on import; TD3+BC's import of it
+    restores the caller's (a fresh process: none set, fork on Linux), so later fork-based
+    workers (AsyncVectorEnv) still see this process's registered envs."""
+    import subprocess
+    import sys
+
+    code = ("import multiprocessing as mp, sys\n"
+            "from baselines.datasets import offline as O\n"
+            "O._import_torchrl()\n"
+            "assert 'torchrl' in sys.modules\n"
+            "print(mp.get_start_method(allow_none=True))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.strip().splitlines()[-1] == "None"
+
+
 def test_shipped_offline_models_are_verified_agents():
     from baselines.sb3.zoo import verify_all
 

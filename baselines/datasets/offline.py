@@ -149,8 +149,26 @@ def train_td3bc(dataset: Any, *, steps: int = 50000, batch_size: int = 256, lr: 
         return _train_td3bc(dataset, steps, batch_size, lr, gamma, alpha, tau, policy_delay, hidden, seed)
 
 
+def _import_torchrl() -> None:
+    """Import torchrl without its process-wide side effect: on import it sets multiprocessing's
+    start method to 'spawn', which would break the caller's later fork-based workers (e.g.
+    gymnasium's AsyncVectorEnv with envs registered in this process). Nothing here uses
+    torchrl's multiprocessing, so the caller's start method is restored."""
+    import multiprocessing as mp
+    import sys
+
+    if "torchrl" in sys.modules:
+        return
+    before = mp.get_start_method(allow_none=True)
+    import torchrl  # noqa: F401
+
+    if mp.get_start_method(allow_none=True) != before:
+        mp.set_start_method(before, force=True)
+
+
 def _train_td3bc(dataset: Any, steps: int, batch_size: int, lr: float, gamma: float, alpha: float, tau: float,
                  policy_delay: int, hidden: tuple[int, ...], seed: int):
+    _import_torchrl()
     import torch
     from tensordict import TensorDict
     from tensordict.nn import TensorDictModule

@@ -209,3 +209,22 @@ def test_listed_but_missing_file_is_refused(zoo_copy):
     shutil.copy(zoo.ZOO_DIR / e.dir / "model.zip", zoo_copy / e.dir / "model.zip")
     with pytest.raises(zoo.ZooIntegrityError, match="config.yml is listed in the manifest but missing"):
         zoo.load_agent(e, zoo_dir=zoo_copy)
+
+
+def test_every_zoo_model_is_an_agent():
+    """Models the per-algorithm agents do not pick (another recipe of the same algorithm) are
+    agents under their own names, each loading its own files, so the leaderboard ranks every
+    zoo model."""
+    from baselines.agents import agents_for, constants_of
+
+    named = zoo.named_models()
+    assert {e.name for e in named} >= {"sac-hold", "sac-native16"}
+    assert not any(e.name in (e.algo, f"{e.algo}-clock") for e in named)
+    for e in named:
+        env = gym.make(e.env_id, **{k: v for k, v in e.env_kwargs.items() if k == "clock"})
+        assert e.name in {a.name for a in agents_for(constants_of(env))}
+        agent = make_agent(e.name, env)
+        assert agent.name == e.name and agent.kind == "learned"
+        obs = np.stack([env.reset(seed=s)[0] for s in range(3)])
+        own = zoo.load_agent(e, constants_of(env))
+        assert np.array_equal(agent.predict(obs)[0], own.predict(obs)[0])

@@ -212,6 +212,40 @@ for _algo in LEARNED_ALGOS:
                        f"{_algo.upper()} zoo policy, actions drawn from its distribution (seeded generator)", kind="learned")
 
 
+def named_models(zoo_dir: Path = ZOO_DIR) -> list[ZooEntry]:
+    """The models that the per-algorithm agents above do not stand for: every entry whose name
+    is neither its algorithm nor the algorithm's clock variant (e.g. `sac-hold`, trained on
+    another recipe). Each is an agent of its own, so every zoo model is ranked on the
+    leaderboard."""
+    return [e for e in entries(zoo_dir) if e.name not in (e.algo, f"{e.algo}-clock")]
+
+
+def _named_factory(name: str):
+    def make(constants: EnvConstants, zoo_dir: Path = ZOO_DIR, **_: Any):
+        found = [e for e in named_models(zoo_dir) if e.name == name and e.env_id == constants.env_id and e.matches(constants, zoo_dir)]
+        if not found:
+            raise ValueError(f"no zoo model named {name!r} for {constants.env_id} with these options")
+        agent = load_agent(found[0], constants, zoo_dir)
+        agent.name = name
+        return agent
+
+    return make
+
+
+def _named_applies(name: str):
+    def applies(c: EnvConstants) -> bool:
+        return any(e.name == name and e.env_id == c.env_id and e.matches(c) for e in named_models())
+
+    return applies
+
+
+for _name in sorted({e.name for e in named_models()}):
+    _algo = next(e.algo for e in named_models() if e.name == _name)
+    register_agent(_name, _named_factory(_name), _named_applies(_name),
+                   f"the zoo's {_algo.upper()} model {_name!r} (its own recipe, see baselines/zoo/README.md), deterministic",
+                   kind="learned")
+
+
 # ----- maintenance ---------------------------------------------------------------------------------
 def write_manifest(zoo_dir: Path, models: list[dict[str, Any]]) -> dict[str, Any]:
     zoo_dir = Path(zoo_dir)

@@ -1,8 +1,9 @@
 """Shared machinery of the classical reference agents.
 
 * `decode_error`: the goal-frame configuration error e (B, n) read back from an observation
-  (every angle coordinate arrives as (cos, sin), see `envs.tasks.encode_angles`; clock
-  features, if any, are appended after it and ignored here: agents keep their own clock).
+  by the envs' own codec (`nonholonomic_envs.envs.observation`: every angle coordinate
+  arrives as (cos, sin); clock features, if any, follow it and are ignored here: agents
+  keep their own clock).
 * `scale_to_bounds`: input saturation by *uniform scaling*. For a driftless system
   qdot = G(q) u, replacing u by u / s (s >= 1) is a reparametrization of time: the
   closed-loop path of a static law is unchanged, only traversed more slowly, and a
@@ -19,8 +20,9 @@ from typing import Sequence
 import numpy as np
 
 from baselines.agents import Agent, EnvConstants
+from nonholonomic_envs.envs.observation import decode_angles
 
-__all__ = ["wrap", "decode_error", "encoded_dim", "scale_to_bounds", "ClassicalAgent"]
+__all__ = ["wrap", "decode_error", "scale_to_bounds", "ClassicalAgent"]
 
 
 def wrap(a: np.ndarray | float) -> np.ndarray:
@@ -28,23 +30,10 @@ def wrap(a: np.ndarray | float) -> np.ndarray:
     return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def encoded_dim(angle_mask: Sequence[bool]) -> int:
-    return sum(2 if a else 1 for a in angle_mask)
-
-
 def decode_error(obs: np.ndarray, angle_mask: Sequence[bool]) -> np.ndarray:
-    """Invert `encode_angles`: obs (B, >= encoded_dim) -> e (B, n), angles via atan2(sin, cos)."""
-    obs = np.asarray(obs, dtype=float)
-    cols = []
-    j = 0
-    for is_angle in angle_mask:
-        if is_angle:
-            cols.append(np.arctan2(obs[:, j + 1], obs[:, j]))
-            j += 2
-        else:
-            cols.append(obs[:, j])
-            j += 1
-    return np.stack(cols, axis=-1)
+    """The goal-frame error e (B, n) of observations (B, >= encoded_dim): the shared decoder
+    `decode_angles` on their leading entries (what follows, e.g. clock features, is ignored)."""
+    return decode_angles(obs, angle_mask, trailing=True)
 
 
 def scale_to_bounds(u: np.ndarray, u_max: np.ndarray) -> np.ndarray:

@@ -41,6 +41,7 @@ from baselines.classical.base import decode_error, wrap
 from baselines.classical.chained_feedback import ChainedSamsonAgent
 from baselines.classical.openloop import OpenLoopAgent
 from baselines.classical.trailer import TrailerChart
+from nonholonomic_envs.envs.observation import decode_angles, encoded_dim
 
 __all__ = ["CarChart", "car_decode", "CarSamsonAgent", "CarOpenLoopAgent", "is_kinematic_rear_car"]
 
@@ -54,9 +55,8 @@ def car_decode(obs: np.ndarray, angle_mask) -> np.ndarray:
     """(x_e, y_e, theta_e, phi_e, phi) (B, 5) from a CarLike-v0 observation (phi: entries 6, 7)."""
     obs = np.asarray(obs, dtype=float)
     e = decode_error(obs, angle_mask)
-    k = sum(2 if a else 1 for a in angle_mask)
-    phi = np.arctan2(obs[:, k + 1], obs[:, k])
-    return np.concatenate([e, phi[:, None]], axis=-1)
+    k = encoded_dim(angle_mask)
+    return np.concatenate([e, decode_angles(obs[:, k : k + 2], (True,))], axis=-1)
 
 
 class CarChart(TrailerChart):

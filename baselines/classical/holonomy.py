@@ -22,8 +22,9 @@ import numpy as np
 from scipy.optimize import brentq
 
 from baselines.agents import EnvConstants
-from baselines.classical.base import ClassicalAgent, encoded_dim, wrap
+from baselines.classical.base import ClassicalAgent, wrap
 from baselines.classical.chained import gauss_legendre_unit
+from nonholonomic_envs.envs.observation import encoded_dim
 
 __all__ = ["ppr_alpha", "ppr_square_q3", "ppr_holonomy", "ppr_side", "HolonomyPPRAgent"]
 

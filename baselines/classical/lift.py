@@ -25,7 +25,8 @@ from __future__ import annotations
 import numpy as np
 
 from baselines.agents import Agent, EnvConstants
-from baselines.classical.base import decode_error, encoded_dim, scale_to_bounds
+from baselines.classical.base import decode_error, scale_to_bounds
+from nonholonomic_envs.envs.observation import encoded_dim
 
 __all__ = ["LiftAgent", "is_unicycle_order2"]
 

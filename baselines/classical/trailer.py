@@ -51,10 +51,11 @@ import numpy as np
 
 from baselines.agents import EnvConstants
 from baselines.classical import jets
-from baselines.classical.base import decode_error, encoded_dim, wrap
+from baselines.classical.base import decode_error, wrap
 from baselines.classical.chained import ChainedChart
 from baselines.classical.chained_feedback import ChainedSamsonAgent, SigmaExponentialAgent
 from baselines.classical.openloop import OpenLoopAgent
+from nonholonomic_envs.envs.observation import decode_angles, encoded_dim
 
 __all__ = ["TrailerChart", "trailer_decode", "is_kinematic_trailer", "trailer_chart", "TrailerSamsonAgent", "TrailerExponentialAgent", "TrailerOpenLoopAgent"]
 
@@ -76,7 +77,7 @@ def trailer_decode(obs: np.ndarray, angle_mask) -> np.ndarray:
     k = encoded_dim(angle_mask)
     n = len(angle_mask)
     N = n - 4
-    shape = np.arctan2(obs[:, k + 1 : k + 2 * (N + 1) : 2], obs[:, k : k + 2 * (N + 1) : 2])
+    shape = decode_angles(obs[:, k : k + 2 * (N + 1)], (True,) * (N + 1))
     th0 = e[:, 3]
     thetas = th0[:, None] + np.concatenate([np.zeros((obs.shape[0], 1)), np.cumsum(shape[:, 1:], axis=-1)], axis=-1)
     return np.concatenate([e[:, :2], shape[:, :1], thetas], axis=-1)

@@ -7,8 +7,9 @@ from typing import Any
 import numpy as np
 
 from nonholonomic_envs.envs.core import NonholonomicEnv
+from nonholonomic_envs.envs.observation import encode_angles
 from nonholonomic_envs.envs.rendering import car_like as car_like_drawer
-from nonholonomic_envs.envs.tasks import PointStabilization, _as_vector, encode_angles
+from nonholonomic_envs.envs.tasks import PointStabilization, _as_vector
 from nonholonomic_envs.systems.base import System
 from nonholonomic_envs.systems.car_like import CarLike
 

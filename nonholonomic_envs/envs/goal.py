@@ -5,7 +5,7 @@ The observation becomes Gymnasium-Robotics' goal-env Dict
     {"observation": encode(q) [+ clock features], "achieved_goal": encode(q), "desired_goal": encode(q_f)}
 
 where `encode` replaces every angle coordinate of a configuration by (cos, sin) (the
-convention of `tasks.encode_angles`), so that goal distances wrap correctly: a heading of
+convention of `observation.encode_angles`), so that goal distances wrap correctly: a heading of
 pi - 0.01 and one of -pi + 0.01 are 0.02 rad apart, not 2 pi - 0.02. The policy input is
 goal-independent except for `desired_goal`, as Hindsight Experience Replay (HER) needs: a
 relabelled transition (same observation, different desired goal) is still a valid one.
@@ -42,12 +42,12 @@ Defaults that change in goal-conditioned mode (both documented in every env's sp
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 from gymnasium import spaces
 
-from nonholonomic_envs.envs.tasks import encode_angles, encoded_dim
+from nonholonomic_envs.envs.observation import decode_angles, encode_angles, encoded_dim
 
 if TYPE_CHECKING:  # pragma: no cover
     from nonholonomic_envs.envs.core import NonholonomicEnv
@@ -56,24 +56,6 @@ __all__ = ["GOAL_OPTIONS", "REWARD_TYPES", "GoalMode", "decode_angles", "split_g
 
 GOAL_OPTIONS = ("goal_conditioned", "reward_type")
 REWARD_TYPES = ("dense", "sparse")
-
-
-def decode_angles(g: np.ndarray, angle_mask: Sequence[bool]) -> np.ndarray:
-    """Inverse of `encode_angles`: (..., encoded_dim) -> (..., n), angles by atan2 in [-pi, pi]."""
-    g = np.asarray(g, dtype=float)
-    dim = encoded_dim(angle_mask)
-    if g.ndim == 0 or g.shape[-1] != dim:
-        raise ValueError(f"goal vectors must have {dim} entries in the last axis, got shape {g.shape}")
-    cols = []
-    j = 0
-    for is_angle in angle_mask:
-        if is_angle:
-            cols.append(np.arctan2(g[..., j + 1], g[..., j]))
-            j += 2
-        else:
-            cols.append(g[..., j])
-            j += 1
-    return np.stack(cols, axis=-1)
 
 
 def split_goal_options(env_kw: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:

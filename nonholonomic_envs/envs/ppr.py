@@ -8,8 +8,9 @@ from typing import Any
 import numpy as np
 
 from nonholonomic_envs.envs.core import NonholonomicEnv
+from nonholonomic_envs.envs.observation import encode_angles
 from nonholonomic_envs.envs.rendering import ppr as ppr_drawer
-from nonholonomic_envs.envs.tasks import PointStabilization, encode_angles
+from nonholonomic_envs.envs.tasks import PointStabilization
 from nonholonomic_envs.systems.base import System
 from nonholonomic_envs.systems.ppr import PPR
 

@@ -9,8 +9,9 @@ from typing import Any, Sequence
 import numpy as np
 
 from nonholonomic_envs.envs.core import NonholonomicEnv
+from nonholonomic_envs.envs.observation import encode_angles
 from nonholonomic_envs.envs.rendering import space_robot as space_robot_drawer
-from nonholonomic_envs.envs.tasks import PointStabilization, _compile, encode_angles
+from nonholonomic_envs.envs.tasks import PointStabilization, _compile
 from nonholonomic_envs.systems.base import System
 from nonholonomic_envs.systems.space_robot import SpaceRobot
 

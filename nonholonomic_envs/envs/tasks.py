@@ -26,6 +26,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from nonholonomic_envs.batch import sum_last, sum_sq_last
+from nonholonomic_envs.envs.observation import encode_angles, encoded_dim
 from nonholonomic_envs.pickling import Rebuildable
 from nonholonomic_envs.scalar import compile_function, np_sum
 from nonholonomic_envs.systems.base import System, check_positive, is_real, real_array
@@ -35,25 +36,6 @@ __all__ = ["TaskConfig", "PointStabilization", "encode_angles", "encoded_dim", "
 #: TaskConfig fields that only make sense with velocity states (order 2); giving them to an
 #: order-1 env is a ValueError (nothing is silently ignored).
 ORDER2_TASK_FIELDS = ("vel_tol", "velocity_weight")
-
-
-def encode_angles(e: np.ndarray, angle_mask: Sequence[bool]) -> np.ndarray:
-    """Replace each angle coordinate of e (..., n) by (cos, sin); keep the others.
-
-    The output order is the coordinate order, an angle contributing two entries.
-    """
-    e = np.asarray(e, dtype=float)
-    out = np.empty(e.shape[:-1] + (encoded_dim(angle_mask),))
-    j = 0
-    for i, is_angle in enumerate(angle_mask):
-        if is_angle:
-            np.cos(e[..., i], out=out[..., j])
-            np.sin(e[..., i], out=out[..., j + 1])
-            j += 2
-        else:
-            out[..., j] = e[..., i]
-            j += 1
-    return out
 
 
 def uniform(rng: np.random.Generator, low: np.ndarray, high: np.ndarray) -> np.ndarray:
@@ -75,10 +57,6 @@ def _sum_sq(v: Sequence[float]) -> float:
             r += x * x
         return r
     return np_sum([x * x for x in v])
-
-
-def encoded_dim(angle_mask: Sequence[bool]) -> int:
-    return sum(2 if a else 1 for a in angle_mask)
 
 
 def _as_vector(name: str, value: Any, n: int) -> np.ndarray:

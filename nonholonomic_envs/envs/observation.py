@@ -48,7 +48,8 @@ def decode_angles(g: np.ndarray, angle_mask: Sequence[bool], *, trailing: bool =
     g = np.asarray(g, dtype=float)
     dim = encoded_dim(angle_mask)
     if g.ndim == 0 or g.shape[-1] < dim or (g.shape[-1] != dim and not trailing):
-        raise ValueError(f"encoded vectors must have {dim} entries in the last axis{' (or more)' if trailing else ''}, got shape {g.shape}")
+        more = " (or more)" if trailing else ""
+        raise ValueError(f"encoded configurations (errors, goals) must have {dim} entries in the last axis{more}, got shape {g.shape}")
     cols = []
     j = 0
     for is_angle in angle_mask:

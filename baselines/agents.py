@@ -22,7 +22,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["Agent", "EnvConstants", "AgentEntry", "register_agent", "make_agent", "agent_names", "agents_for", "constants_of"]
+__all__ = ["Agent", "EnvConstants", "AgentEntry", "register_agent", "add_variant", "agent_entry", "make_agent", "agent_names", "agents_for",
+           "constants_of"]
 
 
 @dataclass(frozen=True)
@@ -168,21 +169,60 @@ class RandomAgent(Agent):
         return self.rng.uniform(-um, um, size=(obs.shape[0], self.constants.m))
 
 
+Applies = Callable[[EnvConstants], bool]
+Factory = Callable[..., Agent]
+
+
 @dataclass(frozen=True)
 class AgentEntry:
+    """A registered agent: one name, one description and kind, and its implementations.
+
+    `variants` are (applies, factory) pairs, one per family of envs (e.g. `samson` on the
+    unicycle, the chained form, the car, the N-trailer); the agent applies where any of them
+    does, and `factory` builds the first one that applies.
+    """
+
     name: str
-    factory: Callable[..., Agent]
-    applies: Callable[[EnvConstants], bool]
+    variants: tuple[tuple[Applies, Factory], ...]
     description: str
     kind: str = "classical"
+
+    def applies(self, c: EnvConstants) -> bool:
+        return any(ok(c) for ok, _ in self.variants)
+
+    def factory(self, c: EnvConstants, **kwargs: Any) -> Agent:
+        for ok, fac in self.variants:
+            if ok(c):
+                return fac(c, **kwargs)
+        raise ValueError(f"agent {self.name!r} does not apply to {c.env_id}")
 
 
 _REGISTRY: dict[str, AgentEntry] = {}
 
 
-def register_agent(name: str, factory: Callable[..., Agent], applies: Callable[[EnvConstants], bool], description: str, kind: str = "classical") -> None:
-    """Register an agent under `name` (e.g. "samson", "polar+lift")."""
-    _REGISTRY[name] = AgentEntry(name, factory, applies, description, kind)
+def register_agent(name: str, factory: Factory, applies: Applies, description: str, kind: str = "classical") -> None:
+    """Register an agent under `name` (e.g. "samson", "polar+lift"), replacing any entry of that name."""
+    _REGISTRY[name] = AgentEntry(name, ((applies, factory),), description, kind)
+
+
+def add_variant(name: str, applies: Applies, factory: Factory, description: str = "", kind: str = "classical") -> None:
+    """Register agent `name`, or give the registered one another implementation, for the envs
+    `applies` accepts. The description and kind are the first registration's."""
+    e = _REGISTRY.get(name)
+    if e is None:
+        _REGISTRY[name] = AgentEntry(name, ((applies, factory),), description, kind)
+        return
+    if kind != e.kind:
+        raise ValueError(f"agent {name!r} is {e.kind}, a variant cannot be {kind}")
+    _REGISTRY[name] = dataclasses.replace(e, variants=e.variants + ((applies, factory),))
+
+
+def agent_entry(name: str) -> AgentEntry:
+    """The registry entry of agent `name` (ValueError listing the names if there is none)."""
+    _load_plugins()
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown agent {name!r}; available: {sorted(_REGISTRY)}")
+    return _REGISTRY[name]
 
 
 def _load_plugins() -> None:
@@ -220,11 +260,8 @@ def agents_for(constants: EnvConstants) -> list[AgentEntry]:
 
 def make_agent(name: str, env: Any, **kwargs: Any) -> Agent:
     """Build agent `name` for `env` (a gym env, vector env, or an `EnvConstants`)."""
-    _load_plugins()
-    if name not in _REGISTRY:
-        raise ValueError(f"unknown agent {name!r}; available: {sorted(_REGISTRY)}")
+    e = agent_entry(name)
     c = env if isinstance(env, EnvConstants) else constants_of(env)
-    e = _REGISTRY[name]
     if not _applies(e, c):
         ok = [a.name for a in agents_for(c)]
         raise ValueError(f"agent {name!r} does not apply to {c.env_id}; agents for it: {ok}")

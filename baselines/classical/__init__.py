@@ -5,8 +5,9 @@
 `nonholonomic-envs agents` shows which agents apply to which envs.
 
 One name may have several implementations, one per system family (e.g. `samson` on the
-unicycle and on the n-dimensional chained form); `_variants` keeps them as (applies,
-factory) pairs and the registered factory picks the first that applies.
+unicycle and on the n-dimensional chained form): `add_variant` (of `baselines.agents`) adds
+each as an (applies, factory) pair to the name's one registry entry, whose factory builds
+the first that applies.
 
 Unicycle (any goal, through the goal-frame error of the observation):
   samson, hybrid, rtr, polar, canudas (feedback); sinusoidal, piecewise, polynomial
@@ -38,7 +39,7 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
-from baselines.agents import Agent, EnvConstants, register_agent
+from baselines.agents import Agent, EnvConstants, add_variant
 from baselines.classical.base import ClassicalAgent, decode_error, scale_to_bounds
 from baselines.classical.car import CarOpenLoopAgent, CarSamsonAgent, is_kinematic_rear_car
 from baselines.classical.chained import IdentityChart
@@ -50,27 +51,7 @@ from baselines.classical.unicycle import CanudasAgent, HybridAgent, PolarAgent, 
 
 __all__ = ["ClassicalAgent", "decode_error", "scale_to_bounds", "add_variant", "is_kinematic_unicycle", "is_kinematic_chained"]
 
-Applies = Callable[[EnvConstants], bool]
 Factory = Callable[..., Agent]
-
-_variants: dict[str, list[tuple[Applies, Factory]]] = {}
-_descriptions: dict[str, str] = {}
-
-
-def add_variant(name: str, applies: Applies, factory: Factory, description: str) -> None:
-    """Register (or extend) agent `name` with an implementation for the envs `applies` accepts."""
-    first = name not in _variants
-    _variants.setdefault(name, []).append((applies, factory))
-    if first:
-        _descriptions[name] = description
-
-        def make(c: EnvConstants, **kwargs: Any) -> Agent:
-            for ok, fac in _variants[name]:
-                if ok(c):
-                    return fac(c, **kwargs)
-            raise ValueError(f"agent {name!r} does not apply to {c.env_id}")
-
-        register_agent(name, make, lambda c: any(ok(c) for ok, _ in _variants[name]), description)
 
 
 def is_kinematic_unicycle(c: EnvConstants) -> bool:

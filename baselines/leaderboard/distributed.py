@@ -150,7 +150,7 @@ def evaluate_in_worker(spec: CellSpec, agent: str, kind: str, description: str, 
                        plugins: list[str], paths: list[str]) -> tuple[dict[str, Any], str, dict[str, Any]]:
     """The body of a cell task: (payload, agent version, where it ran)."""
     _prepare_worker(plugins, paths)
-    entry = AgentEntry(agent, None, None, description, kind)  # evaluate_cell reads kind and description only
+    entry = AgentEntry(agent, (), description, kind)  # evaluate_cell reads kind and description only
     payload, version = evaluate_cell(spec, agent, entry, variant)
     return payload, version, {"pid": os.getpid(), "host": socket.gethostname()}
 

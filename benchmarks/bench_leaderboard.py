@@ -67,10 +67,10 @@ def main(argv: list[str] | None = None) -> int:
 
     import nonholonomic_envs  # noqa: F401
     from baselines.agents import _load_plugins
+    from baselines.cli.leaderboard import load_plugin
     from baselines.leaderboard.report import write_report
     from baselines.leaderboard.runner import applicable_agents, run_leaderboard
     from baselines.leaderboard.suites import load_config
-    from nonholonomic_envs.cli.leaderboard import load_plugin
     from nonholonomic_envs.envs.registry import ENVS
 
     for spec in args.plugin:

@@ -1,5 +1,5 @@
 # PPO hyperparameters in rl-zoo3's format, keyed by env ID. Used by
-#   python -m nonholonomic_envs.cli train ENV_ID --algo ppo
+#   python -m baselines.cli train ENV_ID --algo ppo
 #   python -m rl_zoo3.train --algo ppo --env ENV_ID --gym-packages nonholonomic_envs --conf-file configs/ppo.yml
 # env_wrapper: UnitActions = policy acts in [-1, 1] (mapped to [-u_max, u_max]);
 # ShapedReward(step_penalty) = a constant cost per step until success (training only, see

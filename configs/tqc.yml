@@ -1,6 +1,6 @@
 # TQC (sb3-contrib) hyperparameters in rl-zoo3's format, keyed by env ID (see configs/ppo.yml).
 # Used by
-#   python -m nonholonomic_envs.cli train ENV_ID --algo tqc
+#   python -m baselines.cli train ENV_ID --algo tqc
 #   python -m rl_zoo3.train --algo tqc --env ENV_ID --gym-packages nonholonomic_envs --conf-file configs/tqc.yml
 # Many parallel sub-envs of the native vector env and fewer gradient steps than env steps
 # (train_freq 1 = one batched env step of all n_envs sub-envs, then gradient_steps updates):

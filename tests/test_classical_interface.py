@@ -15,7 +15,7 @@ import pytest
 
 import nonholonomic_envs  # noqa: F401
 from baselines.agents import agent_names, agents_for, constants_of, make_agent
-from nonholonomic_envs.cli import main
+from baselines.cli import main
 
 UNICYCLE = ["samson", "hybrid", "rtr", "polar", "canudas", "sinusoidal", "piecewise", "polynomial"]
 SUCCEED_IN_20S = ["hybrid", "rtr", "polar", "canudas"]

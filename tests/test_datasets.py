@@ -139,14 +139,14 @@ def test_mismatched_env_spec_is_named_in_the_error(polar_suite, tmp_path):
 
 
 def test_cli_writes_a_loadable_dataset(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "nonholonomic_envs.cli", "dataset", "Unicycle-v0", "--agent", "rtr",
+    out = subprocess.run([sys.executable, "-m", "baselines.cli", "dataset", "Unicycle-v0", "--agent", "rtr",
                           "--episodes", "2", "--seed", "3", "--out", str(tmp_path), "--no-progress"],
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert "nonholonomic/Unicycle-v0/rtr-v0: 2 episodes" in out.stdout
     ds = C.load("nonholonomic/Unicycle-v0/rtr-v0", root=tmp_path)
     assert C.episode_seeds(ds) == [3, 4]
-    bad = subprocess.run([sys.executable, "-m", "nonholonomic_envs.cli", "dataset", "Unicycle-v0", "--agent", "rtr"],
+    bad = subprocess.run([sys.executable, "-m", "baselines.cli", "dataset", "Unicycle-v0", "--agent", "rtr"],
                          capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and "--episodes is required" in bad.stderr
 

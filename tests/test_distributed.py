@@ -27,10 +27,10 @@ import yaml
 
 ray = pytest.importorskip("ray", reason='Ray is not installed (pip install -e ".[distributed]")')
 
+from baselines.cli import main  # noqa: E402
+from baselines.cli.leaderboard import load_plugin  # noqa: E402
 from baselines.leaderboard.runner import plan_cells, run_leaderboard  # noqa: E402
 from baselines.leaderboard.suites import load_config  # noqa: E402
-from nonholonomic_envs.cli import main  # noqa: E402
-from nonholonomic_envs.cli.leaderboard import load_plugin  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 TIMES = ("wall_time", "cpu_time")
@@ -297,7 +297,7 @@ def two_nodes(tmp_path_factory):
 
 
 def _cli(args: list[str], env: dict, cwd: Path) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "nonholonomic_envs.cli", *args], env=env, cwd=cwd,
+    return subprocess.Popen([sys.executable, "-m", "baselines.cli", *args], env=env, cwd=cwd,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from nonholonomic_envs.cli import main
+from baselines.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -20,7 +20,7 @@ import sys, tempfile, yaml
 from pathlib import Path
 import nonholonomic_envs, baselines, baselines.agents, baselines.leaderboard.runner, baselines.leaderboard.report
 import baselines.classical, baselines.sb3.train, baselines.sb3.sweep, baselines.leaderboard.distributed
-from nonholonomic_envs.cli import main
+from baselines.cli import main
 tmp = Path(tempfile.mkdtemp())
 data = yaml.safe_load((Path(sys.argv[1]) / "configs" / "leaderboard.yaml").read_text())
 data["episodes"] = 0

@@ -17,10 +17,10 @@ import pytest
 import test_leaderboard_agents as lba
 import yaml
 
+from baselines.cli import main
 from baselines.leaderboard.report import CSV_COLUMNS
 from baselines.leaderboard.runner import CellStore, run_leaderboard
 from baselines.leaderboard.suites import load_config, resolve
-from nonholonomic_envs.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 SUITES = ["nominal", "obs_noise", "input_disturbance", "param_mismatch", "start_perturbed"]
@@ -160,7 +160,7 @@ def test_resume_after_kill_recomputes_only_missing_cells(tmp_path):
     gate = tmp_path / "two_cells_done"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests")]), "LBT_SLEEP": "0",
            "LBT_GATE": str(gate), "LBT_GATE_CELLS": str(out / "cells"), "LBT_GATE_AFTER": "2"}
-    cmd = [sys.executable, "-m", "nonholonomic_envs.cli", "leaderboard", "--config", str(cfg), "--out", str(out),
+    cmd = [sys.executable, "-m", "baselines.cli", "leaderboard", "--config", str(cfg), "--out", str(out),
            "--envs", "Unicycle-v0", "--agents", "lbt_slow", "--plugin", "test_leaderboard_agents:register", "--no-progress", "--no-plots"]
     proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:

@@ -12,7 +12,7 @@ import pytest
 import yaml
 from test_leaderboard import ROOT, small_config
 
-from nonholonomic_envs.cli import main
+from baselines.cli import main
 
 
 def _ppr_config(tmp_path, horizon: int = 20, episodes: int = 3):

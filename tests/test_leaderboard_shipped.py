@@ -67,7 +67,7 @@ def test_readme_excerpt_is_the_shipped_excerpt():
 @pytest.mark.slow
 def test_shipped_leaderboard_is_regenerated_identically(tmp_path, capsys):
     pytest.importorskip("stable_baselines3")  # the learned agents of the default run
-    from nonholonomic_envs.cli import main
+    from baselines.cli import main
 
     out = tmp_path / "leaderboard"  # the same name, so the excerpt's links match the README's
     assert main(["leaderboard", "--out", str(out), "--no-progress"]) == 0

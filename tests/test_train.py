@@ -202,7 +202,7 @@ def test_fixed_evaluation_set_is_fixed():
 
 
 def test_cli_train_parses_and_runs(tmp_path):
-    from nonholonomic_envs.cli import main
+    from baselines.cli import main
 
     env_id, hp = SMOKE["td3"]
     cfg = _write_config(tmp_path, env_id, hp)
@@ -220,7 +220,7 @@ def test_cli_train_vec_dummy_then_resume(tmp_path):
     longer run: the step count, the segments and the DummyVecEnv are recorded."""
     from stable_baselines3 import TD3
 
-    from nonholonomic_envs.cli import main
+    from baselines.cli import main
 
     env_id, hp = SMOKE["td3"]
     cfg = _write_config(tmp_path, env_id, hp)

@@ -89,6 +89,6 @@ def test_tqc_is_a_learned_zoo_algorithm():
 
 
 def test_cli_accepts_tqc():
-    from nonholonomic_envs.cli.train import ALGOS
+    from baselines.cli.train import ALGOS
 
     assert "tqc" in ALGOS and set(T.ALGOS) == set(ALGOS)

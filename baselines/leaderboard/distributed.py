@@ -138,7 +138,7 @@ def _prepare_worker(plugins: list[str], paths: list[str]) -> None:
         if p not in sys.path and os.path.isdir(p):
             sys.path.append(p)
     import nonholonomic_envs  # noqa: F401  (registers the envs in this process)
-    from nonholonomic_envs.cli.leaderboard import load_plugin
+    from baselines.cli.leaderboard import load_plugin
 
     for spec in plugins:
         if spec not in _LOADED_PLUGINS:

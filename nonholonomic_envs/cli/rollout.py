@@ -1,9 +1,16 @@
-"""`nonholonomic-envs rollout ENV_ID --agent NAME`: run one episode, plot it, optionally film it."""
+"""`nonholonomic-envs rollout ENV_ID --agent NAME`: run one episode, plot it, optionally film it.
+
+The command needs no agent registry: `run(args, make_agent)` takes the function that builds
+agent NAME for the env (`baselines.cli.rollout` passes `baselines.agents.make_agent`). Without
+one, as in `python -m nonholonomic_envs.cli`, `--agent` takes the two inputs that need no
+agent, `zero` and `random` (the same inputs as the baselines agents of those names).
+"""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any, Callable
 
 import gymnasium as gym
 import numpy as np
@@ -27,8 +34,6 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 def run_episode(env, agent, *, seed: int, steps: int | None, options: dict | None = None, frames: list | None = None) -> dict:
     """Roll `agent` in `env` for up to `steps` steps; return the recorded trajectory."""
-    import nonholonomic_envs  # noqa: F401
-
     obs, info = env.reset(seed=seed, options=options)
     u = env.unwrapped
     limit = steps if steps is not None else (env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else 400)
@@ -83,13 +88,38 @@ def _floats(text: str | None):
     return None if text is None else [float(v) for v in text.split(",")]
 
 
-def run(args: argparse.Namespace) -> int:
-    import nonholonomic_envs  # noqa: F401
-    from baselines.agents import make_agent
+class PlainInputs:
+    """`zero` (u = 0) or `random` (uniform in [-u_max, u_max] from a generator seeded 0) with
+    an agent's batched `predict`: the inputs of a rollout without an agent registry."""
 
+    NAMES = ("zero", "random")
+
+    def __init__(self, name: str, env: Any) -> None:
+        if name not in self.NAMES:
+            raise ValueError(
+                f"unknown agent {name!r} without the baselines package: rollout has only {', '.join(self.NAMES)} here; the registered "
+                f"agents (`nonholonomic-envs agents`) need baselines: run `nonholonomic-envs rollout ... --agent {name}` or "
+                "`python -m baselines.cli rollout ...`"
+            )
+        u = env.unwrapped
+        self.name = name
+        self.u_max = np.asarray(u.u_max, dtype=float).copy()
+        self.m = int(u.system.m)
+        self.rng = np.random.default_rng(0)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        b = len(observation)
+        if self.name == "zero":
+            u = np.zeros((b, self.m))
+        else:
+            u = self.rng.uniform(-self.u_max, self.u_max, size=(b, self.m))
+        return np.clip(u, -self.u_max, self.u_max).astype(np.float32), state
+
+
+def run(args: argparse.Namespace, make_agent: Callable[[str, Any], Any] | None = None) -> int:
     kwargs = parse_kwargs(args.env_kwargs)
     env = gym.make(args.env_id, render_mode="rgb_array" if args.video else None, **kwargs)
-    agent = make_agent(args.agent, env)
+    agent = (make_agent or PlainInputs)(args.agent, env)
     options = {}
     if args.state:
         options["state"] = _floats(args.state)

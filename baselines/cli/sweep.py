@@ -14,8 +14,8 @@ import argparse
 import json
 from pathlib import Path
 
+from baselines.cli.train import ALGOS
 from nonholonomic_envs.cli.common import parse_kwargs
-from nonholonomic_envs.cli.train import ALGOS
 
 
 def add_parser(sub) -> argparse.ArgumentParser:

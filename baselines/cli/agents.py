@@ -2,7 +2,8 @@
 
 One row per registered env and documented variant (e.g. `clock=True`, `order=2`), since an
 agent's `applies` predicate may depend on the variant (a kinematic law does not drive an
-`order=2` env). `--json` prints {"agents": [...], "envs": [...]}.
+`order=2` env). `--env ID` keeps that env's rows and the agents that apply to one of them.
+`--json` prints {"agents": [...], "envs": [...]}.
 """
 
 from __future__ import annotations
@@ -27,12 +28,13 @@ def _variant_label(kwargs: dict) -> str:
 
 
 def applicability(env_id: str | None = None) -> dict:
-    """{"agents": [{name, kind, description}], "envs": [{id, kwargs, agents}]}."""
-    import nonholonomic_envs  # noqa: F401
-    from baselines.agents import _REGISTRY, agent_names, agents_for, constants_of
+    """{"agents": [{name, kind, description}], "envs": [{id, kwargs, agents}]}; with `env_id`,
+    that env's rows and only the agents that apply to one of its variants."""
+    from baselines.agents import agent_entry, agent_names, agents_for, constants_of
 
-    names = agent_names()  # loads the plugins
-    agents = [{"name": n, "kind": _REGISTRY[n].kind, "description": _REGISTRY[n].description} for n in names]
+    if env_id is not None and env_id not in {e.id for e in ENVS}:
+        raise ValueError(f"unknown env id {env_id!r}; registered: {[e.id for e in ENVS]}")
+    entries = [agent_entry(n) for n in agent_names()]
     rows = []
     for e in ENVS:
         if env_id is not None and e.id != env_id:
@@ -44,8 +46,10 @@ def applicability(env_id: str | None = None) -> dict:
             finally:
                 env.close()
             rows.append({"id": e.id, "kwargs": {k: v for k, v in kw.items()}, "agents": sorted(a.name for a in agents_for(c))})
-    if env_id is not None and not rows:
-        raise ValueError(f"unknown env id {env_id!r}; registered: {[e.id for e in ENVS]}")
+    if env_id is not None:
+        used = {name for r in rows for name in r["agents"]}
+        entries = [a for a in entries if a.name in used]
+    agents = [{"name": a.name, "kind": a.kind, "description": a.description} for a in entries]
     return {"agents": agents, "envs": rows}
 
 
@@ -54,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(data, indent=2, default=str))
         return 0
-    w = max(len(a["name"]) for a in data["agents"])
+    w = max([len("agent")] + [len(a["name"]) for a in data["agents"]])
     print(f"{'agent':<{w}}  {'kind':<9}  description")
     for a in data["agents"]:
         print(f"{a['name']:<{w}}  {a['kind']:<9}  {a['description']}")

@@ -90,7 +90,7 @@ def main() -> None:
         sel += ["--config", str(args.config)]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
            "SDL_VIDEODRIVER": "dummy", "MPLBACKEND": "Agg"}
-    base = [sys.executable, "-m", "nonholonomic_envs.cli", "leaderboard", "--force", "--no-plots", "--no-progress", *sel]
+    base = [sys.executable, "-m", "baselines.cli", "leaderboard", "--force", "--no-plots", "--no-progress", *sel]
     ray_flag = ["--ray"] + ([args.ray] if args.ray else [])
     info = machine_info()
     with tempfile.TemporaryDirectory(prefix="bench_distributed_") as tmp:

@@ -1,6 +1,6 @@
 """Benchmark and study of the analysis toolkit (`nonholonomic_envs.analysis`).
 
-    python benchmarks/bench_analysis.py            # timing (issue 5: N-trailer, 3 trailers, < 2 s)
+    python benchmarks/bench_analysis.py            # timing (target: N-trailer with 3 trailers in < 2 s)
     python benchmarks/bench_analysis.py --study    # + maximum degree of nonholonomy of (7.28), N = 1..3
     python benchmarks/bench_analysis.py --symbolic # + the symbolic-lambdify alternative, for reference
 

@@ -1,4 +1,4 @@
-"""Benchmark: wall time of the default leaderboard over all classical agents (issue 8: <= 60 s).
+"""Benchmark: wall time of the default leaderboard over all classical agents (target: <= 60 s on a 2-core machine).
 
     python benchmarks/bench_leaderboard.py [--agents NAME ...] [--plugin MODULE[:FUNC] ...]
                                            [--episodes N] [--repeat R]

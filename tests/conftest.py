@@ -49,3 +49,30 @@ def env_system(env_id, **kw):
         return env.unwrapped.system
     finally:
         env.close()
+
+
+
+import multiprocessing as _mp  # noqa: E402
+
+import gymnasium.envs.registration as _registration  # noqa: E402
+import gymnasium.wrappers as _wrappers  # noqa: E402
+import pytest  # noqa: E402
+
+_TIME_LIMIT = _wrappers.TimeLimit
+_START_METHOD = _mp.get_start_method()  # the effective one (as the first process start fixes it)
+
+
+@pytest.fixture(autouse=True)
+def _process_state_untouched(request):
+    """A test must not leave process-wide changes that alter later tests: gymnasium's TimeLimit
+    (importing rl_zoo3 replaces it) and multiprocessing's start method (importing torchrl
+    sets 'spawn'); both change what AsyncVectorEnv workers do."""
+    yield
+    problems = []
+    if _wrappers.TimeLimit is not _TIME_LIMIT or _registration.__dict__.get("TimeLimit", _TIME_LIMIT) is not _TIME_LIMIT:
+        problems.append("gymnasium's TimeLimit was replaced (rl_zoo3 imported in-process?)")
+    if _mp.get_start_method() != _START_METHOD:
+        _mp.set_start_method(_START_METHOD, force=True)
+        problems.append("multiprocessing's start method was changed (torchrl imported directly?)")
+    if problems:
+        pytest.fail(f"{request.node.nodeid} left process-wide state changed: " + "; ".join(problems))

@@ -238,6 +238,16 @@ def test_cli_train_vec_dummy_then_resume(tmp_path):
     assert TD3.load(out / "model.zip", device="cpu").num_timesteps == 192
 
 
+def _require(module: str) -> None:
+    """Skip unless `module` is installed, without importing it here: importing rl_zoo3 patches
+    gymnasium's TimeLimit for the rest of the process (see below); the runs that need it are
+    subprocesses."""
+    import importlib.util
+
+    if importlib.util.find_spec(module) is None:
+        pytest.skip(f"{module} is not installed (the test extra has it)")
+
+
 @pytest.fixture
 def gymnasium_time_limit_restored():
     """Importing rl_zoo3 replaces gymnasium's TimeLimit process-wide (rl_zoo3.gym_patches: its
@@ -273,7 +283,7 @@ def test_rl_zoo3_parses_our_wrappers(gymnasium_time_limit_restored):
 
 @pytest.mark.slow
 def test_rl_zoo3_runs_our_config(tmp_path):
-    pytest.importorskip("rl_zoo3")
+    _require("rl_zoo3")
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env", "Unicycle-v0", "--gym-packages",
            "nonholonomic_envs", "--conf-file", str(ROOT / "configs" / "sac.yml"), "-n", "300", "-f", str(tmp_path),
@@ -306,8 +316,8 @@ def test_rl_zoo3_train_and_enjoy(tmp_path):
     commands call, in one interpreter to pay rl-zoo3's import once). In a subprocess: importing
     rl_zoo3 patches gymnasium's TimeLimit process-wide. The first episode's return printed by
     enjoy is recomputed here, without rl-zoo3, from the saved model on the config's wrappers."""
-    pytest.importorskip("rl_zoo3")
-    pytest.importorskip("requests")  # rl_zoo3.enjoy imports huggingface_sb3, which needs it
+    _require("rl_zoo3")
+    _require("requests")  # rl_zoo3.enjoy imports huggingface_sb3, which needs it
     import re
 
     from stable_baselines3 import PPO

@@ -3,7 +3,7 @@
 `np.sum(x, axis=-1)` on an (N, n) array with small n runs numpy's reduction machinery once
 per row (~40 ns per row here); adding the n columns as whole-array operations costs a few
 vector adds. numpy sums fewer than 8 terms left to right, which is exactly what the column
-loop does, so results are bitwise unchanged (tests/test_vector.py); n >= 8 uses np.sum.
+loop does, so results are bitwise unchanged (tests/envs/test_vector.py); n >= 8 uses np.sum.
 """
 
 from __future__ import annotations

@@ -41,7 +41,7 @@ def sinc(x: np.ndarray) -> np.ndarray:
     Taylor polynomial in x^2 to x^12 by Horner's rule (`sinc_poly`), else sin(x) / x. The
     polynomial is the more accurate of the two: against 200-bit mpmath over |x| < 0.25 both
     err by at most 1 ulp, the polynomial by 0.003 ulp on average and sin(x) / x by 0.34
-    (tests/test_unicycle.py). It also needs no libm call, so a compiled kernel vectorizes it
+    (tests/systems/test_unicycle.py). It also needs no libm call, so a compiled kernel vectorizes it
     (`envs.fused_kernels`), and it is 1 at x = 0 without a special case. np.sinc(x / pi)
     would round-trip through pi.
     """

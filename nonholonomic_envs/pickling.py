@@ -20,7 +20,7 @@ loaded:
 
 The rebuilt code is the same code (generated from the same source, constants and sympy
 expressions), so a loaded or deep-copied env continues bitwise like the original
-(tests/test_pickle.py, over every registered env and variant, single and vector).
+(tests/envs/test_pickle.py, over every registered env and variant, single and vector).
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ A numpy call on a 3-vector costs about a microsecond of dispatch, so a step buil
 of them is ~25x slower than the same arithmetic on floats (profile in benchmarks/RESULTS.md).
 
 Bitwise agreement with numpy holds for +, -, *, /, %, sqrt, sin and cos (IEEE operations
-and the same libm on this platform; checked by tests/test_vector.py), and for sums because
+and the same libm on this platform; checked by tests/envs/test_vector.py), and for sums because
 `np_sum` reproduces numpy's pairwise summation order. Where a twin cannot mirror the batched
 arithmetic exactly (a sympy-lambdified right-hand side vs a hand-written kernel), results
 agree to rounding (tested to 1e-12).

@@ -8,7 +8,7 @@ xdot directly, u~1 = u1 cos(theta) (xdot = cos(theta) u1 = u~1), and then takes
     u2  = -3 sin(theta) sin^2(phi) / (l cos^2(theta)) v1 + l cos^3(theta) cos^2(phi) v2,
 
 which gives the 4-dim chained form (7.45): z1dot = v1, z2dot = v2, z3dot = z2 v1,
-z4dot = z3 v1 (`tests/test_classical_car.py::test_chart_is_the_chained_form` redoes this in
+z4dot = z3 v1 (`tests/classical/test_classical_car.py::test_chart_is_the_chained_form` redoes this in
 sympy from the env's own G(q)). In the car's physical input the driving velocity is
 therefore u1 = v1 / cos(theta).
 

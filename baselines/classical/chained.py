@@ -11,7 +11,7 @@ Three planners, each returning a `Plan` (a list of input segments, local time):
         a^k b T / (k! (2 w)^k)
 
   and returns z_1..z_{k+1} to their values. The chapter prints a^k b / (k! (2 w)^k)
-  (no factor T); `tests/test_classical_chained.py::test_sinusoidal_amplitude_formula`
+  (no factor T); `tests/classical/test_classical_chained.py::test_sinusoidal_amplitude_formula`
   checks the corrected formula against `solve_ivp` (see docs/errata.md).
 * `plan_piecewise` (multirate, [61]): v1 = (z1f - z10)/T constant, v2 constant on n - 1
   equal subintervals; the n - 1 values solve a linear (triangular) system.
@@ -388,7 +388,7 @@ def sampled_inputs(p: Plan, z0, chart: ChainedChart, dt: float) -> np.ndarray:
     of the chart (more only where a piece must be bisected); U = int u is the exact
     antiderivative of u's interpolant on each piece (continuous across pieces and across
     the segment ends, where the inputs may jump), and each average is a difference of U
-    (`tests/test_classical_chained.py` checks the result against solve_ivp of the integral).
+    (`tests/classical/test_classical_chained.py` checks the result against solve_ivp of the integral).
     The last period is averaged over dt with u = 0 after the plan.
     """
     return input_sampler(p, z0, chart)(dt, 1.0)

@@ -3,7 +3,7 @@
 The six words LSL, RSR, LSR, RSL, RLR, LRL in the closed form of Shkel & Lumelsky (2001);
 every candidate is integrated in closed form (`parking.integrate_segments`) and kept only if it
 ends at the goal, so a wrong branch of a formula can never be returned (the shortest valid one
-is). `tests/test_classical_trailer_parking.py` compares the length with a brute-force search.
+is). `tests/classical/test_classical_trailer_parking.py` compares the length with a brute-force search.
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ starts) no chained-form law applies. This agent parks from any start in three st
    axle pose (x_e, y_e, theta_e) to the goal pose, with the turning radius
    R = l / tan(phi_max) set by the steering stop. Paths come from the `rsplan` package
    (`rsplan.planner.path` with `length_tolerance=0`: strictly the shortest of its candidate
-   words); `tests/test_classical_parking.py` checks them independently: the end point of the
+   words); `tests/classical/test_classical_parking.py` checks them independently: the end point of the
    path integrated in closed form (arcs and segments) against the goal, and the length
    against a brute-force numerical search over every Reeds-Shepp word (CSC, CCC, CCCC, CCSC,
    CSCC, CCSCC with both directions on every segment).

@@ -18,7 +18,7 @@ z_{n-2} = tan(beta_N) / (l_N cos^3 psi), ...; N = 0 gives the car's chart of sec
 Then z1dot = (L_{g1} x_N) u1 =: v1, z_kdot = z_{k-1} v1 (k >= 3) because z_3..z_n do not
 depend on phi, and z2dot = (L_{g1} z2) u1 + (d z2 / d phi) u2 =: v2: the chained form (7.45).
 The shift z1 = x_N + sum l_j puts the chart origin z = 0 at the env's goal (car at the origin,
-train aligned with the x axis, phi = 0). `tests/test_classical_trailer.py` checks in sympy,
+train aligned with the x axis, phi = 0). `tests/classical/test_classical_trailer.py` checks in sympy,
 from the env's own G(q), that this is exactly (7.45).
 
 Numerics (no symbolic expressions at run time: they grow quickly with N):
@@ -27,7 +27,7 @@ Numerics (no symbolic expressions at run time: they grow quickly with N):
   coordinates w = (y_N, psi, beta_1..beta_N) the flow of h reads (phi frozen, ' = d/dx_N)
       y_N' = tan psi,   psi' = tan(beta_N) / (l_N cos psi),
       beta_i' = (tan(beta_{i-1}) / (l_{i-1} cos beta_i) - tan(beta_i) / l_i) / (cos psi prod_{j>i} cos beta_j);
-  and z_{n-j} = j! [y_N]_j (`tests/test_classical_trailer.py` checks these against sympy);
+  and z_{n-j} = j! [y_N]_j (`tests/classical/test_classical_trailer.py` checks these against sympy);
 * inverse z -> q (closed form, by recursion from the last trailer to the car): the jet
   (z_n, z_{n-1}, z_{n-2}/2!, ...) is the Taylor series of the last axle's path y_N(x_N); the
   unit tangent T_i of axle i's path gives theta_i, the previous axle is p_{i-1} = p_i + l_i T_i,
@@ -320,7 +320,7 @@ class TrailerOpenLoopAgent(_TrailerDecode, OpenLoopAgent):
         N = 3: jackknife, jackknife, 2.5.
       dt = 0.01: sinusoidal N = 1: 2.2e-3 (seed 0, 40 s), 9.2e-3 (seed 1, 200 s).
     So only sinusoidal steering with one trailer and a fine control period parks the train
-    (`tests/test_classical_trailer.py::test_sinusoidal_parks_one_trailer_at_fine_dt`).
+    (`tests/classical/test_classical_trailer.py::test_sinusoidal_parks_one_trailer_at_fine_dt`).
     """
 
     def __init__(self, constants: EnvConstants, method: str, **timing) -> None:

@@ -8,7 +8,7 @@ stored as a Minari dataset with the ID `nonholonomic/<ENV_ID>/<agent>-v0`
   exactly the leaderboard's episodes - the suite's env kwargs, named cases, seeded random
   starts and goals, and horizon, never ending on success (`terminate_on_success=False`, as
   the leaderboard forces). The recorded episodes are then the leaderboard's rollouts of the
-  same agent (tests/test_datasets.py checks it against `baselines.leaderboard.runner.rollout`).
+  same agent (tests/learned/test_datasets.py checks it against `baselines.leaderboard.runner.rollout`).
 * otherwise: `episodes` episodes drawn from the env's own reset distribution, episode k seeded
   with `seed + k` (the seeds of `gym.make(ENV_ID).reset(seed=seed + k)`), ending as the env
   says (success, leaving the arena, or `max_episode_steps`).

@@ -4,7 +4,7 @@ deterministic classical agent from seeded starts, so the same code gives the sam
 
     python -m baselines.datasets.shipped [DIR]      # rewrite them under DIR (default: data/)
 
-`tests/test_datasets.py` regenerates them and compares their content digests (every array and
+`tests/learned/test_datasets.py` regenerates them and compares their content digests (every array and
 the reference scores) with the shipped files.
 """
 

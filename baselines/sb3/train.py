@@ -16,10 +16,10 @@ Training env (`--vec`, `make_train_env`): by default the SB3 adapter over the na
 env (`baselines.sb3.vec_adapter.NativeVecEnv`: one batched numpy env, one process), with each
 config wrapper replaced by its batched twin (`baselines.sb3.vec_wrappers`); `--vec dummy` is
 SB3's DummyVecEnv over `gym.make` copies with the per-env wrappers, what rl-zoo3 builds. Both
-give the same transitions for the same seeds (tests/test_sb3_vec_wrappers.py). Goal-conditioned
+give the same transitions for the same seeds (tests/learned/test_sb3_vec_wrappers.py). Goal-conditioned
 (Dict-observation) envs train natively too: HER relabels through the adapter's
 `env_method("compute_reward", ...)`, the prototype's batched `compute_reward`, which returns the
-rewards the single envs give (tests/test_sb3_adapter.py: HER's call through this chain vs
+rewards the single envs give (tests/learned/test_sb3_adapter.py: HER's call through this chain vs
 DummyVecEnv, and SAC+HER steps identical through either).
 
 A run directory (`--out`, default `runs/<algo>/<env_id>_s<seed>`) receives
@@ -318,7 +318,7 @@ def make_train_env(
     * "dummy": SB3's `make_vec_env` = DummyVecEnv over `gym.make` copies, each under
       `Monitor` and then the per-env wrappers (what rl-zoo3 builds).
 
-    Both give the same transitions for the same seeds and actions (tests/test_sb3_vec_wrappers.py);
+    Both give the same transitions for the same seeds and actions (tests/learned/test_sb3_vec_wrappers.py);
     the monitors record the env's own reward (inside the wrappers) either way. Goal-conditioned
     envs (Dict observations, HER) use "native" as well. An env the native batch does not
     cover (a class declaring `native_vector = False`: `make_vector_env`'s documented

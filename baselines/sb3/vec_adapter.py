@@ -3,7 +3,7 @@
 `NativeVecEnv(env_id, n_envs, **env_kwargs)` (or `make_native_vec_env`) builds
 `nonholonomic_envs.envs.vector.NonholonomicVectorEnv` with `autoreset_mode=SAME_STEP` and
 presents it with SB3's semantics, exactly those of `DummyVecEnv` over `gym.make` copies
-(tests/test_sb3_adapter.py compares the two transition by transition):
+(tests/learned/test_sb3_adapter.py compares the two transition by transition):
 
 * `step` returns (obs, rewards float32, dones = terminated | truncated, infos), a list of one
   dict per sub-env; a sub-env whose episode ended is reset in the same step, its last
@@ -28,7 +28,7 @@ arrays, an `OrderedDict` in the observation space's key order as DummyVecEnv ret
 applied input `u` as the single env's does. HER (`HerReplayBuffer`) relabels through
 `env_method("compute_reward", achieved (B, g), desired (B, g), infos, indices=[0])`: the
 prototype's batched `compute_reward`, the very function whose values the batch's step
-rewards are (tests/test_sb3_adapter.py compares with DummyVecEnv, HER+SAC included).
+rewards are (tests/learned/test_sb3_adapter.py compares with DummyVecEnv, HER+SAC included).
 
 Works under `VecNormalize` and `VecMonitor` (tested); use `VecMonitor` rather than the
 per-env `Monitor` wrapper.

@@ -5,7 +5,7 @@
 wrappers, so each training wrapper named in a config's `env_wrapper` list (rl-zoo3's format)
 declares its batched twin in the class attribute `vec_wrapper`, and `batched_wrapper` builds
 it. The twins reuse the per-env code (`RewardShaping`, gymnasium's `rescale_box`), so the
-two paths give the same transitions for the same seeds (tests/test_sb3_vec_wrappers.py,
+two paths give the same transitions for the same seeds (tests/learned/test_sb3_vec_wrappers.py,
 bitwise against DummyVecEnv over the per-env wrappers). rl-zoo3 and `train --vec dummy` keep
 using the per-env wrappers.
 

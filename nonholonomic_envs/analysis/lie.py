@@ -5,7 +5,7 @@ Convention of the chapter (section 7.3.1):
     [f, g](q) = (dg/dq) f(q) - (df/dq) g(q),
 
 so that the flow composition (7.12) phi^{-g2}_e o phi^{-g1}_e o phi^{g2}_e o phi^{g1}_e (q0)
-= q0 + e^2 [g1, g2](q0) + O(e^3) (checked by integration in tests/test_analysis_lie.py).
+= q0 + e^2 [g1, g2](q0) + O(e^3) (checked by integration in tests/analysis/test_analysis_lie.py).
 
     ad_f g = [f, g],   ad_f^k g = [f, ad_f^{k-1} g]        (section 7.8.1)
     L_g alpha = (d alpha/dq) g                             (section 7.3.1)

@@ -6,7 +6,7 @@ The vector env keeps one `np.random.Generator` per sub-env, so that sub-env i re
 makes the same draws from compiled code (`envs.draws_kernel`): each generator's own C
 `next_double`, which is what `Generator.random` calls per float64, on its own state. The
 values are the same and every generator is left in the state `random` would leave it in
-(tests/test_draws.py checks both against `rng.random`, for several bit generators).
+(tests/envs/test_draws.py checks both against `rng.random`, for several bit generators).
 
 A generator is taken by identity: the function and state address of sub-env i are looked up
 when sub-env i's generator changes (a seeded reset makes a new one, a user may assign one),

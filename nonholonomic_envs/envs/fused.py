@@ -13,7 +13,7 @@ first use.
 Same results, not approximately. Each kernel performs the IEEE operations of the batched
 numpy methods it replaces, in the same order (no fast-math: LLVM may not reassociate or
 contract; vectorized IEEE operations round like scalar ones), and numba's
-`math.sin`/`math.cos` are libm's, which numpy's float64 loops also call. tests/test_fused.py
+`math.sin`/`math.cos` are libm's, which numpy's float64 loops also call. tests/envs/test_fused.py
 checks the fused step bitwise against `transition` + `observe_error` on random batches
 (angles at the wrap, w = 0, out of bounds, at the goal), the reset rows against `error`,
 `error_norm`, `is_success` and `observe_error`, and the vector env against single envs. A

@@ -44,7 +44,7 @@ def uniform(rng: np.random.Generator, low: np.ndarray, high: np.ndarray) -> np.n
     numpy's Generator.uniform computes low + (high - low) * next_double() per element, in
     element order (random_uniform in numpy/random/src/distributions); this is the same
     arithmetic on the same stream without the argument broadcasting and checks
-    (tests/test_vector.py::test_uniform_is_generator_uniform).
+    (tests/envs/test_vector.py::test_uniform_is_generator_uniform).
     """
     return low + (high - low) * rng.random(np.shape(low))
 
@@ -413,7 +413,7 @@ def _compile_evaluate(task: "PointStabilization") -> Any:
 
     Same operations in the same order (each sum accumulated left to right from 0.0; 0.0 + x
     is x for the non-negative squares, so the first term is assigned), so the results are
-    bitwise those of the loop and of the batched kernels (tests/test_vector.py)."""
+    bitwise those of the loop and of the batched kernels (tests/envs/test_vector.py)."""
     f = repr
     n = len(task._mask_t)
     L = ["def evaluate(q, e, u, u_max, dt):"]

@@ -16,7 +16,7 @@ Fused step. Where `envs.fused` has a compiled kernel for the prototype (today
 `Unicycle-v0` under its own task; any override falls back), clip, transition and observation
 run in one numba call instead (`fused_step_for`), and a second one gives the autoreset rows'
 first observation, error and success: the same state, reward, flags and info bitwise, the
-stepped rows' observation cos/sin within one float32 rounding (tests/test_fused.py).
+stepped rows' observation cos/sin within one float32 rounding (tests/envs/test_fused.py).
 `use_fused = False` on an instance forces the numpy methods. The autoreset draws of all rows
 are one compiled call for every env (`envs.draws.RowDraws`: each sub-env's own generator, the
 values of `rng.random`).
@@ -24,7 +24,7 @@ values of `rng.random`).
 Equivalence with single envs. `reset(seed=s)` seeds sub-env i with s + i (gymnasium's
 convention for vector envs), or with seed[i] when a list is given. Sub-env i then produces
 exactly the sequence of `gym.make(ID, **kwargs)` reset with seed s + i and stepped with the
-same actions, with the single env reset by hand after each episode end (tests/test_vector.py:
+same actions, with the single env reset by hand after each episode end (tests/envs/test_vector.py:
 bitwise for envs whose scalar twins mirror the batched arithmetic, 1e-12 otherwise).
 
 Autoreset. `metadata["autoreset_mode"]` is NEXT_STEP by default, like gymnasium's native
@@ -47,7 +47,7 @@ sub-env, `out_of_bounds` for the sub-envs that stepped, and the singular reason 
 goal-conditioned envs add the applied input `u` (N, m) for the sub-envs that stepped. They
 are exactly what gymnasium's `SyncVectorEnv` / `AsyncVectorEnv` build from the single envs'
 infos (`_add_info`): a key exists only if some sub-env reported it, and the entries behind a
-False mask are zero (tests/test_vector_equivalence.py, every registered variant, NEXT_STEP
+False mask are zero (tests/envs/test_vector_equivalence.py, every registered variant, NEXT_STEP
 and SAME_STEP, `data_equivalence(..., exact=True)`).
 
 Rendering: `render_mode="rgb_array"` renders sub-env 0 (its goal, pose and trail), a frame of
@@ -58,7 +58,7 @@ Registration: every row of the registry gets `vector_entry_point =
 "nonholonomic_envs.envs.vector:<ID>"` (this module resolves any registered ID to a factory),
 so `gym.make_vec(ID, num_envs=N)` returns this class. The pymunk twin `SpaceRobotPhysics-v0`
 batches too (its plant keeps one pymunk simulation per row and continues it while the row's
-state is the one it returned; tests/test_vector.py checks it against single envs). An env
+state is the one it returned; tests/envs/test_vector.py checks it against single envs). An env
 class that cannot be batched may declare `native_vector = False`: its factory then returns
 gymnasium's `SyncVectorEnv` over `gym.make` copies with the same autoreset mode (no
 registered env needs it today).
@@ -73,7 +73,7 @@ observation, computed for the whole batch in one call with the applied (clipped)
 relabelling (`env.compute_reward` of the prototype on stacked goals with a list of infos)
 reproduces it. Each autoreset draws a new random goal (and start) from the sub-env's own
 generator, exactly as the single env's `reset`; SAME_STEP's `final_obs[i]` is sub-env i's
-last observation as a Dict (gymnasium's SyncVectorEnv convention). tests/test_vector_goal.py
+last observation as a Dict (gymnasium's SyncVectorEnv convention). tests/envs/test_vector_goal.py
 compares every goal-conditioned variant with gymnasium's SyncVectorEnv over `gym.make`
 copies in all three autoreset modes.
 """
@@ -229,7 +229,7 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
     #: computes the transition row by row with them (`transition_scalar`, the single env's
     #: step): a numpy call costs ~1 us whatever its size, so ~100 of them lose to N
     #: scalar steps for small N (benchmarks/RESULTS.md). The twins equal the batched kernels
-    #: (bitwise where `_exact_twins`, tests/test_vector.py), so this changes no result.
+    #: (bitwise where `_exact_twins`, tests/envs/test_vector.py), so this changes no result.
     SCALAR_ROWS_MAX: ClassVar[int] = 32
     #: the fused kernel handle: left out of a pickle or deep copy, looked up again lazily
     _derived: ClassVar[tuple[str, ...]] = ("_fused",)
@@ -382,7 +382,7 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
         Each row draws from its own generator exactly as the single env does (goal box
         first, if any, then the start box: `uniform` = lo + (hi - lo) * rng.random(n)); the
         affine map and the wrap are elementwise, so doing them on the stacked draws gives the
-        same values (tests/test_vector.py compares with single envs). The draws of all rows
+        same values (tests/envs/test_vector.py compares with single envs). The draws of all rows
         are made in one compiled call (`envs.draws.RowDraws`: the same values, and the
         generators advance as `random` advances them)."""
         task = self.env.task

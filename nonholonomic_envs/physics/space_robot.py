@@ -36,11 +36,11 @@ body does not continue like the original. A `PymunkSpaceRobot` is therefore pick
 deep-copied) as its recipe: the construction arguments and the log of everything applied
 since (`set_state` calls, the torques or motor rates of every substep); loading rebuilds the
 space and replays the log. chipmunk is deterministic, so the copy is bitwise the original
-(tests/test_pickle.py), at the cost of re-simulating the episode so far (a copy of
+(tests/envs/test_pickle.py), at the cost of re-simulating the episode so far (a copy of
 `SpaceRobotPhysics-v0` at step 585 of an episode took 0.95 s, measured on a loaded 2-core
 machine).
 
-Measured accuracy (tests/test_space_robot.py, tests/test_space_robot_dynamics.py,
+Measured accuracy (tests/systems/test_space_robot.py, tests/systems/test_space_robot_dynamics.py,
 docs/space_robot_validation.md), substep h = 1e-3 s, 5 s of simulated time:
 * velocity drive vs the kinematic model (7.33): |theta_1 difference| ~3e-5 rad, first order
   in h (the hinge drift of the iterative solver makes the pivot impulses act at slightly

@@ -8,7 +8,7 @@ that single source of truth:
 * the reference numeric kernels `G_reference`, `f_reference`, `A_reference` are lambdified
   from it (slow, exact);
 * a subclass may override `G`, `f`, `A` with hand-written batched numpy kernels for speed,
-  and `tests/test_systems.py` checks every such kernel against the reference.
+  and `tests/systems/test_systems.py` checks every such kernel against the reference.
 
 All numeric kernels are batched: `q` has shape `(..., n)`, `u` has shape `(..., m)`, and
 `G(q)` returns `(..., n, m)`. The single env, the vector env and the leaderboard all call

@@ -7,7 +7,7 @@ step needs 16 or 32 of them: for the batches the leaderboard and the vector env 
 to thousands of rows) that overhead, not the arithmetic, is the cost. This kernel does the
 same arithmetic row by row in one compiled loop: the same operations in the same order (no
 fast-math; libm's sin/cos/tan as numpy's float64 loops), so its results equal the numpy
-flow's (tests/test_car_like_kernels.py compares them bitwise, and test_systems.py compares
+flow's (tests/systems/test_car_like_kernels.py compares them bitwise, and test_systems.py compares
 `CarLike.flow` with solve_ivp). numba is a dependency; without it `CarLike.flow` uses numpy.
 """
 

@@ -20,7 +20,7 @@ i-1 moves along its heading with speed v_{i-1} (v_0 = u1); body i's no-slip cons
     thetadot_i = (v_{i-1} / l_i) sin(theta_{i-1} - theta_i),   v_i = v_{i-1} cos(theta_{i-1} - theta_i),
 
 i.e. thetadot_i = -(1/l_i) prod_{j<i} cos(theta_j - theta_{j-1}) sin(theta_i - theta_{i-1}) u1,
-which is (7.28); `tests/test_kinematic_models.py` checks the two agree symbolically and that
+which is (7.28); `tests/systems/test_kinematic_models.py` checks the two agree symbolically and that
 the columns span the nullspace of the chapter's A^T.
 
 Jackknife: at |theta_i - theta_{i-1}| = pi/2 the factor cos(theta_i - theta_{i-1}) of (7.28)

@@ -39,7 +39,7 @@ chain geometry (the coefficients k_ij are read off the positions, never typed in
 angular momentum from them; the numeric kernels below use the closed-form k_ij and (7.31)
 and are tested against it, against a brute-force geometric angular momentum, against the
 chapter's explicit 3-body expressions and against a pymunk simulation
-(tests/test_space_robot.py).
+(tests/systems/test_space_robot.py).
 """
 
 from __future__ import annotations
@@ -429,7 +429,7 @@ class SpaceRobot(System):
         right-hand side (B_ji uses cos(theta_j - theta_i) = cos(-(theta_i - theta_j)), the same
         value) and the constant diagonal H_jj cos(0) + J_j is folded; everything else is the
         batched arithmetic in numpy's order, unrolled for this n (`_scalar_step_source`).
-        Checked bitwise against `step` by tests/test_vector.py and tests/test_space_robot.py.
+        Checked bitwise against `step` by tests/envs/test_vector.py and tests/systems/test_space_robot.py.
         """
         return self._step_scalar_fn(q, u, dt)
 

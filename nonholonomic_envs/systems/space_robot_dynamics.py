@@ -31,7 +31,7 @@ The env's plant integrates this model with compiled row kernels when numba is av
 rounding; `SpaceRobotDynamic.flow`, `.computed_torque`); the numpy kernels here stay the
 reference and the fallback.
 
-`tests/test_space_robot_dynamics.py` checks the kernel against (i) the reduced model in the
+`tests/systems/test_space_robot_dynamics.py` checks the kernel against (i) the reduced model in the
 chapter's form (M, m by sympy from the geometric B), (ii) the Euler-Lagrange equations
 derived by sympy from the kinetic energy and integrated in theta with solve_ivp,
 (iii) energy balance (work of the torques = change of kinetic energy), and (iv) the

@@ -20,7 +20,7 @@ The right-hand side, per row, with the chapter's notation (section 7.7, (7.31)-(
   definite, so no pivoting is needed), and vdot = P thetaddot.
 
 The same formulas as the numpy kernels (`SpaceRobotDynamics.xdot`, whose solve is LAPACK's),
-so the results agree to rounding, not bitwise; tests/test_space_robot_dynamics.py checks them
+so the results agree to rounding, not bitwise; tests/systems/test_space_robot_dynamics.py checks them
 against `xdot`/np.linalg.solve, the sympy reduced model and solve_ivp. No branch tests for
 finiteness: a NaN/inf state or torque propagates to a non-finite result, which the env turns
 into a numerical fault as before.

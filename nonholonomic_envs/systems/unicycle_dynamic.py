@@ -13,7 +13,7 @@ G^T S = I_2, G^T B Gdot = 0, M = diag(m, J), m(q, v) = 0, i.e. the five equation
     v1dot = tau_1 / m,    v2dot = tau_2 / J.
 
 Nothing of this is hand-coded: the plant's kernels are compiled from the reduction, and
-`tests/test_dynamics_reduction.py` checks the reduction against the printed model.
+`tests/systems/test_dynamics_reduction.py` checks the reduction against the printed model.
 """
 
 from __future__ import annotations

@@ -262,7 +262,7 @@ def test_box_env_infos_equal_sync_vector_env(env_id, mode):
     """The info convention above (keys, `_key` masks, final_info, a SAME_STEP reset row with
     its reset info only) holds for Box-observation envs too (the fused Unicycle-v0 kernel, the
     jackknife key of NTrailer-v0, a dynamic plant); their observations and rewards are compared
-    in tests/test_vector.py."""
+    in tests/envs/test_vector.py."""
     n = 4
     kw = _small_arena(env_id, {})
     seen = set()

@@ -19,7 +19,7 @@ from nonholonomic_envs.systems.base import System
 
 def _goal_conditioned(variant) -> bool:
     """Goal-conditioned (Dict observation) variants: their native vector env is tested in
-    tests/test_vector_goal.py (against gymnasium's SyncVectorEnv, all autoreset modes)."""
+    tests/envs/test_vector_goal.py (against gymnasium's SyncVectorEnv, all autoreset modes)."""
     env_id, kw = variant
     return bool({**gym.spec(env_id).kwargs, **kw}.get("goal_conditioned", False))
 
@@ -307,7 +307,7 @@ def test_vector_env_equals_single_envs(variant, mode):
             sobs = np.stack([_flat(x[0]) for x in s])
             if venv._fused is not None:
                 # the fused kernel's cos/sin entries come from the flow's own cos/sin (angle
-                # addition): within one float32 rounding of the single env's (tests/test_fused.py)
+                # addition): within one float32 rounding of the single env's (tests/envs/test_fused.py)
                 np.testing.assert_allclose(_flat(vobs), sobs, rtol=0, atol=2.0**-23)
             else:
                 assert np.array_equal(_flat(vobs), sobs)

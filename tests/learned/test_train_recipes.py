@@ -21,7 +21,7 @@ sb3_contrib = pytest.importorskip("sb3_contrib")
 import nonholonomic_envs  # noqa: E402,F401
 from baselines.sb3 import train as T  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 # rl-zoo3's own keys (rl_zoo3/exp_manager.py `_preprocess_hyperparams`), written out here
 RL_ZOO3_KEYS = {"n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "env_wrapper", "noise_type", "noise_std",
                 "frame_stack", "callback", "vec_env_wrapper", "monitor_kwargs"}

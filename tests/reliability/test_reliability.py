@@ -1,5 +1,5 @@
 """Reliability, part 1: property-based tests over every system and every registered
-env and documented variant, generated from the registry (`tests/_reliability.py`).
+env and documented variant, generated from the registry (`tests/reliability/_reliability.py`).
 
 * env rollouts with random valid parameters (drawn from the `param(...)` ranges each system
   declares), random env options (dt, action bounds), random start states and velocities,

@@ -21,7 +21,7 @@ from baselines.agents import Agent, add_variant, agent_entry, agent_names, agent
 from baselines.cli import main
 from nonholonomic_envs.envs.registry import ENVS
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 KINDS = {"classical", "learned", "builtin"}
 #: the chapter's agents, written out (the classical package registers them)
 CLASSICAL = {"samson", "hybrid", "rtr", "polar", "canudas", "sinusoidal", "piecewise", "polynomial", "exponential", "dfl", "holonomy",

@@ -32,7 +32,7 @@ from baselines.cli.leaderboard import load_plugin  # noqa: E402
 from baselines.leaderboard.runner import plan_cells, run_leaderboard  # noqa: E402
 from baselines.leaderboard.suites import load_config  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 TIMES = ("wall_time", "cpu_time")
 SUITES = ["nominal", "obs_noise", "start_perturbed"]
 
@@ -257,7 +257,7 @@ def two_nodes(tmp_path_factory):
     short = Path(tempfile.mkdtemp(prefix="rt", dir="/tmp"))
     port = _free_port()
     env = {**os.environ, "RAY_AUTH_MODE": "disabled", "RAY_USAGE_STATS_ENABLED": "0",
-           "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests"), os.environ.get("PYTHONPATH", "")])}
+           "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests"), str(Path(__file__).resolve().parent), os.environ.get("PYTHONPATH", "")])}
     common = ["--block", "--num-cpus=1", "--node-ip-address=127.0.0.1", "--disable-usage-stats"]
     ray_bin = [sys.executable, "-c", "import sys; from ray.scripts.scripts import main; sys.exit(main())"]
     procs = []

@@ -22,7 +22,7 @@ from baselines.leaderboard.report import CSV_COLUMNS
 from baselines.leaderboard.runner import CellStore, run_leaderboard
 from baselines.leaderboard.suites import load_config, resolve
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SUITES = ["nominal", "obs_noise", "input_disturbance", "param_mismatch", "start_perturbed"]
 
 
@@ -158,7 +158,7 @@ def test_resume_after_kill_recomputes_only_missing_cells(tmp_path):
     cfg = small_config(tmp_path, horizon=40, episodes=1)
     out = tmp_path / "lb"
     gate = tmp_path / "two_cells_done"
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests")]), "LBT_SLEEP": "0",
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests"), str(Path(__file__).resolve().parent)]), "LBT_SLEEP": "0",
            "LBT_GATE": str(gate), "LBT_GATE_CELLS": str(out / "cells"), "LBT_GATE_AFTER": "2"}
     cmd = [sys.executable, "-m", "baselines.cli", "leaderboard", "--config", str(cfg), "--out", str(out),
            "--envs", "Unicycle-v0", "--agents", "lbt_slow", "--plugin", "test_leaderboard_agents:register", "--no-progress", "--no-plots"]

@@ -1,7 +1,7 @@
 """The compiled car-like flow (`systems/car_like_kernels.py`) against the numpy flow it twins.
 
-The numpy `flow_with_steering_stop` is itself checked against solve_ivp (tests/test_systems.py
-via `CarLike.flow`, and tests/test_kinematic_models.py for the stop); here the compiled
+The numpy `flow_with_steering_stop` is itself checked against solve_ivp (tests/systems/test_systems.py
+via `CarLike.flow`, and tests/systems/test_kinematic_models.py for the stop); here the compiled
 kernel must reproduce it to rounding, on both drives, across the stop, for zero steering
 rates, batch shapes and non-finite inputs. Not bitwise: numpy's float64 tan is its own SIMD
 routine, which differs from libm's (numba's) in the last bit for ~0.5 % of arguments; every

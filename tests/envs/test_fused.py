@@ -1,6 +1,6 @@
 """The fused compiled step (`nonholonomic_envs.envs.fused`) against the batched numpy methods.
 
-The reference is `NonholonomicEnv.transition` + `observe_error`, which tests/test_systems.py
+The reference is `NonholonomicEnv.transition` + `observe_error`, which tests/systems/test_systems.py
 checks against the sympy model and solve_ivp. The fused step must give the same state,
 reward, error and flags bitwise, and the observation within one float32 rounding (its
 cos/sin entries come from the flow's own cos/sin by angle addition)."""

@@ -13,7 +13,7 @@ import yaml
 
 from baselines.cli import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 NO_RAY = r'''
 import sys, tempfile, yaml

@@ -8,7 +8,7 @@ fresh processes with different hash seeds (PYTHONHASHSEED), for
   (`evaluate_fixed_set`, as written to the zoo's eval.json) of every learned zoo agent;
 
 and a different seed gives a different trajectory (so the hash does see the seed). One probe
-subprocess computes all hashes (tests/_determinism_probe.py); two run concurrently.
+subprocess computes all hashes (tests/reliability/_determinism_probe.py); two run concurrently.
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@ pytest.importorskip("torch")
 import nonholonomic_envs  # noqa: E402,F401
 from baselines.sb3 import train as T  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CONFIGS = {"ppo": ROOT / "configs" / "ppo.yml", "sac": ROOT / "configs" / "sac.yml", "td3": ROOT / "configs" / "td3.yml"}
 # rl-zoo3's own keys (rl_zoo3/exp_manager.py `_preprocess_hyperparams`), written out here
 # rather than imported from the code under test

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ROOT / "leaderboard"
 #: columns that measure the run, not the agents (wall/cpu time) or name code versions
 RUN_COLUMNS = {"wall_time", "cpu_time", "agent_version"}

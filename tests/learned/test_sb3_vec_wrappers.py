@@ -107,7 +107,7 @@ def test_wrapper_without_batched_twin_is_refused_natively():
 
 def test_goal_env_trains_natively():
     """Dict-observation (HER) envs use the native adapter by default, DummyVecEnv on request;
-    both give the same first transitions (the full comparison: tests/test_sb3_adapter.py)."""
+    both give the same first transitions (the full comparison: tests/learned/test_sb3_adapter.py)."""
     venvs = [T.make_train_env("UnicycleGoal-v0", 2, 0, {}, WRAPPERS[:1], vec=vec) for vec in ("native", "dummy")]
     assert [type(v.unwrapped).__name__ for v in venvs] == ["NativeVecEnv", "DummyVecEnv"]
     assert venvs[0].has_attr("compute_reward")

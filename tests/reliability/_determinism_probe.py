@@ -1,8 +1,8 @@
-"""Run in a fresh interpreter by tests/test_reliability_determinism.py: print one JSON object
+"""Run in a fresh interpreter by tests/reliability/test_reliability_determinism.py: print one JSON object
 {job key: SHA-256 of a seeded rollout} for a list of jobs, so that one subprocess covers many
 envs (the per-process import cost dominates on a loaded machine).
 
-usage: python tests/_determinism_probe.py JOBS_JSON_FILE
+usage: python tests/reliability/_determinism_probe.py JOBS_JSON_FILE
 
 Each job is a dict with "key" and "kind":
   "env":   {"id", "kwargs", "seed", "steps"}: gym.make, actions from a generator seeded with

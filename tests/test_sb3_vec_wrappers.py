@@ -125,3 +125,27 @@ def test_shaping_arguments_validated():
         ShapedReward(gym.make("Unicycle-v0"), log_scale=0.0)
     with pytest.raises(ValueError, match="log_weight"):
         ShapedReward(gym.make("Unicycle-v0"), log_weight=-1.0)
+
+
+def test_alive_bonus_adds_a_constant_per_step_both_ways():
+    """alive_bonus: r' - r = alive_bonus per step (nothing else set), per-env wrapper and batched twin alike."""
+    from baselines.sb3.vec_wrappers import VecShapedReward
+    from baselines.sb3.wrappers import RewardShaping
+
+    r = np.array([-0.3, -1.5, 0.0])
+    out = RewardShaping(alive_bonus=1.0)(r, np.array([0.1, 2.0, 0.0]), np.array([False, False, True]))
+    np.testing.assert_allclose(out, r + 1.0)
+    with pytest.raises(ValueError, match="alive_bonus"):
+        RewardShaping(alive_bonus=-1.0)
+    kw = CASES["Unicycle-v0"]
+    bare, shaped = gym.make("Unicycle-v0", **kw), ShapedReward(gym.make("Unicycle-v0", **kw), alive_bonus=0.5)
+    bare.reset(seed=5)
+    shaped.reset(seed=5)
+    for a in np.random.default_rng(1).uniform(-2, 2, (10, 2)).astype(np.float32):
+        _, r0, t0, tr0, _ = bare.step(a)
+        _, r1, _, _, _ = shaped.step(a)
+        assert r1 == pytest.approx(float(np.float32(r0)) + 0.5, abs=1e-12)
+        if t0 or tr0:
+            break
+    venv = NativeVecEnv("Unicycle-v0", 2)
+    assert VecShapedReward(venv, alive_bonus=0.5).shaping.alive_bonus == 0.5

@@ -58,10 +58,10 @@ class VecShapedReward(VecEnvWrapper):
     """Batched `ShapedReward`: the same `RewardShaping` on each sub-env's (r, error, is_success)."""
 
     def __init__(self, venv: VecEnv, step_penalty: float = 0.0, success_bonus: float = 0.0, log_weight: float = 0.0,
-                 log_scale: float = 0.05) -> None:
+                 log_scale: float = 0.05, alive_bonus: float = 0.0) -> None:
         if _has_compute_reward(venv):
             raise ValueError("ShapedReward cannot wrap a goal-conditioned env: its reward must stay compute_reward(...) for HER")
-        self.shaping = RewardShaping(step_penalty, success_bonus, log_weight, log_scale)
+        self.shaping = RewardShaping(step_penalty, success_bonus, log_weight, log_scale, alive_bonus)
         super().__init__(venv)
 
     def reset(self):

@@ -45,19 +45,21 @@ class RewardShaping:
     """
 
     def __init__(self, step_penalty: float = 0.0, success_bonus: float = 0.0, log_weight: float = 0.0,
-                 log_scale: float = 0.05) -> None:
-        for name, v in (("step_penalty", step_penalty), ("success_bonus", success_bonus), ("log_weight", log_weight)):
+                 log_scale: float = 0.05, alive_bonus: float = 0.0) -> None:
+        for name, v in (("step_penalty", step_penalty), ("success_bonus", success_bonus), ("log_weight", log_weight),
+                        ("alive_bonus", alive_bonus)):
             if not np.isfinite(v) or v < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
         if not np.isfinite(log_scale) or log_scale <= 0:
             raise ValueError(f"log_scale must be a finite number > 0, got {log_scale!r}")
         self.step_penalty = float(step_penalty)
+        self.alive_bonus = float(alive_bonus)
         self.success_bonus = float(success_bonus)
         self.log_weight = float(log_weight)
         self.log_scale = float(log_scale)
 
     def __call__(self, r: np.ndarray, error: np.ndarray, is_success: np.ndarray) -> np.ndarray:
-        r = np.asarray(r, dtype=np.float64) - self.step_penalty
+        r = np.asarray(r, dtype=np.float64) - self.step_penalty + self.alive_bonus
         if self.log_weight:
             r = r - self.log_weight * np.log1p(np.asarray(error, dtype=np.float64) / self.log_scale)
         return r + self.success_bonus * np.asarray(is_success, dtype=np.float64)
@@ -75,7 +77,7 @@ class UnitActions(RescaleAction):
 
 
 class ShapedReward(gym.Wrapper):
-    """r' = r - step_penalty - log_weight * log(1 + error / log_scale) + success_bonus * is_success.
+    """r' = r - step_penalty + alive_bonus - log_weight * log(1 + error / log_scale) + success_bonus * is_success.
 
     Training only. `error` is the env's `info["error"]` (|e|_2 of the goal-frame error, angles
     in rad). The log term is sharp near the goal (slope log_weight / log_scale at error 0,
@@ -83,11 +85,11 @@ class ShapedReward(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env, step_penalty: float = 0.0, success_bonus: float = 0.0, log_weight: float = 0.0,
-                 log_scale: float = 0.05) -> None:
+                 log_scale: float = 0.05, alive_bonus: float = 0.0) -> None:
         super().__init__(env)
         if hasattr(env.unwrapped, "compute_reward"):
             raise ValueError("ShapedReward cannot wrap a goal-conditioned env: its reward must stay compute_reward(...) for HER")
-        self.shaping = RewardShaping(step_penalty, success_bonus, log_weight, log_scale)
+        self.shaping = RewardShaping(step_penalty, success_bonus, log_weight, log_scale, alive_bonus)
 
     vec_wrapper = "VecShapedReward"
 

@@ -104,25 +104,29 @@ UnicycleDynamic-v0:
         success_bonus: 0.1
 
 CarLike-v0:
-  # the Unicycle-v0 settings (second session zoo run)
-  n_envs: 4
-  n_timesteps: !!float 1.5e5
+  # the Unicycle-v0 recipe (600-step episodes); the zoo model CarLike-v0/sac keeps its
+  # earlier settings in its own config.yml
+  n_envs: 16
+  n_timesteps: !!float 2e5
   policy: 'MlpPolicy'
   learning_rate: !!float 1e-3
-  buffer_size: 400000
-  batch_size: 128
+  buffer_size: 1000000
+  batch_size: 256
   learning_starts: 4000
   gamma: 0.98
   tau: 0.02
   train_freq: 1
-  gradient_steps: 1
+  gradient_steps: 4
   policy_kwargs: "dict(net_arch=[64, 64])"
   normalize: false
+  env_kwargs:
+    terminate_on_success: false
   env_wrapper:
     - baselines.sb3.wrappers.UnitActions
     - baselines.sb3.wrappers.ShapedReward:
-        step_penalty: 0.05
-        log_weight: 0.05
+        log_weight: 0.1
+        log_scale: 0.02
+        success_bonus: 0.1
 
 SpaceRobot-v0:
   # the Unicycle-v0 recipe (600-step episodes); the zoo model SpaceRobot-v0/sac keeps its

@@ -55,7 +55,7 @@ identity for ChainedForm-v0, the car's local chart (section 7.8.1; valid for
 valid for |theta_N| < pi/2, no joint at +-pi/2). Constants: dt, u_max and the system's
 parameters (the car's wheelbase, the trailer lengths) from `EnvConstants`.
 
-Measured success (`python -m nonholonomic_envs.cli leaderboard --envs Unicycle-v0
+Measured success (`nonholonomic-envs leaderboard --envs Unicycle-v0
 ChainedForm-v0 --agents iterative`, configs/leaderboard.yaml: 64 seeded random starts plus
 the chapter's cases, 20 s, dt = 0.05, nominal tolerance; defaults sinusoidal, t1 = 0.3 s,
 T = 1 s, rest_steps = 5, noise_z = 4):

@@ -47,7 +47,7 @@ goal has phi_f = 0 (the env's default).
 Fallback: if the planner raises or returns no finite path, the agent hands over to the local
 stabilizer (which itself outputs u = 0 outside its chart): never a NaN action.
 
-Measured success (`python -m nonholonomic_envs.cli leaderboard --envs CarLike-v0 --agents
+Measured success (`nonholonomic-envs leaderboard --envs CarLike-v0 --agents
 parking`, configs/leaderboard.yaml: the parallel-parking case plus 64 seeded default starts,
 headings uniform on the circle, 30 s, dt = 0.05, u_max = (2, 2), nominal tolerance 0.05 m /
 0.1 rad on theta and phi; defaults speed 1.5, near 0.1 m / 0.2 rad, min_segment 0.02):

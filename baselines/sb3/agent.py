@@ -91,8 +91,21 @@ class LearnedAgent(Agent):
             env = gym.make(env_id, **dict(hp.get("env_kwargs") or {}))
             constants = constants_of(env)
             env.close()
-        return cls(constants, model, unit_actions=_UNIT in names, obs_rms=obs_rms, clip_obs=clip_obs, epsilon=eps,
-                   name=name or algo, source=str(model_file))
+        agent = cls(constants, model, unit_actions=_UNIT in names, obs_rms=obs_rms, clip_obs=clip_obs, epsilon=eps,
+                    name=name or algo, source=str(model_file))
+        agent._files = tuple(Path(f) for f in (model_file, config_file, vecnormalize_file) if f is not None)
+        return agent
+
+    def fingerprint(self) -> str:
+        """SHA-256 of the files the policy was loaded from (model, config, VecNormalize), so a
+        retrained model is a new agent version (the leaderboard recomputes its cells)."""
+        import hashlib
+
+        h = hashlib.sha256()
+        for f in getattr(self, "_files", ()):
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+        return h.hexdigest()
 
     @classmethod
     def from_run(cls, run_dir: Path, *, env_id: str, algo: str) -> "LearnedAgent":

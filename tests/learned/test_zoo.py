@@ -228,3 +228,20 @@ def test_every_zoo_model_is_an_agent():
         obs = np.stack([env.reset(seed=s)[0] for s in range(3)])
         own = zoo.load_agent(e, constants_of(env))
         assert np.array_equal(agent.predict(obs)[0], own.predict(obs)[0])
+
+
+def test_learned_agent_version_follows_its_model_files():
+    """The leaderboard's cell cache keys on the agent's version: a learned agent's includes the
+    SHA-256 of the files it was loaded from, so a retrained model under the same name
+    invalidates its cells."""
+    from baselines.leaderboard.runner import agent_version
+
+    a, b = (next(e for e in ENTRIES if e.env_id == "Unicycle-v0" and e.name == n) for n in ("sac", "sac-hold"))
+    fa, fa2, fb = zoo.load_agent(a).fingerprint(), zoo.load_agent(a).fingerprint(), zoo.load_agent(b).fingerprint()
+    assert fa == fa2 and fa != fb
+    h = hashlib.sha256()
+    for name in ("model.zip", "config.yml"):
+        h.update(name.encode())
+        h.update((zoo.ZOO_DIR / a.dir / name).read_bytes())
+    assert fa == h.hexdigest()  # computed here from the files, independently of the loader
+    assert agent_version(zoo.load_agent(a)) != agent_version(zoo.load_agent(b))

@@ -107,7 +107,7 @@ CarLike-v0:
   # the Unicycle-v0 recipe (600-step episodes); the zoo model CarLike-v0/sac keeps its
   # earlier settings in its own config.yml
   n_envs: 16
-  n_timesteps: !!float 6e5
+  n_timesteps: !!float 8e5
   policy: 'MlpPolicy'
   learning_rate: !!float 1e-3
   buffer_size: 1000000

@@ -1,6 +1,6 @@
 CarLike-v0:
   n_envs: 16
-  n_timesteps: 600000
+  n_timesteps: 800000
   policy: MlpPolicy
   learning_rate: 0.001
   buffer_size: 1000000

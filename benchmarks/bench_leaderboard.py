@@ -3,9 +3,10 @@
     python benchmarks/bench_leaderboard.py [--agents NAME ...] [--plugin MODULE[:FUNC] ...]
                                            [--episodes N] [--repeat R]
 
-Runs `nonholonomic-envs leaderboard` on the shipped `configs/leaderboard.yaml` (every suite,
-every registered env with a classical agent; learned agents are left out, as the target is
-stated for the classical ones) into a fresh temporary directory with `--force`, so nothing is
+Runs the default leaderboard on the shipped `configs/leaderboard.yaml`, its classical cells
+only (the default run's plan: every suite and env, the config's `full_run_agents` and
+`in_default_run: false` envs left out; learned agents are left out, as the target is stated
+for the classical ones) into a fresh temporary directory with `--force`, so nothing is
 reused, and reports
 * the total wall time (evaluation + LEADERBOARD.md + CSV + plots) and the evaluation alone;
 * the simulated episode-steps per second of the batched evaluation;
@@ -89,7 +90,10 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory() as out:
             t0 = time.perf_counter()
             c0 = time.process_time()
-            cells, stats = run_leaderboard(config, out, agent_names=agents, episodes=args.episodes, progress=False, force=True)
+            # the default run's classical cells (its plan: full_run_agents and in_default_run
+            # envs left out), or the named agents
+            select = {"kinds": ("classical",)} if args.agents is None else {"agent_names": agents}
+            cells, stats = run_leaderboard(config, out, episodes=args.episodes, progress=False, force=True, **select)
             t_eval = time.perf_counter() - t0
             c_eval = time.process_time() - c0
             write_report(cells, stats.specs, out, plots=True)

@@ -203,13 +203,14 @@ def run_leaderboard_ray(
     plugins: Iterable[str] = (),
     num_cpus: int | None = None,
     full: bool = False,
+    kinds: Iterable[str] | None = None,
 ) -> tuple[list[CellResult], RunStats]:
     """`runner.run_leaderboard` with each computed cell a Ray task; same results, same files."""
     t0 = time.perf_counter()
     ray = require_ray()
     plugins = list(plugins)
     paths = plugin_paths(plugins)
-    cells, notes = plan_cells(config, env_ids, agent_names, suites, include_builtins, full)
+    cells, notes = plan_cells(config, env_ids, agent_names, suites, include_builtins, full, kinds)
     stats = RunStats(notes=notes)
     store = CellStore(out)
     store.clean_temporaries()

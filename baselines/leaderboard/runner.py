@@ -575,6 +575,7 @@ def plan_cells(
     suites: Iterable[str] | None = None,
     include_builtins: bool = False,
     full: bool = False,
+    kinds: Iterable[str] | None = None,
 ) -> tuple[list[PlannedCell], list[str]]:
     """(cells to evaluate, notes). Defaults: every registered env with an applicable
     non-builtin agent, every applicable non-builtin agent, every suite of the config.
@@ -582,7 +583,8 @@ def plan_cells(
     The default run leaves out the envs with `in_default_run: false` and, on each env, the
     agents its `full_run_agents` lists (cells too slow for the default run's budget); `full`
     takes both in, naming such an env (`env_ids`) takes it in, naming such an agent
-    (`agent_names`) takes the agent in."""
+    (`agent_names`) takes the agent in. `kinds` keeps only agents of those kinds (e.g.
+    ("classical",): the default run's classical cells)."""
     from baselines.agents import agent_names as all_agent_names
 
     notes: list[str] = []
@@ -628,6 +630,8 @@ def plan_cells(
                 chosen = [(a, v) for a, v in chosen if a.name not in slow]
                 if left:
                     notes.append(f"{env_id}: {', '.join(left)} only in the full run (full_run_agents in {config.path}; run --full or name them with --agents)")
+        if kinds is not None:
+            chosen = [(a, v) for a, v in chosen if a.kind in set(kinds)]
         if not chosen:
             notes.append(f"{env_id}: no applicable agent selected; skipped")
             continue
@@ -710,6 +714,7 @@ def run_leaderboard(
     ray_address: str | None | bool = False,
     plugins: Iterable[str] = (),
     full: bool = False,
+    kinds: Iterable[str] | None = None,
 ) -> tuple[list[CellResult], RunStats]:
     """Evaluate (or reuse) every planned cell; return the cells in plan order and statistics.
 
@@ -739,7 +744,7 @@ def run_leaderboard(
             full=full,
         )
     t0 = time.perf_counter()
-    cells, notes = plan_cells(config, env_ids, agent_names, suites, include_builtins, full)
+    cells, notes = plan_cells(config, env_ids, agent_names, suites, include_builtins, full, kinds)
     stats = RunStats(notes=notes)
     store = CellStore(out)
     store.clean_temporaries()

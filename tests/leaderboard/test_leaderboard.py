@@ -143,6 +143,7 @@ def test_full_run_agents_only_in_the_full_run_or_when_named(tmp_path):
     data["envs"]["Unicycle-v0"]["full_run_agents"] = "lbt_openloop"
     with pytest.raises(ValueError, match="full_run_agents must be a list of agent names"):
         load_config(data=data)
+    assert {c.kind for c in plan_cells(cfg, env_ids=["Unicycle-v0"], kinds=("classical",))[0]} == {"classical"}
     # the shipped config: one trailer in the default run, the open-loop chart agents in the full run
     shipped = load_config(None)
     nt = {c.agent for c in plan_cells(shipped, env_ids=["NTrailer-v0"], suites=["nominal"])[0]}

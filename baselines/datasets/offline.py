@@ -107,16 +107,22 @@ def train_bc(dataset: Any, *, steps: int = 20000, batch_size: int = 512, lr: flo
         return _train_bc(dataset, steps, batch_size, lr, hidden, seed)
 
 
+def _standardised(dataset: Any) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray]:
+    """(transitions, observation mean, std, expert actions in the unit box u / u_max): what both
+    learners train on; the mean and std are stored with the model for inference."""
+    d = transitions(dataset)
+    mean, std = d["obs"].mean(0), d["obs"].std(0) + 1e-6
+    return d, mean, std, np.clip(d["action"] / _u_max(dataset), -1.0, 1.0)
+
+
 def _train_bc(dataset: Any, steps: int, batch_size: int, lr: float, hidden: tuple[int, ...], seed: int):
     import torch
 
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    d = transitions(dataset)
-    um = _u_max(dataset)
-    mean, std = d["obs"].mean(0), d["obs"].std(0) + 1e-6
+    d, mean, std, unit = _standardised(dataset)
     x = torch.as_tensor((d["obs"] - mean) / std)
-    y = torch.as_tensor(np.clip(d["action"] / um, -1.0, 1.0))
+    y = torch.as_tensor(unit)
     net = build_policy(x.shape[1], y.shape[1], hidden)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=steps)
@@ -178,12 +184,10 @@ def _train_td3bc(dataset: Any, steps: int, batch_size: int, lr: float, gamma: fl
 
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    d = transitions(dataset)
-    um = _u_max(dataset)
-    mean, std = d["obs"].mean(0), d["obs"].std(0) + 1e-6
+    d, mean, std, unit = _standardised(dataset)
     o = torch.as_tensor((d["obs"] - mean) / std)
     o2 = torch.as_tensor((d["next_obs"] - mean) / std)
-    a = torch.as_tensor(np.clip(d["action"] / um, -1.0, 1.0))
+    a = torch.as_tensor(unit)
     r = torch.as_tensor(d["reward"])[:, None]
     done = torch.as_tensor(d["terminated"]).bool()[:, None]
     n_obs, m = o.shape[1], a.shape[1]

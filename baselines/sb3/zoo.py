@@ -232,16 +232,17 @@ def _named_factory(name: str):
     return make
 
 
-def _named_applies(name: str):
+def _named_applies(name: str, models: list[ZooEntry]):
     def applies(c: EnvConstants) -> bool:
-        return any(e.name == name and e.env_id == c.env_id and e.matches(c) for e in named_models())
+        return any(e.name == name and e.env_id == c.env_id and e.matches(c) for e in models)
 
     return applies
 
 
-for _name in sorted({e.name for e in named_models()}):
-    _algo = next(e.algo for e in named_models() if e.name == _name)
-    register_agent(_name, _named_factory(_name), _named_applies(_name),
+_NAMED = named_models()  # the shipped manifest, read once at registration
+for _name in sorted({e.name for e in _NAMED}):
+    _algo = next(e.algo for e in _NAMED if e.name == _name)
+    register_agent(_name, _named_factory(_name), _named_applies(_name, _NAMED),
                    f"the zoo's {_algo.upper()} model {_name!r} (its own recipe, see baselines/zoo/README.md), deterministic",
                    kind="learned")
 

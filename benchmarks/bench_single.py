@@ -48,7 +48,7 @@ def main(argv=None) -> dict:
     for env_id in args.ids:
         env = gym.make(env_id)
         run = stepper(env)
-        row = {"id": env_id, "scalar_fast_path": bool(getattr(env.unwrapped, "_scalar_ok", False))}
+        row = {"id": env_id, "compiled": getattr(env.unwrapped, "kernel_unavailable", "n/a") is None}
         for ref_name, ref in refs.items():
             res = interleaved(run, ref, args.rounds, args.min_time)
             row[ref_name] = res
@@ -56,7 +56,7 @@ def main(argv=None) -> dict:
         c, pd = row["CartPole-v1"], row["Pendulum-v1"]
         print(f"{env_id:28s} {c['candidate_per_s']:9.0f} steps/s   x{c['ratio']:.2f} CartPole-v1 "
               f"[{c['ratio_min']:.2f}, {c['ratio_max']:.2f}]   x{pd['ratio']:.2f} Pendulum-v1 "
-              f"[{pd['ratio_min']:.2f}, {pd['ratio_max']:.2f}]   fast path: {row['scalar_fast_path']}", flush=True)
+              f"[{pd['ratio_min']:.2f}, {pd['ratio_max']:.2f}]   compiled: {row['compiled']}", flush=True)
         env.close()
     payload = {"machine": machine_info(), "rows": rows}
     print("saved", save(args.save_as, payload))

@@ -38,7 +38,7 @@ def main(argv=None) -> dict:
             "n_bodies": nb, "n": int(env.unwrapped.system.n),
             "single_us_per_step": 1e6 / single["candidate_per_s"], "single_ratio_vs_CartPole": single["ratio"],
             "vector_us_per_env_step": 1e6 / vec["candidate_per_s"], "vector_ratio_vs_CartPole_single": vec["ratio"],
-            "fast_path": bool(env.unwrapped._scalar_ok), "single": single, "vector": vec,
+            "compiled": env.unwrapped.kernel_unavailable is None, "single": single, "vector": vec,
         }
         rows.append(row)
         print(f"n_bodies={nb:2d}  single {row['single_us_per_step']:8.1f} us/step (x{single['ratio']:.2f} CartPole-v1)   "

@@ -4,7 +4,10 @@ Gymnasium's native `CartPoleVectorEnv` at the same N (steps of one sub-env per s
     python -m benchmarks.bench_vector [--sizes 256 4096 65536] [--ids Unicycle-v0 ...]
 
 Both are stepped with pre-sampled batched actions (16 arrays, cycled), NEXT_STEP autoreset,
-and their registered episode lengths, so resets are included in both.
+and their registered episode lengths, so resets are included in both. For an env with a
+compiled step (`nonholonomic_envs.kernels`) the kernel alone is timed too, on the same batch
+(`kernel_only`), and the full step's time over the kernel's is printed: the distance of the
+vector env to its model's own arithmetic floor.
 """
 
 from __future__ import annotations
@@ -25,6 +28,28 @@ def stepper(venv, steps: int):
     def run() -> int:
         for _ in range(steps):
             venv.step(actions[k[0] & 15])
+            k[0] += 1
+        return steps * n
+
+    return run
+
+
+def kernel_only(venv, steps: int):
+    """The env's compiled step alone on the vector env's batch (no autoreset, no infos, no
+    action validation): the arithmetic floor of the full vector step, as a rate."""
+    import numpy as np
+
+    kernel = venv.env.step_kernel()
+    venv.reset(seed=0)
+    venv.action_space.seed(0)
+    actions = [np.asarray(venv.action_space.sample(), dtype=float) for _ in range(16)]
+    state, goal, t = venv.state.copy(), venv.goal.copy(), venv.t.copy()
+    n = venv.num_envs
+    k = [0]
+
+    def run() -> int:
+        for _ in range(steps):
+            kernel(state, goal, t, actions[k[0] & 15], clip=True)
             k[0] += 1
         return steps * n
 
@@ -84,10 +109,17 @@ def main(argv=None) -> dict:
             native = type(venv).__name__
             res = interleaved(stepper(venv, steps), ref_run, args.rounds, args.min_time)
             row = {"id": env_id, "num_envs": n, "class": native, **res}
+            kern = ""
+            if getattr(getattr(venv, "env", None), "step_kernel", None) is not None and venv.env.step_kernel() is not None:
+                # the full step's cost over the kernel's own, interleaved with the full step
+                kres = interleaved(stepper(venv, steps), kernel_only(venv, steps), args.rounds, args.min_time)
+                row["kernel_per_s"] = kres["reference_per_s"]
+                row["step_over_kernel_time"] = 1.0 / kres["ratio"]
+                kern = f"   kernel alone {kres['reference_per_s']:12.0f} steps/s (step time / kernel time {1.0 / kres['ratio']:.2f})"
             rows.append(row)
             print(f"{env_id:28s} N={n:6d} {native:24s} {res['candidate_per_s']:12.0f} steps/s   "
                   f"CartPoleVectorEnv {res['reference_per_s']:12.0f} steps/s   ratio {res['ratio']:.2f} "
-                  f"[{res['ratio_min']:.2f}, {res['ratio_max']:.2f}]", flush=True)
+                  f"[{res['ratio_min']:.2f}, {res['ratio_max']:.2f}]{kern}", flush=True)
             venv.close()
         ref.close()
     payload = {"machine": machine_info(), "rows": rows}

@@ -12,7 +12,7 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["rk4_step", "unicycle_flow", "unicycle_flow_scalar", "sinc", "sinc_poly", "sinc_scalar", "SINC_POLY_MAX", "SINC_COEFFS"]
+__all__ = ["rk4_step", "unicycle_flow", "sinc", "sinc_poly", "SINC_POLY_MAX", "SINC_COEFFS"]
 
 
 def rk4_step(rhs: Callable[[np.ndarray], np.ndarray], x: np.ndarray, dt: float, substeps: int = 1) -> np.ndarray:
@@ -47,7 +47,7 @@ def sinc(x: np.ndarray) -> np.ndarray:
     """
     x = np.asarray(x, dtype=float)
     if x.ndim == 0:
-        return np.float64(sinc_scalar(float(x)))
+        return sinc(x[None])[0]
     small = np.abs(x) < SINC_POLY_MAX
     if small.all():
         return sinc_poly(x)
@@ -59,8 +59,8 @@ def sinc(x: np.ndarray) -> np.ndarray:
 
 
 def sinc_poly(x: np.ndarray) -> np.ndarray:
-    """The Taylor polynomial of `sinc` (for |x| < SINC_POLY_MAX), batched; the operations of
-    `sinc_scalar` in the same order."""
+    """The Taylor polynomial of `sinc` (for |x| < SINC_POLY_MAX), batched, by Horner's rule
+    (the operations of the compiled `kernels.runtime.sinc`, in the same order)."""
     x2 = x * x
     a1, a2, a3, a4, a5, a6 = SINC_COEFFS
     t = x2 * a6
@@ -69,23 +69,6 @@ def sinc_poly(x: np.ndarray) -> np.ndarray:
         t *= x2
     t += 1.0
     return t
-
-
-def sinc_scalar(x: float) -> float:
-    """Scalar twin of `sinc` (the same operations in the same order)."""
-    if abs(x) < SINC_POLY_MAX:
-        a1, a2, a3, a4, a5, a6 = SINC_COEFFS
-        x2 = x * x
-        return (((((x2 * a6 + a5) * x2 + a4) * x2 + a3) * x2 + a2) * x2 + a1) * x2 + 1.0
-    return math.sin(x) / x
-
-
-def unicycle_flow_scalar(q: list[float], v: float, w: float, dt: float) -> list[float]:
-    """Scalar twin of `unicycle_flow` (same operations, same order)."""
-    half = 0.5 * w * dt
-    chord = v * dt * sinc_scalar(half)
-    mid = q[2] + half
-    return [q[0] + chord * math.cos(mid), q[1] + chord * math.sin(mid), q[2] + w * dt]
 
 
 def unicycle_flow(q: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:

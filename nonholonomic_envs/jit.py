@@ -1,7 +1,6 @@
 """numba for the compiled kernels: whether it is installed, and compiling a kernel once.
 
-The kernels (`envs.fused_kernels`, `envs.draws_kernel`, `systems.car_like_kernels`,
-`systems.space_robot_kernels`) are functions of rows and scalars, all compiled with
+The hand-written kernels (`envs.draws_kernel`, `systems.space_robot_kernels`) are functions of rows and scalars, all compiled with
 `KERNEL_OPTIONS`; numba compiles them on first use and keeps the machine code in its on-disk
 cache next to the source. The kernel modules (or `compiled`) are imported only then, so
 `import nonholonomic_envs` stays fast, and without numba every caller keeps its numpy path.

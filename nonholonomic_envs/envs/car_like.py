@@ -62,6 +62,9 @@ class SteeredStabilization(PointStabilization):
         """Shape angles (..., k): here the steering angle phi."""
         return np.asarray(q, dtype=float)[..., self.phi_index : self.phi_index + 1]
 
+    def kernel_shape_expr(self, q):
+        return [q[self.phi_index]]
+
     @property
     def obs_dim(self) -> int:
         return super().obs_dim + 2 * self.shape(np.zeros(self.system.n)).shape[-1]

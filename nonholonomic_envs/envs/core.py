@@ -62,10 +62,13 @@ from gymnasium import spaces
 
 from nonholonomic_envs.envs.goal import GOAL_OPTIONS, GoalMode, split_goal_options
 from nonholonomic_envs.envs.tasks import ORDER2_TASK_FIELDS, PointStabilization, TaskConfig
+from nonholonomic_envs.kernels.binding import GENERATION, check_kernel_contract, env_step_kernel, kernel_unavailable, touched
 from nonholonomic_envs.pickling import Rebuildable
-from nonholonomic_envs.scalar import compile_function, provided_by, twin_is_current
 from nonholonomic_envs.systems.base import System, check_positive, check_range, real_array
 from nonholonomic_envs.systems.second_order import SecondOrder
+
+#: Action dtypes the compiled step reads directly (others are converted by `validate_action` first).
+_KERNEL_ACTION_DTYPES = frozenset(np.dtype(t) for t in (np.float64, np.float32, np.int64, np.int32))
 
 #: Largest accepted control period dt [s].
 MAX_DT = 1.0
@@ -91,6 +94,8 @@ class Transition(NamedTuple):
     fault: np.ndarray
     #: the configuration error task.error(q, goal), reused by `observe_error`
     e: np.ndarray | None = None
+    #: the observation of the new state (float32), when the compiled step computed it
+    obs: np.ndarray | None = None
 
 ENV_OPTIONS = (
     "dt",
@@ -103,6 +108,7 @@ ENV_OPTIONS = (
     "terminate_on_success",
     "render_extent",
     "render_size",
+    "compiled",
 ) + GOAL_OPTIONS
 
 
@@ -167,9 +173,13 @@ class NonholonomicEnv(Rebuildable, gym.Env):
     plant_cls: ClassVar[type[System] | None] = None
     #: The model orders this env supports; the first is the default.
     orders: ClassVar[tuple[int, ...]] = (1, 2)
-    #: Left out of a pickle or deep copy (`pickling.Rebuildable`) and rebuilt: the scalar
-    #: path's watch of the instance dicts (by identity) and the renderer's pygame objects.
-    _derived: ClassVar[tuple[str, ...]] = ("_scalar_watch", "_canvas", "_window", "_clock_obj")
+    #: Run the compiled step (`nonholonomic_envs.kernels`); a subclass that overrides the
+    #: numpy methods in Python without describing the change to the kernel sets it False
+    #: (see `kernels.binding`). The env option `compiled=False` does the same for one env.
+    compiled: ClassVar[bool] = True
+    #: Left out of a pickle or deep copy (`pickling.Rebuildable`) and rebuilt: the compiled
+    #: step (a handle into a generated module) and the renderer's pygame objects.
+    _derived: ClassVar[tuple[str, ...]] = ("_kernel", "_canvas", "_window", "_clock_obj")
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any) -> None:
         super().__init__()
@@ -207,6 +217,7 @@ class NonholonomicEnv(Rebuildable, gym.Env):
             "terminate_on_success": True,
             "render_extent": (-4.0, 4.0, -4.0, 4.0),
             "render_size": (512, 512),
+            "compiled": True,
             **self.env_defaults,
             **env_kw,
         }
@@ -247,13 +258,22 @@ class NonholonomicEnv(Rebuildable, gym.Env):
         self._canvas = None
         self._window = None
         self._clock_obj = None
-        self._init_scalar_path()
+        self._action_shape = (m,)
+        #: why this env runs the numpy methods, or None: it runs the compiled step
+        self.kernel_unavailable: str | None = kernel_unavailable(self)
+        if self.kernel_unavailable is None:
+            check_kernel_contract(self)
+        self._kernel = None
+        self._kernel_key: tuple = ()
+        self._kernel_gen = -1
 
     def _rebuild(self) -> None:
-        """After unpickling (or a deep copy): the scalar path again from this env's own
-        configuration; a new window and canvas on the next `render`."""
+        """After unpickling (or a deep copy): the compiled step is fetched again on the next
+        step (from the same generated module); a new window and canvas on the next `render`."""
         self._canvas = self._window = self._clock_obj = None
-        self._init_scalar_path()
+        self._kernel = None
+        self._kernel_key = ()
+        self._kernel_gen = -1
 
     # ----- construction hooks ----------------------------------------------------------
     @classmethod
@@ -340,6 +360,8 @@ class NonholonomicEnv(Rebuildable, gym.Env):
             check_positive("clock_frequencies", w)
         self.clock_frequencies = tuple(float(w) for w in freqs)
         self.terminate_on_success = _as_bool("terminate_on_success", opts["terminate_on_success"])
+        #: False: this env runs the numpy methods, not the compiled step (the reference path)
+        self.compiled = _as_bool("compiled", opts["compiled"])
         try:
             ext = tuple(float(v) for v in opts["render_extent"])
         except (TypeError, ValueError):
@@ -397,8 +419,64 @@ class NonholonomicEnv(Rebuildable, gym.Env):
 
         A non-finite integration result, or a finite one whose cost overflows (a runaway step
         under huge action bounds), is a numerical fault: the previous state is kept and the
-        episode ends, so no NaN/inf ever reaches an observation or a reward.
+        episode ends, so no NaN/inf ever reaches an observation or a reward. Runs the compiled
+        step (`kernels.step`) unless `kernel_unavailable` says why not; then, and for the
+        tests, `transition_reference` (the numpy methods of the plant and task).
         """
+        kernel = self.step_kernel()
+        if kernel is None:
+            return self.transition_reference(state, goal, t, u)
+        return self._kernel_transition(kernel, state, goal, t, u, clip=False)
+
+    def step_kernel(self):
+        """The compiled step of this env's current configuration, or None (`kernel_unavailable`).
+
+        Fetched on first use and again when the configuration it was built from changes
+        (dt, the bounds, the task, the system or its parameters rebound)."""
+        if self._kernel_gen == GENERATION[0]:
+            return self._kernel
+        if self.kernel_unavailable is not None:
+            return None
+        task = self.task
+        # the instance dicts' sizes: a new attribute may shadow a method the kernel reproduces
+        key = (self.dt, self.terminate_on_success, self.clock, id(self.u_max), id(task), id(self.system), id(self.system.params),
+               task.pos_tol, task.ang_tol, id(task.error_weights), id(task.state_bound), id(task.config), self.clock_frequencies,
+               len(self.__dict__), len(task.__dict__), len(self.system.__dict__))
+        if self._kernel is None or key != self._kernel_key:
+            check_kernel_contract(self)
+            self._kernel = env_step_kernel(self)
+            self._kernel_key = key
+        self._kernel_gen = GENERATION[0]
+        return self._kernel
+
+    #: attributes rebound every step or reset (the episode state, generators, caches): setting
+    #: them does not change the configuration the kernel was built from
+    _STEP_ATTRS: ClassVar[frozenset[str]] = frozenset({
+        "state", "goal", "t", "_trail", "_kernel", "_kernel_key", "_kernel_gen", "_np_random", "_np_random_seed",
+        "_canvas", "_window", "_clock_obj", "render_mode", "spec",
+    })
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        object.__setattr__(self, name, value)
+        if name not in self._STEP_ATTRS:
+            touched()
+
+    def _kernel_transition(self, kernel, state, goal, t, a, *, clip: bool) -> Transition:
+        state = np.asarray(state, dtype=float)
+        batch = state.shape[:-1]
+        n = state.shape[-1]
+        goal = np.broadcast_to(np.asarray(goal, dtype=float), batch + (n,))
+        a = np.broadcast_to(np.asarray(a, dtype=float), batch + (self.plant.m,))
+        t = np.asarray(t, dtype=float)
+        tb = np.broadcast_to(t, batch)
+        f = kernel(np.ascontiguousarray(state.reshape(-1, n)), np.ascontiguousarray(goal.reshape(-1, n)),
+                   np.ascontiguousarray(tb.reshape(-1)), np.ascontiguousarray(a.reshape(-1, a.shape[-1])), clip=clip)
+        if batch != (f["state"].shape[0],):
+            f = {k: v.reshape(batch + v.shape[1:]) for k, v in f.items()}
+        return Transition(t=t + self.dt, **f)
+
+    def transition_reference(self, state: np.ndarray, goal: np.ndarray, t: np.ndarray | float, u: np.ndarray) -> Transition:
+        """`transition` by the numpy methods of the plant and task (the reference of the kernel)."""
         state_new = self.plant.step(state, u, self.dt)
         fault = _nonfinite_rows(state_new)
         for _ in range(2):
@@ -446,212 +524,15 @@ class NonholonomicEnv(Rebuildable, gym.Env):
         # column by column with scalar bounds: the same values as np.clip(a, -u_max, u_max),
         # without numpy iterating an inner loop of length m per row
         out = np.empty_like(a)
-        for i, (lo, hi) in enumerate(zip(self._u_lo, self._u_hi)):
-            # = np.clip(a_i, lo, hi) for the finite validated actions, without np.clip's overhead
-            np.minimum(np.maximum(a[..., i], lo), hi, out=out[..., i])
+        for i, hi in enumerate(self.u_max.tolist()):
+            # = np.clip(a_i, -hi, hi) for the finite validated actions, without np.clip's overhead
+            np.minimum(np.maximum(a[..., i], -hi), hi, out=out[..., i])
         return out
-
-    # ----- scalar twins of transition/observe (the single env's fast path) ----------------
-    #: (object attribute, batched method, scalar twin) pairs the fast path relies on.
-    SCALAR_TWINS: ClassVar[tuple[tuple[str, str, str], ...]] = (
-        ("system", "step", "step_scalar"),
-        ("system", "flow", "step_scalar"),
-        ("system", "relative", "relative_scalar"),
-        ("system", "singular", "singular_scalar"),
-        ("task", "error", "error_scalar"),
-        ("task", "observe", "observe_scalar"),
-        ("task", "observe_error", "observe_error_scalar"),
-        ("task", "error_norm", "error_norm_scalar"),
-        ("task", "is_success", "is_success_scalar"),
-        ("task", "out_of_bounds", "out_of_bounds_scalar"),
-        ("task", "reward", "reward_scalar"),
-        ("task", "error_norm", "evaluate_scalar"),
-        ("task", "is_success", "evaluate_scalar"),
-        ("task", "out_of_bounds", "evaluate_scalar"),
-        ("task", "reward", "evaluate_scalar"),
-        ("self", "transition", "transition_scalar"),
-        ("self", "observe", "observe_scalar"),
-        ("self", "clip_action", "clip_action_scalar"),
-        ("self", "step", "_step_scalar"),
-    )
-
-    def _init_scalar_path(self) -> None:
-        """Decide once whether `step` may use the scalar twins (see nonholonomic_envs.scalar).
-
-        Only the kinematic model (order 1, the plant is the system) has scalar twins."""
-        objs = {"self": self, "system": self.system, "task": self.task}
-        self._scalar_ok = (
-            self.order == 1
-            and self.plant is self.system
-            and getattr(self, "goal_mode", None) is None
-            and all(twin_is_current(objs[o], [(b, s)]) for o, b, s in self.SCALAR_TWINS)
-        )
-        # names whose instance-level override (a monkeypatch) must disable the fast path
-        watch: dict[str, list[str]] = {}
-        for o, b, _ in self.SCALAR_TWINS:
-            watch.setdefault(o, []).append(b)
-        self._scalar_watch = tuple((objs[o].__dict__, tuple(names)) for o, names in watch.items())
-        self._scalar_watch_sizes: tuple[int, ...] = ()
-        self._scalar_watch_ok = False
-        self._u_lo = tuple(-float(v) for v in self.u_max)
-        self._u_hi = tuple(float(v) for v in self.u_max)
-        self._clock_w = tuple(self.clock_frequencies)
-        self._obs_lo_t = tuple(float(v) for v in self._obs_clip[0])
-        self._obs_hi_t = tuple(float(v) for v in self._obs_clip[1])
-        self._action_shape = (self.plant.m,)
-        self._obs_trig = self._obs_trig_columns() if self.goal_mode is None else ()
-        self._clip_obs_scalar = self._compile_obs_clip() if self._scalar_ok else None
-        self._clip_action_fn = self._compile_action_clip()
-        self._obs_len = len(self._obs_lo_t)
-        self._bind_scalar_calls()
-
-    def _bind_scalar_calls(self) -> None:
-        """The scalar twins the fast path calls, with the base classes' one-line forwarding
-        methods skipped: where a method is the base class's own (not overridden by a subclass
-        or an instance attribute), call what it forwards to. Same functions, same results,
-        fewer Python calls per step. Re-bound when an instance dict changes (`_scalar_usable`)."""
-        task, system = self.task, self.system
-        base = provided_by
-        self._sc_clip = self._clip_action_fn if base(self, "clip_action_scalar", NonholonomicEnv) else self.clip_action_scalar
-        self._sc_error = system.relative_scalar if base(task, "error_scalar", PointStabilization) else task.error_scalar
-        fn = getattr(task, "_evaluate_fn", None)
-        self._sc_evaluate = fn if fn is not None and base(task, "evaluate_scalar", PointStabilization) else task.evaluate_scalar
-        #: None: the default `singular_scalar` (no singularity, always False) need not be called
-        self._sc_singular = None if base(system, "singular_scalar", System) else system.singular_scalar
-        enc = getattr(task, "_encode_fn", None)
-        plain = enc is not None and base(task, "observe_error_scalar", PointStabilization) and base(task, "encode_scalar", PointStabilization)
-        self._sc_encode = enc if plain else None
-
-    def _obs_trig_columns(self) -> tuple[bool, ...]:
-        """Per observation entry: a cos/sin value with bounds exactly +-1, whose clip is the
-        identity. From the task's `obs_trig` (if it is current for the task's `observe` and
-        `observe_error`), the order-2 velocities (no) and the clock features (yes)."""
-        task = self.task
-        trig: tuple[bool, ...] = ()
-        if twin_is_current(task, [("observe", "obs_trig"), ("observe_error", "obs_trig")]):
-            trig = tuple(task.obs_trig)
-        if len(trig) != task.obs_dim:
-            trig = (False,) * task.obs_dim
-        if self.order == 2:
-            trig += (False,) * self.system.m
-        if self.clock:
-            trig += (True,) * (2 * len(self.clock_frequencies))
-        lo, hi = self._obs_clip
-        if len(trig) != len(lo):
-            return (False,) * len(lo)
-        return tuple(bool(t and lo[i] == -1.0 and hi[i] == 1.0) for i, t in enumerate(trig))
 
     def _clip_obs(self, obs: np.ndarray) -> np.ndarray:
-        """np.clip(obs, *self._obs_clip).astype(float32), column by column for a batch: the
-        cos/sin columns are cast only (their clip is the identity), the others clipped as
-        min(max(x, lo), hi) and cast in one pass (the same values)."""
-        if obs.ndim < 2 or obs.shape[-1] != len(self._obs_trig):
-            return np.clip(obs, *self._obs_clip).astype(np.float32)
-        out = np.empty(obs.shape, dtype=np.float32)
+        """np.clip(obs, *self._obs_clip).astype(float32): the observation within its Box."""
         lo, hi = self._obs_clip
-        for j, trig in enumerate(self._obs_trig):
-            if trig:
-                out[..., j] = obs[..., j]
-            else:
-                np.minimum(np.maximum(obs[..., j], lo[j]), hi[j], out=out[..., j])
-        return out
-
-    def _compile_obs_clip(self):
-        """np.clip(obs, lo, hi) for the scalar observation list, unrolled, in place.
-
-        Entries that are cos/sin values with bounds exactly +-1 (`_obs_trig`) are left out
-        (their clip is the identity); every other entry is clipped as min(max(x, lo), hi)."""
-        lines = ["def clip(o):"]
-        for i, (lo, hi) in enumerate(zip(self._obs_lo_t, self._obs_hi_t)):
-            if self._obs_trig[i]:
-                continue
-            lines += [f"    x = o[{i}]", f"    if x > {hi!r}:", f"        o[{i}] = {hi!r}", f"    elif x < {lo!r}:", f"        o[{i}] = {lo!r}"]
-        lines.append("    return o")
-        return compile_function("\n".join(lines) + "\n", "clip")
-
-    def _compile_action_clip(self):
-        """`clip_action_scalar`, unrolled with the bounds as literals: a list of m floats."""
-        items = [f"({hi!r} if a[{i}] > {hi!r} else ({lo!r} if a[{i}] < {lo!r} else a[{i}]))" for i, (lo, hi) in enumerate(zip(self._u_lo, self._u_hi))]
-        return compile_function(f"def clip(a):\n    return [{', '.join(items)}]\n", "clip")
-
-    def observe_scalar(self, state: list[float], goal: list[float], t: float, e: list[float] | None = None) -> np.ndarray:
-        """Scalar twin of `observe` for one configuration (`e`: its error, if already known)."""
-        if e is None:
-            obs = self.task.observe_scalar(state, goal)
-        else:
-            enc = self._sc_encode
-            obs = enc(e) if enc is not None else self.task.observe_error_scalar(e, state)
-        if self.clock:
-            obs += [math.sin(w * t) for w in self._clock_w]
-            obs += [math.cos(w * t) for w in self._clock_w]
-        # np.clip(obs, lo, hi) element by element (min(max(x, lo), hi))
-        if len(obs) != self._obs_len:
-            raise ValueError(f"the scalar observation has {len(obs)} entries, the observation space {len(self._obs_lo_t)}")
-        return np.array(self._clip_obs_scalar(obs), dtype=np.float32)
-
-    def clip_action_scalar(self, a: list[float]) -> list[float]:
-        """Scalar twin of `clip_action` (min(max(a_i, -u_max_i), u_max_i))."""
-        return self._clip_action_fn(a)
-
-    def transition_scalar(self, state: list[float], goal: list[float], t: float, u: list[float]) -> tuple:
-        """Scalar twin of `transition` for one configuration: (state, t, reward, terminated,
-        e, error, success, out_of_bounds, singular, fault), with Python floats/bools."""
-        system = self.system
-        state_new = system.step_scalar(state, u, self.dt)
-        # a sum is finite iff all terms are, unless it overflows: then check each
-        if math.isfinite(sum(state_new)) or all(map(math.isfinite, state_new)):
-            fault = False
-        else:
-            fault = True
-            state_new = list(state)
-        error_fn, evaluate_fn, singular_fn = self._sc_error, self._sc_evaluate, self._sc_singular
-        for _ in range(2):
-            e = error_fn(state_new, goal)
-            err, success, oob, reward = evaluate_fn(state_new, e, u, self._u_hi, self.dt)
-            singular = False if singular_fn is None else singular_fn(state_new)
-            # a finite state whose cost overflows is a numerical fault too (as in `transition`)
-            if fault or (math.isfinite(reward) and math.isfinite(err)):
-                break
-            fault = True
-            state_new = list(state)
-        terminated = oob or singular or fault or (self.terminate_on_success and success)
-        return state_new, t + self.dt, reward, terminated, e, err, success, oob, singular, fault
-
-    def _step_scalar(self, action: Any):
-        """`step` through the scalar twins; same results as the batched path (tested)."""
-        if type(action) is np.ndarray and action.shape == self._action_shape and action.dtype.kind in "iuf":
-            a = action.tolist()
-            if not math.isfinite(sum(a)):
-                validate_action(action, self.system.m)  # raises with the standard message if any is NaN/inf
-        else:
-            a = validate_action(action, self.system.m).tolist()
-        u = self._sc_clip(a)
-        # lists from the arrays each step (cheap), so a user's assignment to env.state holds
-        goal = self.goal.tolist()
-        state, t, reward, terminated, e, err, success, oob, singular, fault = self.transition_scalar(self.state.tolist(), goal, float(self.t), u)
-        self.state = np.array(state)
-        self.t = t
-        info = {"error": err, "is_success": success, "t": t, "out_of_bounds": oob}
-        if singular:
-            info[self.system.singular_reason()] = True
-        if fault:
-            info["numerical_fault"] = True
-        if self.render_mode is not None:
-            self._after_step()
-        return self.observe_scalar(state, goal, t, e), reward, terminated, False, info
-
-    def _scalar_usable(self) -> bool:
-        if not self._scalar_ok:
-            return False
-        # re-check for instance-level overrides (monkeypatches) only when an instance dict
-        # changed size, which any new attribute does
-        d_env, d_sys, d_task = self.__dict__, self.system.__dict__, self.task.__dict__
-        sizes = (len(d_env), len(d_sys), len(d_task))
-        if sizes != self._scalar_watch_sizes:
-            self._scalar_watch_sizes = sizes
-            self._scalar_watch_ok = not any(name in d for d, names in self._scalar_watch for name in names)
-            self._bind_scalar_calls()
-        return self._scalar_watch_ok
+        return np.minimum(np.maximum(obs, lo), hi).astype(np.float32)
 
     def _after_step(self) -> None:
         if self.drawer is not None and self.render_mode is not None:
@@ -731,8 +612,9 @@ class NonholonomicEnv(Rebuildable, gym.Env):
         return self._lift(self.task.validate_state(state, "state"))
 
     def step(self, action: Any):
-        if self._scalar_ok and self._scalar_usable():
-            return self._step_scalar(action)
+        kernel = self.step_kernel()
+        if kernel is not None and self.goal_mode is None:
+            return self._step_compiled(kernel, action)
         u = self.clip_action(validate_action(action, self.plant.m))
         tr = self.transition(self.state, self.goal, self.t, u)
         self.state = tr.state
@@ -750,6 +632,26 @@ class NonholonomicEnv(Rebuildable, gym.Env):
             info["u"] = u.copy()
             reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))
         return obs, reward, bool(tr.terminated), False, info
+
+    def _step_compiled(self, kernel, action: Any):
+        """`step` through the compiled step, which clips the action itself (one call)."""
+        if type(action) is np.ndarray and action.shape == self._action_shape and action.dtype in _KERNEL_ACTION_DTYPES:
+            a = action  # the kernel reads these dtypes itself and reports a non-finite entry
+        else:
+            a = validate_action(action, self.plant.m)
+        state, obs, (reward, error, success, oob, singular, fault, terminated) = kernel.step_one(self.state, self.goal, self.t, a)
+        if reward != reward:  # NaN: a non-finite action, refused with the standard message
+            validate_action(action, self.plant.m)
+        self.state = state
+        self.t = self.t + self.dt
+        info = {"error": error, "is_success": success != 0.0, "t": self.t, "out_of_bounds": oob != 0.0}
+        if singular:
+            info[self.plant.singular_reason()] = True
+        if fault:
+            info["numerical_fault"] = True
+        if self.render_mode is not None:
+            self._after_step()
+        return obs, reward, terminated != 0.0, False, info
 
     # ----- rendering ---------------------------------------------------------------------------
     def render(self):

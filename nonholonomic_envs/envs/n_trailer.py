@@ -9,6 +9,7 @@ import numpy as np
 from nonholonomic_envs.envs.car_like import SteeredStabilization
 from nonholonomic_envs.envs.core import NonholonomicEnv
 from nonholonomic_envs.envs.rendering import n_trailer as n_trailer_drawer
+from nonholonomic_envs.kernels.codegen import Wrap
 from nonholonomic_envs.systems.base import System
 from nonholonomic_envs.systems.n_trailer import NTrailer
 
@@ -46,6 +47,9 @@ class TrailerStabilization(SteeredStabilization):
     def shape(self, q: np.ndarray) -> np.ndarray:
         q = np.asarray(q, dtype=float)
         return np.concatenate([q[..., 2:3], self.system.relative_angles(q)], axis=-1)
+
+    def kernel_shape_expr(self, q):
+        return [q[2]] + [Wrap(q[i] - q[i - 1]) for i in range(4, self.system.n)]
 
 
 class NTrailerEnv(NonholonomicEnv):

@@ -105,6 +105,9 @@ class PPRReconfiguration(PointStabilization):
         q3 = np.asarray(q, dtype=float)[..., 2:3]
         return np.concatenate([obs, encode_angles(q3, (True,))], axis=-1)
 
+    def kernel_shape_expr(self, q):
+        return [q[2]]
+
     @property
     def obs_dim(self) -> int:
         return super().obs_dim + 2

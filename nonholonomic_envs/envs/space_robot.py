@@ -3,15 +3,14 @@
 
 from __future__ import annotations
 
-from functools import cached_property
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
 from nonholonomic_envs.envs.core import NonholonomicEnv
 from nonholonomic_envs.envs.observation import encode_angles
 from nonholonomic_envs.envs.rendering import space_robot as space_robot_drawer
-from nonholonomic_envs.envs.tasks import PointStabilization, _compile
+from nonholonomic_envs.envs.tasks import PointStabilization
 from nonholonomic_envs.systems.base import System
 from nonholonomic_envs.systems.space_robot import SpaceRobot
 
@@ -55,19 +54,8 @@ class SpaceRobotReconfiguration(PointStabilization):
         phi = np.asarray(q, dtype=float)[..., 1 : self.system.n]
         return np.concatenate([obs, encode_angles(phi, (True,) * phi.shape[-1])], axis=-1)
 
-    def observe_error_scalar(self, e: Sequence[float], q: Sequence[float] | None = None) -> list[float]:
-        """Scalar twin of `observe_error`."""
-        return self._encode_fn(e) + self._shape_encode_fn(q)
-
-    @property
-    def obs_trig(self) -> tuple[bool, ...]:
-        return super().obs_trig + (True,) * (2 * (self.system.n - 1))
-
-    @cached_property
-    def _shape_encode_fn(self):
-        # encode_angles of the shape phi = q[1:n], unrolled
-        items = ", ".join(f"cos(q[{i}]), sin(q[{i}])" for i in range(1, self.system.n))
-        return _compile(f"def shape(q):\n    return [{items}]\n", "shape")
+    def kernel_shape_expr(self, q):
+        return list(q[1 : self.system.n])
 
     @property
     def obs_dim(self) -> int:

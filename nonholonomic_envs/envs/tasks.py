@@ -27,8 +27,8 @@ import numpy as np
 
 from nonholonomic_envs.batch import sum_last, sum_sq_last
 from nonholonomic_envs.envs.observation import encode_angles, encoded_dim
+from nonholonomic_envs.kernels.binding import touched
 from nonholonomic_envs.pickling import Rebuildable
-from nonholonomic_envs.scalar import compile_function, np_sum
 from nonholonomic_envs.systems.base import System, check_positive, is_real, real_array
 
 __all__ = ["TaskConfig", "PointStabilization", "encode_angles", "encoded_dim", "uniform", "ORDER2_TASK_FIELDS"]
@@ -47,16 +47,6 @@ def uniform(rng: np.random.Generator, low: np.ndarray, high: np.ndarray) -> np.n
     (tests/envs/test_vector.py::test_uniform_is_generator_uniform).
     """
     return low + (high - low) * rng.random(np.shape(low))
-
-
-def _sum_sq(v: Sequence[float]) -> float:
-    """Scalar twin of np.sum(np.square(v), axis=-1) (numpy's summation order)."""
-    if len(v) < 8:
-        r = 0.0
-        for x in v:
-            r += x * x
-        return r
-    return np_sum([x * x for x in v])
 
 
 def _as_vector(name: str, value: Any, n: int) -> np.ndarray:
@@ -129,6 +119,11 @@ class PointStabilization(Rebuildable):
     #: Defaults a subclass may override (merged under the user's kwargs).
     defaults: dict[str, Any] = {}
 
+    def __setattr__(self, name: str, value: Any) -> None:
+        # rebinding an attribute may change what a compiled step was built from (`kernels.binding`)
+        object.__setattr__(self, name, value)
+        touched()
+
     def __init__(self, system: System, config: TaskConfig | None = None, **kwargs: Any) -> None:
         self.system = system
         merged = {**self.defaults_for(system), **kwargs}
@@ -175,20 +170,12 @@ class PointStabilization(Rebuildable):
             for v, nm in ((self.goal_low, "goal_low"), (self.goal_high, "goal_high")):
                 self._check_goal_in_bounds(v, nm)
         self._check_start_box()
-        # constants of the scalar twins, as Python floats/tuples
-        self._mask_t = tuple(bool(a) for a in mask)
-        self._lin_idx = tuple(i for i, a in enumerate(self._mask_t) if not a)
-        self._ang_idx = tuple(i for i, a in enumerate(self._mask_t) if a)
+        # the linear and angle coordinates (success, bounds), and the bounds of the linear ones
+        self._lin_idx = tuple(i for i, a in enumerate(mask) if not a)
+        self._ang_idx = tuple(i for i, a in enumerate(mask) if a)
         self._lin_arr = np.array(self._lin_idx, dtype=np.intp)
         self._bound_lin = tuple(float(self.state_bound[i]) for i in self._lin_idx)
         self._w_t = tuple(float(w) for w in self.error_weights)
-        self._bound_t = tuple(float(b) for b in self.state_bound)
-        self._rebuild()
-
-    def _rebuild(self) -> None:
-        """The unrolled scalar kernels of this task's constants (also after unpickling)."""
-        self._encode_fn = _compile_encoder(self._mask_t)
-        self._evaluate_fn = _compile_evaluate(self) if len(self._mask_t) < 8 else None
 
     @classmethod
     def defaults_for(cls, system: System) -> dict[str, Any]:
@@ -306,145 +293,9 @@ class PointStabilization(Rebuildable):
         """True where max_i |v_i| < vel_tol (the system is at rest), shape (...,)."""
         return np.max(np.abs(v), axis=-1) < self.vel_tol
 
-    # ----- scalar twins (single-env fast path; same arithmetic, see nonholonomic_envs.scalar)
-    def error_scalar(self, q: Sequence[float], goal: Sequence[float]) -> list[float]:
-        return self.system.relative_scalar(q, goal)
-
-    def encode_scalar(self, e: Sequence[float]) -> list[float]:
-        """Scalar twin of `encode_angles(e, angle_mask)` (unrolled for this mask)."""
-        return self._encode_fn(e)
-
-    @property
-    def obs_trig(self) -> tuple[bool, ...]:
-        """Which entries of the observation (`observe`, `observe_error` and their scalar twins)
-        are cos/sin values, so within [-1, 1]: clipping them to bounds of +-1 is the identity,
-        and the env skips it. A task that overrides `observe`/`observe_error` overrides this
-        too, else the env clips every entry (`NonholonomicEnv._obs_columns`)."""
-        out: list[bool] = []
-        for is_angle in self._mask_t:
-            out.extend((True, True) if is_angle else (False,))
-        return tuple(out)
-
-    def observe_scalar(self, q: Sequence[float], goal: Sequence[float]) -> list[float]:
-        return self.observe_error_scalar(self.error_scalar(q, goal), q)
-
-    def observe_error_scalar(self, e: Sequence[float], q: Sequence[float] | None = None) -> list[float]:
-        """Scalar twin of `observe_error` (the error e = error_scalar(q, goal) already computed)."""
-        return self.encode_scalar(e)
-
-    def error_norm_scalar(self, e: Sequence[float]) -> float:
-        return math.sqrt(_sum_sq(e))
-
-    def is_success_scalar(self, e: Sequence[float]) -> bool:
-        if not math.sqrt(_sum_sq([e[i] for i in self._lin_idx])) < self.pos_tol:
-            return False
-        for i in self._ang_idx:
-            if not abs(e[i]) < self.ang_tol:
-                return False
-        return True
-
-    def out_of_bounds_scalar(self, q: Sequence[float]) -> bool:
-        for i, b in zip(self._lin_idx, self._bound_lin):
-            if abs(q[i]) > b:
-                return True
-        return False
-
-    def reward_scalar(self, e: Sequence[float], u: Sequence[float], u_max: Sequence[float], dt: float, out_of_bounds: bool) -> float:
-        if len(e) < 8:  # numpy sums fewer than 8 terms left to right
-            cost = 0.0
-            for w, x in zip(self._w_t, e):
-                cost += w * (x * x)
-        else:
-            cost = np_sum([w * (x * x) for w, x in zip(self._w_t, e)])
-        cost = cost + self.config.input_weight * _sum_sq([a / b for a, b in zip(u, u_max)])
-        return -dt * cost - self.config.out_of_bounds_penalty * (1.0 if out_of_bounds else 0.0)
-
-    def evaluate_scalar(
-        self, q: Sequence[float], e: Sequence[float], u: Sequence[float], u_max: Sequence[float], dt: float
-    ) -> tuple[float, bool, bool, float]:
-        """(error_norm, is_success, out_of_bounds, reward) of one step, fused in one pass.
-
-        The same sums as the four scalar twins, each still accumulated left to right (numpy's
-        order below 8 terms); longer states use the separate twins.
-        """
-        if self._evaluate_fn is not None:  # the loop below, unrolled for this task
-            return self._evaluate_fn(q, e, u, u_max, dt)
-        if len(e) >= 8:
-            oob = self.out_of_bounds_scalar(q)
-            return self.error_norm_scalar(e), self.is_success_scalar(e), oob, self.reward_scalar(e, u, u_max, dt, oob)
-        sq = lin = cost = 0.0
-        ang_ok = True
-        oob = False
-        ang_tol = self.ang_tol
-        for x, w, is_angle, qi, b in zip(e, self._w_t, self._mask_t, q, self._bound_t):
-            x2 = x * x
-            sq += x2
-            cost += w * x2
-            if is_angle:
-                if not abs(x) < ang_tol:
-                    ang_ok = False
-            else:
-                lin += x2
-                if abs(qi) > b:
-                    oob = True
-        ucost = 0.0
-        for a, b in zip(u, u_max):
-            y = a / b
-            ucost += y * y
-        cost = cost + self.config.input_weight * ucost
-        reward = -dt * cost - self.config.out_of_bounds_penalty * (1.0 if oob else 0.0)
-        return math.sqrt(sq), ang_ok and math.sqrt(lin) < self.pos_tol, oob, reward
-
-
-# ----- unrolled scalar kernels (generated once per task; same operations as the loops) ----------
-_compile = compile_function
-
-
-def _compile_encoder(mask: Sequence[bool]) -> Any:
-    """`encode_scalar` for one angle mask: [e0, e1, cos(e2), sin(e2)] written out."""
-    items = []
-    for i, is_angle in enumerate(mask):
-        items.extend([f"cos(e[{i}])", f"sin(e[{i}])"] if is_angle else [f"e[{i}]"])
-    return _compile(f"def encode(e):\n    return [{', '.join(items)}]\n", "encode")
-
-
-def _compile_evaluate(task: "PointStabilization") -> Any:
-    """`evaluate_scalar`'s loop for n < 8 coordinates, unrolled with the task's constants.
-
-    Same operations in the same order (each sum accumulated left to right from 0.0; 0.0 + x
-    is x for the non-negative squares, so the first term is assigned), so the results are
-    bitwise those of the loop and of the batched kernels (tests/envs/test_vector.py)."""
-    f = repr
-    n = len(task._mask_t)
-    L = ["def evaluate(q, e, u, u_max, dt):"]
-    a = L.append
-    a(f"    {', '.join(f'e{i}' for i in range(n))}, = e")
-    first = {"sq": True, "cost": True, "lin": True}
-
-    def acc(name: str, expr: str) -> None:
-        a(f"    {name} = {expr}" if first[name] else f"    {name} += {expr}")
-        first[name] = False
-
-    ang = []
-    oob = []
-    for i, (w, is_angle, b) in enumerate(zip(task._w_t, task._mask_t, task._bound_t)):
-        a(f"    x{i} = e{i} * e{i}")
-        acc("sq", f"x{i}")
-        acc("cost", f"{f(w)} * x{i}")
-        if is_angle:
-            ang.append(f"abs(e{i}) < {f(task.ang_tol)}")
-        else:
-            acc("lin", f"x{i}")
-            oob.append(f"abs(q[{i}]) > {f(b)}")
-    if first["lin"]:
-        a("    lin = 0.0")
-    a(f"    oob = {' or '.join(oob) if oob else 'False'}")
-    a("    ucost = 0.0")
-    a("    for x, b in zip(u, u_max):")
-    a("        y = x / b")
-    a("        ucost += y * y")
-    a(f"    cost = cost + {f(float(task.config.input_weight))} * ucost")
-    a(f"    reward = -dt * cost - {f(float(task.config.out_of_bounds_penalty))} * (1.0 if oob else 0.0)")
-    ok = " and ".join(ang + [f"sqrt(lin) < {f(task.pos_tol)}"])
-    a(f"    return sqrt(sq), {ok}, oob, reward")
-    return _compile("\n".join(L) + "\n", "evaluate")
+    # ----- the compiled step's view of the observation (nonholonomic_envs.kernels) -----------
+    def kernel_shape_expr(self, q: Sequence[Any]) -> list[Any]:
+        """The angles `observe_error` appends after the encoded error, as sympy expressions of
+        the configuration q (each observed as cos, sin); none here. A task whose observation
+        carries more (the steering angle, a robot's shape) overrides this with `observe`."""
+        return []

@@ -80,7 +80,7 @@ copies in all three autoreset modes.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Sequence
+from typing import Any, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -89,12 +89,10 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from nonholonomic_envs.envs.core import NonholonomicEnv, Transition, validate_action
+from nonholonomic_envs.envs.core import NonholonomicEnv, validate_action
 from nonholonomic_envs.envs.draws import RowDraws
-from nonholonomic_envs.envs.fused import fused_step_for
 from nonholonomic_envs.envs.tasks import PointStabilization
 from nonholonomic_envs.pickling import Rebuildable
-from nonholonomic_envs.scalar import twin_is_current
 
 __all__ = ["NonholonomicVectorEnv", "make_vector_env", "vector_entry_point"]
 
@@ -225,14 +223,6 @@ def _masked_info(info: dict[str, Any], keep: np.ndarray) -> dict[str, Any]:
 class NonholonomicVectorEnv(Rebuildable, VectorEnv):
     """N sub-envs of one registered env in numpy arrays; see the module docstring."""
 
-    #: Up to this many sub-envs, an env with scalar twins (`NonholonomicEnv._scalar_ok`)
-    #: computes the transition row by row with them (`transition_scalar`, the single env's
-    #: step): a numpy call costs ~1 us whatever its size, so ~100 of them lose to N
-    #: scalar steps for small N (benchmarks/RESULTS.md). The twins equal the batched kernels
-    #: (bitwise where `_exact_twins`, tests/envs/test_vector.py), so this changes no result.
-    SCALAR_ROWS_MAX: ClassVar[int] = 32
-    #: the fused kernel handle: left out of a pickle or deep copy, looked up again lazily
-    _derived: ClassVar[tuple[str, ...]] = ("_fused",)
 
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"], "render_fps": 20}
 
@@ -287,9 +277,9 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
         task = getattr(self.env, "task", None)
         self._obs_from_error = (
             task is not None and getattr(self.env, "order", 1) == 1 and getattr(self.env, "goal_mode", None) is None
-            and twin_is_current(self.env, [("observe", "observe_error")])
-            and twin_is_current(task, [("observe", "observe_error")])
+            and type(self.env).observe is NonholonomicEnv.observe and type(self.env).observe_error is NonholonomicEnv.observe_error
             and type(task).observe is PointStabilization.observe  # observe = observe_error(error(q, goal), q)
+            and not {"observe", "observe_error"} & (set(vars(self.env)) | set(vars(task)))
         )
         self._all_seeded = False
         self._draws = RowDraws(N)
@@ -301,11 +291,10 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
             and task_cls.sample_goal is PointStabilization.sample_goal and task_cls.sample_start is PointStabilization.sample_start
             and not {"sample_reset", "_lift"} & set(vars(self.env)) and not {"sample_goal", "sample_start"} & set(vars(task))
         )
-        #: Use the fused compiled step when `envs.fused` has one for this env (same results).
-        self.use_fused = True
-        self._fused = None
-        self._fused_sizes: tuple[int, ...] = ()
-        self._fused_step()  # compile (or load numba's on-disk cache) now, not in the first step
+        # the compiled step (`kernels`): compiled, or loaded from numba's disk cache, now, not in the first step
+        step_kernel = getattr(self.env, "step_kernel", None)
+        if step_kernel is not None:
+            step_kernel()
         # read-only all-True mask shared by the info entries every sub-env has
         self._all_true = np.ones(N, dtype=bool)
         self._all_true.flags.writeable = False
@@ -432,18 +421,14 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
         N = self.num_envs
         env = self.env
         a = validate_action(actions, self._m, (N,))
-        fused = self._fused_step()
-        fused_out = fused(self.state, self.goal, a) if fused is not None else None
-        if fused_out is not None:
-            fields, obs_fused = fused_out
-            tr = Transition(t=self.t + env.dt, **fields)
-            u = None  # only goal-conditioned envs (never fused) report u
+        kernel = env.step_kernel() if hasattr(env, "step_kernel") else None
+        goal_mode = getattr(env, "goal_mode", None)
+        if kernel is not None:
+            tr = env._kernel_transition(kernel, self.state, self.goal, self.t, a, clip=True)
+            u = env.clip_action(a) if goal_mode is not None else None  # goal envs report u
         else:
             u = env.clip_action(a)
-            if N <= self.SCALAR_ROWS_MAX and env._scalar_ok and env._scalar_usable():
-                tr = self._transition_rows(u)
-            else:
-                tr = env.transition(self.state, self.goal, self.t, u)
+            tr = env.transition(self.state, self.goal, self.t, u)
         self.state = tr.state
         self.t = tr.t
         self.steps += 1
@@ -468,17 +453,15 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
             reward[idx] = 0.0
             terminated[idx] = False
             truncated[idx] = False
-            # their first observation, error and success: compiled when the step was
-            reset_fused = fused_out is not None and fused.reset_rows(self.state, self.goal, idx, error, success, obs_fused)
-            if not reset_fused:
-                e_new = env.task.error(self._config(self.state[idx]), self.goal[idx])
-                error[idx] = env.task.error_norm(e_new)
-                success[idx] = self._success(self.state[idx], e_new)
+            # their first observation, error and success
+            e_new = env.task.error(self._config(self.state[idx]), self.goal[idx])
+            error[idx] = env.task.error_norm(e_new)
+            success[idx] = self._success(self.state[idx], e_new)
 
-        if fused_out is not None:
-            obs = obs_fused
-            if any_reset and not reset_fused:
-                obs[idx] = env.observe_error(e_new, self.t[idx], self.state[idx])
+        if tr.obs is not None and goal_mode is None:
+            obs = tr.obs
+            if any_reset:
+                obs[idx] = env.observe(self.state[idx], self.goal[idx], self.t[idx])
         elif self._obs_from_error and tr.e is not None:
             e = tr.e
             if any_reset:  # rows reset in this call: their new error (tr.e is ours to change)
@@ -535,35 +518,6 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
             if len(self._trail) > 2000:
                 del self._trail[:1000]
         return obs, reward, terminated, truncated, info
-
-    def _rebuild(self) -> None:
-        self._fused = None
-        self._fused_sizes = ()  # `_fused_step` decides again on the next step
-
-    def _fused_step(self):
-        """The prototype's fused compiled step (`envs.fused`), or None (the numpy methods).
-
-        Decided again when `use_fused` changes or an instance dict of the env, system or task
-        changed size (a new attribute, e.g. a monkeypatched method, may shadow what the
-        kernel reproduces)."""
-        env = self.env
-        objs = (env, getattr(env, "system", None), getattr(env, "task", None))
-        sizes = (self.use_fused,) + tuple(len(getattr(o, "__dict__", ())) for o in objs)
-        if sizes != self._fused_sizes:
-            self._fused_sizes = sizes
-            self._fused = fused_step_for(env) if self.use_fused else None
-        return self._fused
-
-    def _transition_rows(self, u: np.ndarray) -> Transition:
-        """`transition(state, goal, t, u)` computed row by row with the scalar twins."""
-        env = self.env
-        rows = list(map(env.transition_scalar, self.state.tolist(), self.goal.tolist(), self.t.tolist(), u.tolist()))
-        state, t, reward, terminated, e, error, success, oob, singular, fault = zip(*rows)
-        return Transition(
-            state=np.array(state), t=np.array(t), reward=np.array(reward), terminated=np.array(terminated, dtype=bool),
-            error=np.array(error), success=np.array(success, dtype=bool), out_of_bounds=np.array(oob, dtype=bool),
-            singular=np.array(singular, dtype=bool), fault=np.array(fault, dtype=bool), e=np.array(e),
-        )
 
     def _reset_info_rows(self, idx: np.ndarray, mask: np.ndarray, info: dict[str, Any]) -> dict[str, Any]:
         """The info entries of the sub-envs reset in this step (SAME_STEP): reset values."""

@@ -33,8 +33,9 @@ import numpy as np
 import sympy as sp
 
 from nonholonomic_envs.integrators import rk4_step
+from nonholonomic_envs.kernels.binding import touched
+from nonholonomic_envs.kernels.codegen import Wrap
 from nonholonomic_envs.pickling import Rebuildable
-from nonholonomic_envs.scalar import compile_function, wrap_angle_scalar
 
 __all__ = ["Params", "param", "SymbolicModel", "System", "wrap_angle", "check_positive", "check_range", "is_real",
            "real_array"]
@@ -240,6 +241,11 @@ class System(Rebuildable, ABC):
     #: Substeps of RK4 per `step` call (systems with exact flows ignore it).
     substeps: int = 4
 
+    def __setattr__(self, name: str, value: Any) -> None:
+        # rebinding an attribute may change what a compiled step was built from (`kernels.binding`)
+        object.__setattr__(self, name, value)
+        touched()
+
     def __init__(self, params: Params | None = None, **kwargs: Any) -> None:
         if params is not None and kwargs:
             raise ValueError("pass either a Params instance or keyword parameters, not both")
@@ -311,15 +317,56 @@ class System(Rebuildable, ABC):
     # ----- single source of truth --------------------------------------------------
     @abstractmethod
     def _build_symbolic(self) -> SymbolicModel:
-        """Build the sympy model with this instance's parameter values substituted."""
+        """Build the sympy model; parameters enter through `param_symbol`."""
 
     def symbolic(self) -> SymbolicModel:
-        """The symbolic model (cached per instance)."""
+        """The symbolic model with this instance's parameter values substituted (cached per instance)."""
         cached = self.__dict__.get("_symbolic_cache")
         if cached is None:
             cached = self._build_symbolic()
             self.__dict__["_symbolic_cache"] = cached
         return cached
+
+    # ----- the compiled kernel's view of the model (nonholonomic_envs.kernels) --------------
+    def param_symbol(self, name: str, value: float | None = None) -> sp.Expr:
+        """The parameter `name` as `_build_symbolic` and the kernel expressions use it.
+
+        For the analysis (`symbolic()`) it is the parameter's value as an exact decimal
+        rational, so the model prints as in the chapter; while the compiled kernel is derived
+        (`kernels.model.kernel_model`) it is a symbol, and the kernel takes the values as data,
+        so one compiled kernel serves every parameter value. `value` overrides the field's
+        value (for parameters derived from a field, e.g. one trailer's length)."""
+        v = float(getattr(self.params, name) if value is None else value)
+        symbols = self.__dict__.get("_kernel_param_symbols")
+        if symbols is None:
+            return sp.Rational(str(v))
+        sym = symbols.get(name)
+        if sym is None:
+            sym = symbols[name] = (sp.Symbol(f"param_{name}", real=True), v)
+        return sym[0]
+
+    def kernel_structure(self) -> tuple[Any, ...]:
+        """What, besides parameter values, changes this system's kernel (e.g. the drive, the
+        number of trailers): two systems with equal structure share one compiled kernel."""
+        return (type(self).__module__, type(self).__qualname__, self.n, self.m)
+
+    def flow_expr(self, q: Sequence[sp.Symbol], u: Sequence[sp.Symbol], dt: sp.Symbol) -> list[sp.Expr] | None:
+        """The exact zero-order-hold flow over dt as expressions (unwrapped), or None: the
+        kernel then integrates f(q) + G(q) u with RK4 in `substeps` substeps, like `flow`."""
+        return None
+
+    def steering_stop(self) -> tuple[int, int, str] | None:
+        """(coordinate, input, parameter) of a coordinate driven by one input alone up to a stop
+        |q_k| <= parameter (the steering angle of the car-like robots), or None."""
+        return None
+
+    def relative_expr(self, q: Sequence[sp.Symbol], goal: Sequence[sp.Symbol]) -> list[sp.Expr]:
+        """`relative` as expressions (default q - goal with wrapped angles)."""
+        return [Wrap(a - b) if is_angle else a - b for a, b, is_angle in zip(q, goal, self.angle_mask)]
+
+    def singular_expr(self, q: Sequence[sp.Symbol]) -> sp.Basic | None:
+        """`singular` as a sympy condition, or None (no singular set)."""
+        return None
 
     @cached_property
     def _ref_G(self) -> Callable[[np.ndarray], np.ndarray]:
@@ -391,59 +438,6 @@ class System(Rebuildable, ABC):
     def flow(self, q: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
         """Unwrapped solution at t = dt of qdot = f(q) + G(q) u with u constant."""
         return rk4_step(lambda x: self.qdot(x, u), np.asarray(q, dtype=float), dt, self.substeps)
-
-    # ----- scalar twins (one configuration as Python floats; see nonholonomic_envs.scalar) --
-    @cached_property
-    def _scalar_rhs(self) -> Callable[..., Sequence[float]]:
-        """f(q) + G(q) u from the symbolic model, lambdified for Python floats (math module)."""
-        sym = self.symbolic()
-        u = sp.symbols(f"u_1:{sym.m + 1}", real=True)
-        rhs = sym.G * sp.Matrix(u)
-        if sym.f is not None:
-            rhs = rhs + sym.f
-        return sp.lambdify((sym.q, u), list(rhs), modules="math", cse=True)
-
-    def step_scalar(self, q: Sequence[float], u: Sequence[float], dt: float) -> list[float]:
-        """Scalar twin of `step` for the default integrator (RK4 of the symbolic model).
-
-        Same RK4 stages and angle wrapping as `step`; the right-hand side is the sympy model
-        itself, so it agrees with the batched path to rounding (tested to 1e-12). A system
-        that overrides `step` or `flow` must override this too, else the env uses `step`.
-        """
-        rhs = self._scalar_rhs
-        h = dt / self.substeps
-        x = [float(v) for v in q]
-        n = len(x)
-        r = range(n)
-        for _ in range(self.substeps):
-            k1 = rhs(x, u)
-            k2 = rhs([x[i] + 0.5 * h * k1[i] for i in r], u)
-            k3 = rhs([x[i] + 0.5 * h * k2[i] for i in r], u)
-            k4 = rhs([x[i] + h * k3[i] for i in r], u)
-            c = h / 6.0
-            x = [x[i] + c * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in r]
-        return self.wrap_scalar(x)
-
-    def wrap_scalar(self, q: list[float]) -> list[float]:
-        """Scalar twin of `wrap` (in place on a list of floats, returned)."""
-        for i, is_angle in enumerate(self.angle_mask):
-            if is_angle:
-                q[i] = wrap_angle_scalar(q[i])
-        return q
-
-    def relative_scalar(self, q: Sequence[float], goal: Sequence[float]) -> list[float]:
-        """Scalar twin of the default `relative` (q - goal, angles wrapped)."""
-        return self._relative_scalar_fn(q, goal)
-
-    @cached_property
-    def _relative_scalar_fn(self) -> Callable[[Sequence[float], Sequence[float]], list[float]]:
-        # [wrap_angle_scalar(q_i - g_i) if angle else q_i - g_i], unrolled for this mask
-        items = [f"((q[{i}] - g[{i}]) + PI) % TWO_PI - PI" if a else f"q[{i}] - g[{i}]" for i, a in enumerate(self.angle_mask)]
-        return compile_function(f"def relative(q, g):\n    return [{', '.join(items)}]\n", "relative")
-
-    def singular_scalar(self, q: Sequence[float]) -> bool:
-        """Scalar twin of the default `singular` (no singularity)."""
-        return False
 
     def wrap(self, q: np.ndarray) -> np.ndarray:
         """Wrap the angle coordinates of q to [-pi, pi)."""

@@ -35,11 +35,8 @@ from typing import Any, Callable
 import numpy as np
 import sympy as sp
 
-from nonholonomic_envs.jit import numba_available
-from nonholonomic_envs.scalar import provided_by
-from nonholonomic_envs.systems import car_like_kernels
 from nonholonomic_envs.systems.base import Params, SymbolicModel, System, param
-from nonholonomic_envs.systems.se2 import se2_compose, se2_relative
+from nonholonomic_envs.systems.se2 import se2_compose, se2_relative, se2_relative_expr
 
 __all__ = ["CarLike", "CarLikeParams", "DRIVES", "rk4_variable", "flow_with_steering_stop", "apply_steering_stop"]
 
@@ -129,7 +126,7 @@ class CarLike(System):
 
     def _build_symbolic(self) -> SymbolicModel:
         x, y, th, ph = sp.symbols("x y theta phi", real=True)
-        l = sp.Rational(str(float(self.params.l)))
+        l = self.param_symbol("l")
         if self.drive == "rear":
             g1 = [sp.cos(th), sp.sin(th), sp.tan(ph) / l, 0]
         else:
@@ -196,11 +193,8 @@ class CarLike(System):
         return apply_steering_stop(self.free_qdot(q, u), np.asarray(q, dtype=float), np.asarray(u, dtype=float)[..., 1], 3, float(self.params.phi_max))
 
     def flow(self, q: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
-        """ZOH step with the steering stop (`flow_with_steering_stop`); with numba, its
-        compiled twin (`car_like_kernels.car_flow`: the same operations, bitwise equal), unless
-        `free_qdot` is overridden (by a subclass or on the instance)."""
-        if provided_by(self, "free_qdot", CarLike) and numba_available():
-            return car_like_kernels.car_flow(q, u, dt, float(self.params.l), float(self.params.phi_max), self.substeps, self.drive == "rear")
+        """ZOH step with the steering stop (`flow_with_steering_stop`), the numpy reference of
+        the compiled step's flow (`kernels.step`, generated from the sympy model)."""
         return flow_with_steering_stop(self.free_qdot, q, u, dt, 3, float(self.params.phi_max), self.substeps)
 
     # goal frame, singularity ------------------------------------------------------------
@@ -210,6 +204,19 @@ class CarLike(System):
 
     def compose(self, goal: np.ndarray, e: np.ndarray) -> np.ndarray:
         return se2_compose(goal, e, heading_index=2, wrapped=(3,))
+
+    # the compiled step's view (nonholonomic_envs.kernels) -------------------------------------
+    def kernel_structure(self) -> tuple:
+        return super().kernel_structure() + (self.drive,)
+
+    def steering_stop(self) -> tuple[int, int, str]:
+        return (3, 1, "phi_max")
+
+    def relative_expr(self, q, goal):
+        return se2_relative_expr(q, goal, heading_index=2, wrapped=(3,))
+
+    def singular_expr(self, q):
+        return sp.Abs(q[3]) >= sp.pi / 2 if self.drive == "rear" else None
 
     def singular(self, q: np.ndarray) -> np.ndarray:
         """Rear drive: |phi| >= pi/2, where g1 of (7.27) blows up. Front drive: none."""

@@ -137,6 +137,27 @@ class ChainedForm(System):
             out[..., k - 1] += b * a ** (k - 2) * dt ** (k - 1) / math.factorial(k - 1)
         return out
 
+    # the compiled step's view (nonholonomic_envs.kernels) -------------------------------------
+    def kernel_structure(self) -> tuple:
+        return super().kernel_structure() + (self._n,)
+
+    def flow_expr(self, q, u, dt):
+        """The exact polynomial flow of `flow`, as expressions."""
+        s = u[0] * dt
+        out = [q[0] + s]
+        for k in range(2, self._n + 1):
+            acc = sum((q[j - 1] * s ** (k - j) / math.factorial(k - j) for j in range(2, k + 1)), sp.Integer(0))
+            out.append(acc + u[1] * u[0] ** (k - 2) * dt ** (k - 1) / math.factorial(k - 1))
+        return out
+
+    def relative_expr(self, q, goal):
+        """The chained-form error of `relative`, as expressions."""
+        e1 = q[0] - goal[0]
+        out = [e1]
+        for k in range(2, self._n + 1):
+            out.append(q[k - 1] - sum((goal[j - 1] * e1 ** (k - j) / math.factorial(k - j) for j in range(2, k + 1)), sp.Integer(0)))
+        return out
+
     # goal frame --------------------------------------------------------------------------------
     def relative(self, q: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """The chained-form error e (module docstring): e = 0 iff q = goal; e obeys (7.45)."""

@@ -41,15 +41,12 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from nonholonomic_envs.kernels.codegen import Wrap
 from nonholonomic_envs.systems.base import Params, SymbolicModel, System, param, wrap_angle
 from nonholonomic_envs.systems.car_like import apply_steering_stop, flow_with_steering_stop
-from nonholonomic_envs.systems.se2 import se2_compose, se2_relative
+from nonholonomic_envs.systems.se2 import se2_compose, se2_relative, se2_relative_expr
 
 __all__ = ["NTrailer", "NTrailerParams"]
-
-
-def _exact(v: float) -> sp.Rational:
-    return sp.Rational(str(float(v)))
 
 
 @dataclass(frozen=True)
@@ -117,8 +114,8 @@ class NTrailer(System):
         N = self.n_trailers
         x, y, ph = sp.symbols("x y phi", real=True)
         th = sp.symbols(f"theta_0:{N + 1}", real=True)
-        l = _exact(self.params.l)
-        li = [_exact(v) for v in self.lengths]
+        l = self.param_symbol("l")
+        li = [self.param_symbol(f"l_{i}", v) for i, v in enumerate(self.lengths, start=1)]
         g1 = [sp.cos(th[0]), sp.sin(th[0]), sp.Integer(0), sp.tan(ph) / l]
         v = sp.Integer(1)  # v_{i-1} / u1
         for i in range(1, N + 1):
@@ -213,6 +210,22 @@ class NTrailer(System):
 
     def compose(self, goal: np.ndarray, e: np.ndarray) -> np.ndarray:
         return se2_compose(goal, e, heading_index=3, wrapped=self._wrapped)
+
+    # the compiled step's view (nonholonomic_envs.kernels) -------------------------------------
+    def kernel_structure(self) -> tuple:
+        return super().kernel_structure() + (self.n_trailers,)
+
+    def steering_stop(self) -> tuple[int, int, str]:
+        return (2, 1, "phi_max")
+
+    def relative_expr(self, q, goal):
+        return se2_relative_expr(q, goal, heading_index=3, wrapped=self._wrapped)
+
+    def singular_expr(self, q):
+        if self.n_trailers == 0:
+            return None
+        ja = self.param_symbol("jackknife_angle")
+        return sp.Or(*[sp.Abs(Wrap(q[i] - q[i - 1])) >= ja for i in range(4, self.n_trailers + 4)])
 
     def singular(self, q: np.ndarray) -> np.ndarray:
         """Jackknife: some |wrap(theta_i - theta_{i-1})| >= jackknife_angle."""

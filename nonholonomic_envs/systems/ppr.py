@@ -34,7 +34,7 @@ import numpy as np
 import sympy as sp
 
 from nonholonomic_envs.systems.base import Params, SymbolicModel, System, param
-from nonholonomic_envs.systems.se2 import se2_compose, se2_relative
+from nonholonomic_envs.systems.se2 import se2_compose, se2_relative, se2_relative_expr
 
 __all__ = ["PPR", "PPRParams", "INVERSES"]
 
@@ -72,8 +72,8 @@ class PPR(System):
 
     def _build_symbolic(self) -> SymbolicModel:
         q1, q2, q3 = sp.symbols("q1 q2 q3", real=True)
-        l = sp.Rational(str(float(self.params.l)))
-        w = sp.Rational(str(float(self.params.w)))
+        l = self.param_symbol("l")
+        w = self.param_symbol("w")
         s3, c3 = sp.sin(q3), sp.cos(q3)
         if self.inverse == "pseudoinverse":
             # built from its definition J_W^# = W^-1 J^T (J W^-1 J^T)^-1, not from the printed (7.37)
@@ -154,6 +154,15 @@ class PPR(System):
         if self.inverse == "pseudoinverse":
             return se2_relative(q, goal, heading_index=2)
         return super().relative(q, goal)
+
+    # the compiled step's view (nonholonomic_envs.kernels) -------------------------------------
+    def kernel_structure(self) -> tuple:
+        return super().kernel_structure() + (self.inverse,)
+
+    def relative_expr(self, q, goal):
+        if self.inverse == "pseudoinverse":
+            return se2_relative_expr(q, goal, heading_index=2)
+        return super().relative_expr(q, goal)
 
     def compose(self, goal: np.ndarray, e: np.ndarray) -> np.ndarray:
         if self.inverse == "pseudoinverse":

@@ -24,8 +24,9 @@ import numpy as np
 import sympy as sp
 
 from nonholonomic_envs.integrators import unicycle_flow
+from nonholonomic_envs.kernels.codegen import Sinc
 from nonholonomic_envs.systems.base import Params, SymbolicModel, System, param
-from nonholonomic_envs.systems.se2 import se2_compose, se2_relative
+from nonholonomic_envs.systems.se2 import se2_compose, se2_relative, se2_relative_expr
 
 __all__ = ["RollingDisk", "RollingDiskParams"]
 
@@ -49,7 +50,7 @@ class RollingDisk(System):
 
     def _build_symbolic(self) -> SymbolicModel:
         x, y, th, ph = sp.symbols("x y theta phi", real=True)
-        rho = sp.Rational(str(float(self.params.rho)))  # exact decimal, prints as in the chapter
+        rho = self.param_symbol("rho")  # an exact decimal (prints as in the chapter), a symbol in the kernel
         G = sp.Matrix([[rho * sp.cos(th), 0], [rho * sp.sin(th), 0], [0, 1], [1, 0]])
         # columns a_1, a_2 of A: the rows of (7.4) and (7.5)
         A = sp.Matrix([[1, 0], [0, 1], [0, 0], [-rho * sp.cos(th), -rho * sp.sin(th)]])
@@ -102,6 +103,17 @@ class RollingDisk(System):
         return out
 
     # goal frame ---------------------------------------------------------------------
+    def flow_expr(self, q, u, dt):
+        """The exact flow: the contact point on the unicycle arc with v = rho u1, w = u2."""
+        rho = self.param_symbol("rho")
+        half = sp.Rational(1, 2) * u[1] * dt
+        chord = (rho * u[0]) * dt * Sinc(half)
+        mid = q[2] + half
+        return [q[0] + chord * sp.cos(mid), q[1] + chord * sp.sin(mid), q[2] + u[1] * dt, q[3] + u[0] * dt]
+
+    def relative_expr(self, q, goal):
+        return se2_relative_expr(q, goal, heading_index=2, wrapped=(3,))
+
     def relative(self, q: np.ndarray, goal: np.ndarray) -> np.ndarray:
         """Pose of the contact point in the goal frame (SE(2)); wrapped phi - phi_f.
 

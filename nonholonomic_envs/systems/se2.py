@@ -7,16 +7,15 @@ coordinates (steering angle, trailer angles relative to the world) are handled b
 
 from __future__ import annotations
 
-import math
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
+import sympy as sp
 
 from nonholonomic_envs.batch import cos_sin
-from nonholonomic_envs.scalar import wrap_angle_scalar
 from nonholonomic_envs.systems.base import wrap_angle
 
-__all__ = ["se2_relative", "se2_relative_scalar", "se2_compose"]
+__all__ = ["se2_relative", "se2_relative_expr", "se2_compose"]
 
 
 def se2_relative(q: np.ndarray, goal: np.ndarray, heading_index: int = 2, wrapped: tuple[int, ...] = ()) -> np.ndarray:
@@ -41,19 +40,19 @@ def se2_relative(q: np.ndarray, goal: np.ndarray, heading_index: int = 2, wrappe
     return e
 
 
-def se2_relative_scalar(
-    q: Sequence[float], goal: Sequence[float], heading_index: int = 2, wrapped: tuple[int, ...] = ()
-) -> list[float]:
-    """Scalar twin of `se2_relative` (same operations in the same order, Python floats)."""
+def se2_relative_expr(q: Sequence[Any], goal: Sequence[Any], heading_index: int = 2, wrapped: tuple[int, ...] = ()) -> list[Any]:
+    """`se2_relative` as sympy expressions (for the compiled step, `kernels`)."""
+    from nonholonomic_envs.kernels.codegen import Wrap
+
+    h = heading_index
+    c, s = sp.cos(goal[h]), sp.sin(goal[h])
+    dx, dy = q[0] - goal[0], q[1] - goal[1]
     e = [a - b for a, b in zip(q, goal)]
-    c = math.cos(goal[heading_index])
-    s = math.sin(goal[heading_index])
-    dx, dy = e[0], e[1]
     e[0] = c * dx + s * dy
     e[1] = -s * dx + c * dy
-    e[heading_index] = wrap_angle_scalar(q[heading_index] - goal[heading_index])
+    e[h] = Wrap(q[h] - goal[h])
     for i in wrapped:
-        e[i] = wrap_angle_scalar(q[i] - goal[i])
+        e[i] = Wrap(q[i] - goal[i])
     return e
 
 

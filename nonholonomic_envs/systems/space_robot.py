@@ -46,13 +46,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 import sympy as sp
 
-from nonholonomic_envs.scalar import compile_function
 from nonholonomic_envs.systems.base import Params, SymbolicModel, System, param, real_array
 
 __all__ = [
@@ -417,22 +415,6 @@ class SpaceRobot(System):
         """1^T B 1 > 0: the inertia of the chain rotating rigidly about its CoM, (...,)."""
         return np.sum(self._momentum_row(q), axis=-1)
 
-    # ----- scalar twin (single-env fast path, see nonholonomic_envs.scalar) -------------------
-    @cached_property
-    def _step_scalar_fn(self) -> Callable[[Sequence[float], Sequence[float], float], list[float]]:
-        return compile_function(_scalar_step_source(self.n_bodies, self.H, self.inertias, self.substeps), "step_scalar")
-
-    def step_scalar(self, q: Sequence[float], u: Sequence[float], dt: float) -> list[float]:
-        """Scalar twin of `step` (RK4 of `qdot`, angles wrapped), bitwise equal to it.
-
-        The n(n-1)/2 cosines cos(theta_i - theta_j) of B(theta) (7.31) are evaluated once per
-        right-hand side (B_ji uses cos(theta_j - theta_i) = cos(-(theta_i - theta_j)), the same
-        value) and the constant diagonal H_jj cos(0) + J_j is folded; everything else is the
-        batched arithmetic in numpy's order, unrolled for this n (`_scalar_step_source`).
-        Checked bitwise against `step` by tests/envs/test_vector.py and tests/systems/test_space_robot.py.
-        """
-        return self._step_scalar_fn(q, u, dt)
-
     # ----- geometry (rendering, physics twin) -------------------------------------------------
     def joint_positions(self, q: np.ndarray) -> np.ndarray:
         """World positions of the free end, joints 1..n-1 and the far end: (..., n+1, 2).
@@ -457,71 +439,3 @@ class SpaceRobot(System):
     def reach(self) -> float:
         """An upper bound on the distance of any point of the chain from the system CoM."""
         return float(np.max(np.sum(np.abs(self.K), axis=1) + np.maximum(self.com_offsets, self.lengths - self.com_offsets)))
-
-
-def _scalar_step_source(n: int, H: np.ndarray, J: np.ndarray, substeps: int) -> str:
-    """Python source of `step_scalar` for an n-body chain: `System.flow`'s RK4 (`rk4_step`)
-    of `SpaceRobot.qdot`, unrolled, on Python floats, then `wrap` of every angle.
-
-    The operations are those of the batched kernels in the same order: theta = cumsum(0, phi);
-    w_j = sum_i B_ij (i ascending, as numpy reduces axis -2) with B_ij = H_ij cos(theta_i -
-    theta_j) and B_jj = H_jj cos(0) + J_j; tail = reversed cumsum of w; s = -tail[1:] / tail[0];
-    theta_1dot = sum(s * u) (left to right below 8 terms, numpy's pairwise order above:
-    `np_sum`); the other rates are u. RK4 stages x + (0.5 h) k, x + h k and the update
-    x + (h / 6) (((k1 + 2 k2) + 2 k3) + k4); for the joint coordinates k = u in every stage,
-    so their increments are computed once per step (the same values).
-    """
-    f = repr
-    m = n - 1
-    L: list[str] = []
-    a = L.append
-    a("def step_scalar(q, u, dt):")
-    a(f"    {', '.join(f'x{i}' for i in range(n))}, = q")
-    a(f"    {', '.join(f'u{i}' for i in range(m))}, = u")
-    a(f"    h = dt / {substeps}")
-    a("    ha = 0.5 * h")
-    a("    c = h / 6.0")
-    for i in range(m):
-        a(f"    au{i} = ha * u{i}")
-        a(f"    hu{i} = h * u{i}")
-        a(f"    inc{i} = c * (((u{i} + 2.0 * u{i}) + 2.0 * u{i}) + u{i})")
-
-    def rhs(prefix: str, xs: list[str]) -> None:
-        # k = theta_1dot at the stage's joint angles xs (phi_1..phi_{n-1}); B is evaluated at
-        # theta(0, phi) (`_momentum_row`): t0 = 0.0, t_i = t_{i-1} + phi_i, and
-        # t_i - t0 = t_i exactly, 0.0 + phi_1 = phi_1 up to the sign of a zero (cos is even)
-        for i in range(1, n):
-            a(f"        t{i} = {'' if i == 1 else f't{i - 1} + '}({xs[i - 1]})")
-        for i in range(n):
-            for j in range(i):
-                a(f"        c{i}_{j} = cos(t{i}{'' if j == 0 else f' - t{j}'})")
-        for j in range(n):
-            terms = []
-            for i in range(n):
-                if i == j:
-                    terms.append(f(float(H[j, j]) * 1.0 + float(J[j])))
-                else:
-                    cij = f"c{i}_{j}" if i > j else f"c{j}_{i}"
-                    terms.append(f"({f(float(H[i, j]))}) * {cij}")
-            a(f"        w{j} = " + " + ".join(terms))
-        a(f"        T{n - 1} = w{n - 1}")
-        for i in range(n - 2, -1, -1):
-            a(f"        T{i} = T{i + 1} + w{i}")
-        prods = [f"((-T{i + 1}) / T0) * u{i}" for i in range(m)]
-        if m < 8:
-            a(f"        {prefix} = " + " + ".join(prods))
-        else:
-            a(f"        {prefix} = np_sum([{', '.join(prods)}])")
-
-    a(f"    for _ in range({substeps}):")
-    rhs("k1", [f"x{i}" for i in range(1, n)])
-    rhs("k2", [f"x{i} + au{i - 1}" for i in range(1, n)])
-    # k3 = rhs(x + (0.5 h) k2) has the joint angles of the k2 stage, and the right-hand side
-    # does not depend on theta_1: k3 == k2 exactly (in the batched RK4 too)
-    a("        k3 = k2")
-    rhs("k4", [f"x{i} + hu{i - 1}" for i in range(1, n)])
-    a("        x0 = x0 + c * (((k1 + 2.0 * k2) + 2.0 * k3) + k4)")
-    for i in range(1, n):
-        a(f"        x{i} = x{i} + inc{i - 1}")
-    a(f"    return [{', '.join(f'wrap(x{i})' for i in range(n))}]")
-    return "\n".join(L) + "\n"

@@ -50,7 +50,6 @@ import sympy as sp
 
 from nonholonomic_envs.integrators import rk4_step
 from nonholonomic_envs.jit import numba_available
-from nonholonomic_envs.scalar import provided_by
 from nonholonomic_envs.systems.base import Params, SymbolicModel
 from nonholonomic_envs.systems.second_order import SecondOrder
 from nonholonomic_envs.systems.space_robot import SpaceRobot, SpaceRobotParams, _exact
@@ -339,7 +338,7 @@ class SpaceRobotDynamic(SecondOrder):
         if k is None:
             return None
         dyn = self.dynamics
-        if not (provided_by(self, "qdot", SpaceRobotDynamic) and provided_by(dyn, "xdot", SpaceRobotDynamics) and "M" not in vars(dyn)):
+        if not (_provided_by(self, "qdot", SpaceRobotDynamic) and _provided_by(dyn, "xdot", SpaceRobotDynamics) and "M" not in vars(dyn)):
             return None
         return k
 
@@ -449,3 +448,10 @@ def _cached_lambdify(params: SpaceRobotParams, which: str, symbolic: Callable[[]
         sym = symbolic()
         _LAMBDIFY_CACHE[key] = _cse_lambdify(getattr(sym, which), sym.q)
     return _LAMBDIFY_CACHE[key]
+
+
+def _provided_by(obj: object, name: str, cls: type) -> bool:
+    """True if `obj.name` is `cls`'s own definition (not overridden by a subclass, not shadowed
+    by an instance attribute): the row kernels reproduce exactly that definition."""
+    owner = next((k for k in type(obj).__mro__ if name in k.__dict__), None)
+    return owner is cls and name not in getattr(obj, "__dict__", {})

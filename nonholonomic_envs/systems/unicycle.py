@@ -10,17 +10,15 @@ Pfaffian constraint (7.25): [sin(theta), -cos(theta), 0] qdot = 0 (no lateral sl
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 import sympy as sp
 
-from nonholonomic_envs.integrators import sinc_scalar, unicycle_flow
-from nonholonomic_envs.scalar import TWO_PI
+from nonholonomic_envs.integrators import unicycle_flow
+from nonholonomic_envs.kernels.codegen import Sinc
 from nonholonomic_envs.systems.base import Params, SymbolicModel, System, wrap_angle
-from nonholonomic_envs.systems.se2 import se2_compose, se2_relative
+from nonholonomic_envs.systems.se2 import se2_compose, se2_relative, se2_relative_expr
 
 __all__ = ["Unicycle", "UnicycleParams"]
 
@@ -92,21 +90,13 @@ class Unicycle(System):
     def compose(self, goal: np.ndarray, e: np.ndarray) -> np.ndarray:
         return se2_compose(goal, e)
 
-    # scalar twins (single-env fast path, see nonholonomic_envs.scalar) -------------------
-    def step_scalar(self, q: Sequence[float], u: Sequence[float], dt: float) -> list[float]:
-        # unicycle_flow_scalar + wrap_angle_scalar written out (the same operations)
-        w = u[1]
-        half = 0.5 * w * dt
-        chord = u[0] * dt * sinc_scalar(half)
-        th = q[2]
-        mid = th + half
-        return [q[0] + chord * math.cos(mid), q[1] + chord * math.sin(mid), (th + w * dt + math.pi) % TWO_PI - math.pi]
+    # the compiled step's view (nonholonomic_envs.kernels) -------------------------------------
+    def flow_expr(self, q, u, dt):
+        """The exact arc: chord v dt sinc(w dt / 2) along the mean heading theta + w dt / 2."""
+        half = sp.Rational(1, 2) * u[1] * dt
+        chord = u[0] * dt * Sinc(half)
+        mid = q[2] + half
+        return [q[0] + chord * sp.cos(mid), q[1] + chord * sp.sin(mid), q[2] + u[1] * dt]
 
-    def relative_scalar(self, q: Sequence[float], goal: Sequence[float]) -> list[float]:
-        # se2_relative_scalar(q, goal) written out for n = 3 (the same operations)
-        g2 = goal[2]
-        c = math.cos(g2)
-        s = math.sin(g2)
-        dx = q[0] - goal[0]
-        dy = q[1] - goal[1]
-        return [c * dx + s * dy, -s * dx + c * dy, (q[2] - g2 + math.pi) % TWO_PI - math.pi]
+    def relative_expr(self, q, goal):
+        return se2_relative_expr(q, goal)

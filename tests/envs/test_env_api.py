@@ -174,7 +174,8 @@ def test_reset_options_state_goal(env_id):
 
 @pytest.mark.parametrize("env_id", sorted({v[0] for v in VARIANTS}))
 def test_numerical_fault_ends_episode_with_finite_observation(env_id, monkeypatch):
-    env = gym.make(env_id)
+    """The numpy methods (compiled=False: a monkeypatched plant is a Python override)."""
+    env = gym.make(env_id, compiled=False)
     obs0, _ = env.reset(seed=0)
     plant = env.unwrapped.plant  # the model the env integrates (the system itself at order 1)
     monkeypatch.setattr(plant, "step", lambda x, u, dt: np.full(np.shape(x), np.nan))
@@ -182,6 +183,21 @@ def test_numerical_fault_ends_episode_with_finite_observation(env_id, monkeypatc
     assert term and info["numerical_fault"]
     assert np.all(np.isfinite(flat_obs(obs))) and np.isfinite(r)
     assert np.allclose(flat_obs(obs), flat_obs(obs0), atol=1e-6) or env.unwrapped.clock
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # the overflow is the point
+@pytest.mark.parametrize("compiled", [True, False])
+def test_overflowing_step_is_a_numerical_fault(compiled):
+    """A finite step whose cost overflows (the chained form's u1^4 u2 dt^5 / 5! term at bounds
+    near float32's largest) keeps the previous state and ends the episode, in the compiled
+    step as in the numpy methods."""
+    env = gym.make("ChainedForm-v0", n=6, u_max=[3e38, 3e38], state_bound=1e300, compiled=compiled)
+    obs0, _ = env.reset(seed=0)
+    q0 = env.unwrapped.state.copy()
+    obs, r, term, trunc, info = env.step(env.action_space.high)
+    assert term and info["numerical_fault"] and np.isfinite(r) and np.all(np.isfinite(obs))
+    assert np.array_equal(env.unwrapped.state, q0) and np.array_equal(obs, obs0)
+    assert (env.unwrapped.step_kernel() is not None) == compiled
 
 
 @pytest.mark.parametrize("env_id", ["Unicycle-v0", "CarLike-v0", "SpaceRobotDynamic-v0"])

@@ -23,7 +23,6 @@ from conftest import registered_variants, variant_id
 from gymnasium.utils.env_checker import data_equivalence
 
 from nonholonomic_envs.pickling import Rebuildable, is_generated_code
-from nonholonomic_envs.scalar import compile_function
 
 VARIANTS = registered_variants()
 #: a short episode cap so that the continued rollouts cross episode ends (and resets)
@@ -87,22 +86,20 @@ def test_vector_env_pickle_and_deepcopy_continue_bitwise(env_id, kw):
 
 
 @pytest.mark.parametrize("env_id", ["Unicycle-v0", "CarLike-v0", "SpaceRobot-v0"])
-def test_large_batch_vector_env_pickles_with_its_compiled_kernels(env_id):
-    """A batch above the scalar-rows size runs the compiled kernels (the fused step of
-    Unicycle-v0, the numba flows of CarLike-v0 and SpaceRobot-v0): the loaded env looks the
-    fused kernel up again and continues bitwise."""
+def test_large_batch_vector_env_pickles_with_its_compiled_kernel(env_id):
+    """The compiled step is left out of the pickle (a handle into a generated module) and
+    fetched again by the loaded env, which continues bitwise."""
     envs = [gym.make_vec(env_id, num_envs=64, max_episode_steps=CAP) for _ in range(2)]
-    fused = envs[0]._fused_step() is not None
-    assert fused == (env_id == "Unicycle-v0")
+    assert envs[0].env.step_kernel() is not None
     acts = _actions(envs[0].action_space, 2 + 2 * CAP, 2)
     for e in envs:
         e.reset(seed=9)
         _rollout_vec(e, acts[:2])
     loaded = pickle.loads(pickle.dumps(envs[0]))
-    assert "_fused" not in loaded.__getstate__()
+    assert "_kernel" not in loaded.env.__getstate__()
     expected = _rollout_vec(envs[1], acts[2:])
     assert data_equivalence(_rollout_vec(loaded, acts[2:]), expected, exact=True)
-    assert (loaded._fused_step() is not None) == fused
+    assert loaded.env.step_kernel() is not None
 
 
 def test_pickle_loads_in_a_fresh_process():
@@ -123,8 +120,14 @@ def test_pickle_loads_in_a_fresh_process():
     assert out.stdout == expected.tobytes()
 
 
+def _generated(src: str, name: str):
+    ns: dict = {}
+    exec(compile(src, f"<generated {name}>", "exec"), ns)
+    return ns[name]
+
+
 def test_generated_code_detection():
-    gen = compile_function("def f(x):\n    return x\n", "f")
+    gen = _generated("def f(x):\n    return x\n", "f")
     assert is_generated_code(gen) and is_generated_code((1, gen)) and is_generated_code([gen])
     assert not is_generated_code(np.sin) and not is_generated_code(copy.deepcopy) and not is_generated_code(3.0)
 
@@ -138,7 +141,7 @@ class Holder(Rebuildable):
     """Holds generated code and (wrongly) does not say how to rebuild it."""
 
     def __init__(self):
-        self.fn = compile_function("def g():\n    return 1\n", "g")
+        self.fn = _generated("def g():\n    return 1\n", "g")
 
 
 def test_unrebuilt_generated_attribute_is_a_clear_error():

@@ -1,20 +1,17 @@
-"""The native vector env and the single env's scalar fast path, against the batched kernels.
+"""The native vector env against single envs.
 
-Every registered env and documented variant is covered. The reference is always the batched
-numpy path (`NonholonomicEnv.transition` / `observe`), which the system tests check against
-the sympy model and `solve_ivp`.
+Every registered env and documented variant is covered. Both step through the same compiled
+kernel (or, where an env has none, the same numpy methods), row by row, so sub-env i equals
+`gym.make(ID)` bitwise; the kernel itself is checked against the numpy methods, the sympy
+model and `solve_ivp` in tests/envs/test_kernels.py.
 """
 
-import math
 import warnings
 
 import gymnasium as gym
 import numpy as np
 import pytest
 from conftest import registered_variants, variant_id
-
-from nonholonomic_envs.scalar import np_sum
-from nonholonomic_envs.systems.base import System
 
 
 def _goal_conditioned(variant) -> bool:
@@ -27,12 +24,6 @@ def _goal_conditioned(variant) -> bool:
 VARIANTS = [v for v in registered_variants() if not _goal_conditioned(v)]
 GOAL_VARIANTS = [v for v in registered_variants() if _goal_conditioned(v)]
 IDS = [variant_id(v) for v in VARIANTS]
-
-
-def _exact_twins(env) -> bool:
-    """Hand-written scalar twins mirror the batched operations one for one (bitwise); the
-    default sympy-lambdified RK4 twin agrees to rounding only."""
-    return type(env.system).step_scalar is not System.step_scalar
 
 
 def _flat(o):
@@ -58,146 +49,6 @@ def _assert_same(a, b, exact, what):
         assert np.array_equal(a, b), (what, a, b)
     else:
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12, err_msg=what)
-
-
-def test_np_sum_reproduces_numpy_order():
-    rng = np.random.default_rng(0)
-    for n in list(range(1, 40)) + [127, 128, 129, 300]:
-        a = rng.standard_normal((50, n)) * 10.0 ** rng.integers(-8, 8, size=(50, n))
-        got = np.array([np_sum(row.tolist()) for row in a])
-        assert np.array_equal(got, a.sum(axis=-1)), n
-
-
-def test_scalar_math_matches_numpy_bitwise():
-    """The premise of bitwise scalar twins: math.sin/cos/sqrt and float % equal numpy's here."""
-    x = np.random.default_rng(1).uniform(-50, 50, 20000)
-    assert np.array_equal(np.cos(x), [math.cos(v) for v in x])
-    assert np.array_equal(np.sin(x), [math.sin(v) for v in x])
-    assert np.array_equal(np.sqrt(np.abs(x)), [math.sqrt(abs(v)) for v in x])
-    assert np.array_equal(np.remainder(x, 2 * np.pi), [v % (2 * math.pi) for v in x])
-
-
-@pytest.mark.parametrize("variant", VARIANTS, ids=IDS)
-def test_single_env_fast_path_matches_batched_transition(variant):
-    """env.step (scalar twins when available) equals transition/observe on the same inputs."""
-    env_id, kw = variant
-    env = gym.make(env_id, **kw).unwrapped
-    if not env._scalar_ok:
-        pytest.skip("no scalar twins (order 2, dynamic plant or overridden kernels): step runs transition itself")
-    exact = _exact_twins(env)
-    rng = np.random.default_rng(3)
-    env.reset(seed=11)
-    m = env.system.m
-    for k in range(150):
-        # 1.5 u_max: exercises the clipping too
-        a = (rng.uniform(-1.5, 1.5, m) * env.u_max).astype(np.float32)
-        q, goal, t = env.state.copy(), env.goal.copy(), env.t
-        obs, r, term, trunc, info = env.step(a)
-        u = env.clip_action(a.astype(float))
-        tr = env.transition(q, goal, t, u)
-        ref_obs = env.observe(tr.state, goal, tr.t)
-        _assert_same(env.state, tr.state, exact, "state")
-        _assert_same(obs, ref_obs, exact, "obs")
-        _assert_same(r, tr.reward, exact, "reward")
-        _assert_same(info["error"], tr.error, exact, "error")
-        assert term == bool(tr.terminated) and info["is_success"] == bool(tr.success)
-        assert info["out_of_bounds"] == bool(tr.out_of_bounds) and trunc is False
-        assert info.get(env.system.singular_reason(), False) == bool(tr.singular)
-        assert obs.dtype == np.float32 and type(r) is float
-        if term:
-            env.reset()
-
-
-def test_unicycle_uses_fast_path():
-    env = gym.make("Unicycle-v0").unwrapped
-    assert env._scalar_ok and env._scalar_usable()
-
-
-def test_subclass_overriding_batched_method_falls_back():
-    """A subclass that overrides a batched method without its scalar twin gets the batched path."""
-    from nonholonomic_envs.envs.unicycle import UnicycleEnv
-    from nonholonomic_envs.systems.unicycle import Unicycle
-
-    class Shifted(Unicycle):
-        def step(self, q, u, dt):
-            return super().step(q, u, dt) + np.array([0.001, 0.0, 0.0])
-
-    class ShiftedEnv(UnicycleEnv):
-        system_cls = Shifted
-
-    env = ShiftedEnv()
-    assert not env._scalar_ok
-    env.reset(seed=0, options={"state": [0.0, 0.0, 0.0]})
-    env.step(np.zeros(2, dtype=np.float32))
-    assert env.state[0] == pytest.approx(0.001)
-
-
-def test_space_robot_uses_fast_path():
-    """SpaceRobot-v0's task appends the absolute shape angles to the observation through
-    `observe_error(e, q)` and its scalar twin, so the single env keeps the fast path."""
-    env = gym.make("SpaceRobot-v0").unwrapped
-    assert env._scalar_ok and env._scalar_usable()
-
-
-@pytest.mark.parametrize("n_bodies", [2, 3, 4, 8, 9, 10])
-def test_space_robot_scalar_step_is_bitwise_step(n_bodies):
-    """The generated RK4 twin equals the batched `step` bitwise (both below and above numpy's
-    8-term pairwise-summation threshold of sum(s * u)), single configurations and batches."""
-    from nonholonomic_envs.systems.space_robot import SpaceRobot
-
-    rng = np.random.default_rng(n_bodies)
-    masses = rng.uniform(1.0, 20.0, n_bodies).tolist()  # asymmetric H, J: no accidental symmetry
-    for system in (SpaceRobot(n_bodies=n_bodies), SpaceRobot(n_bodies=n_bodies, m=masses, d=0.3)):
-        Q = rng.uniform(-4.0, 4.0, (40, n_bodies))
-        U = rng.uniform(-2.0, 2.0, (40, n_bodies - 1))
-        batched = system.step(Q, U, 0.07)
-        for q, u, ref in zip(Q, U, batched):
-            got = system.step_scalar(q.tolist(), u.tolist(), 0.07)
-            assert np.array_equal(got, ref) and np.array_equal(got, system.step(q, u, 0.07))
-
-
-class _Chained(System):
-    """Chained form (2, 3) of section 7.4 with the default RK4 integrator (no exact flow):
-    exercises the generic sympy-lambdified scalar twin."""
-
-    name = "chained_test"
-    state_names = ("x1", "x2", "x3")
-    input_names = ("u1", "u2")
-    angle_mask = (False, False, False)
-
-    def _build_symbolic(self):
-        import sympy as sp
-
-        x1, x2, x3 = sp.symbols("x1 x2 x3", real=True)
-        return __import__("nonholonomic_envs.systems.base", fromlist=["SymbolicModel"]).SymbolicModel(
-            q=(x1, x2, x3), G=sp.Matrix([[1, 0], [0, 1], [x2, 0]])
-        )
-
-
-def test_generic_rk4_scalar_twin_matches_batched():
-    from nonholonomic_envs.envs.core import NonholonomicEnv
-
-    class ChainedEnv(NonholonomicEnv):
-        system_cls = _Chained
-
-    env = ChainedEnv()
-    assert env._scalar_ok
-    rng = np.random.default_rng(0)
-    for _ in range(50):
-        q = rng.uniform(-2, 2, 3)
-        u = rng.uniform(-1, 1, 2)
-        np.testing.assert_allclose(env.system.step_scalar(q.tolist(), u.tolist(), 0.05), env.system.step(q, u, 0.05), rtol=1e-12, atol=1e-12)
-    env.reset(seed=0)
-    for _ in range(100):
-        a = rng.uniform(-1, 1, 2).astype(np.float32)
-        q, goal, t = env.state.copy(), env.goal.copy(), env.t
-        obs, r, term, _, info = env.step(a)
-        tr = env.transition(q, goal, t, a.astype(float))
-        np.testing.assert_allclose(env.state, tr.state, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(r, tr.reward, rtol=1e-12, atol=1e-12)
-        assert term == bool(tr.terminated)
-        if term:
-            env.reset()
 
 
 def test_uniform_is_generator_uniform():
@@ -291,8 +142,7 @@ def test_vector_env_equals_single_envs(variant, mode):
     kw = _small_arena(env_id, kw)
     ended = 0
     for kind, v, s, singles in _run_against_singles(env_id, kw, mode):
-        exact = _exact_twins(singles[0].unwrapped)
-        tol = {} if exact else {"rtol": 1e-12, "atol": 1e-12}
+        exact = True  # one kernel (or one numpy path) for both: the same arithmetic per row
         venv = v[-1]
         for i, e in enumerate(singles):
             _assert_same(venv.state[i], e.unwrapped.state, exact, "state")
@@ -303,18 +153,8 @@ def test_vector_env_equals_single_envs(variant, mode):
             continue
         (vobs, vr, vte, vtr, vinfo), _ = v
         assert np.array_equal(vte, [x[2] for x in s]) and np.array_equal(vtr, [x[3] for x in s])
-        if exact:
-            sobs = np.stack([_flat(x[0]) for x in s])
-            if venv._fused is not None:
-                # the fused kernel's cos/sin entries come from the flow's own cos/sin (angle
-                # addition): within one float32 rounding of the single env's (tests/envs/test_fused.py)
-                np.testing.assert_allclose(_flat(vobs), sobs, rtol=0, atol=2.0**-23)
-            else:
-                assert np.array_equal(_flat(vobs), sobs)
-            assert np.array_equal(vr, [x[1] for x in s])
-        else:
-            np.testing.assert_allclose(_flat(vobs), np.stack([_flat(x[0]) for x in s]), rtol=1e-6, atol=1e-6)
-            np.testing.assert_allclose(vr, [x[1] for x in s], **tol)
+        assert np.array_equal(_flat(vobs), np.stack([_flat(x[0]) for x in s]))
+        assert np.array_equal(vr, [x[1] for x in s])
         for i, (_, _, te, tr, inf) in enumerate(s):
             if mode is AutoresetMode.SAME_STEP and (te or tr):
                 ended += 1
@@ -332,28 +172,15 @@ def test_vector_env_equals_single_envs(variant, mode):
     assert ended >= 4  # episode ends (and autoresets) were exercised
 
 
-SCALAR_VARIANTS = [v for v in NATIVE_VARIANTS if gym.make(v[0], **v[1]).unwrapped._scalar_ok]
+KERNEL_VARIANTS = [v for v in NATIVE_VARIANTS if gym.make(v[0], **v[1]).unwrapped.kernel_unavailable is None]
 
 
-@pytest.mark.parametrize("variant", SCALAR_VARIANTS, ids=[variant_id(v) for v in SCALAR_VARIANTS])
-def test_vector_env_numpy_kernels_equal_single_envs(variant, monkeypatch):
-    """With few sub-envs an env with scalar twins steps row by row with them
-    (`SCALAR_ROWS_MAX`); forcing the batched numpy kernels gives the same results."""
-    monkeypatch.setattr(NonholonomicVectorEnv, "SCALAR_ROWS_MAX", 0)
-    monkeypatch.setattr("nonholonomic_envs.envs.vector.fused_step_for", lambda env: None)
-    test_vector_env_equals_single_envs(variant, AutoresetMode.NEXT_STEP)
-
-
-def test_vector_env_rows_and_numpy_kernels_agree():
-    """The row-by-row scalar transition and the batched one, on the same batch."""
-    for env_id in ("Unicycle-v0", "SpaceRobot-v0"):
-        venv = gym.make_vec(env_id, num_envs=8)
-        venv.reset(seed=5)
-        u = venv.env.clip_action(np.random.default_rng(0).uniform(-2, 2, (8, venv.single_action_space.shape[0])))
-        rows = venv._transition_rows(u)
-        ref = venv.env.transition(venv.state, venv.goal, venv.t, u)
-        for name in ref._fields:
-            assert np.array_equal(getattr(rows, name), getattr(ref, name)), name
+@pytest.mark.parametrize("variant", KERNEL_VARIANTS, ids=[variant_id(v) for v in KERNEL_VARIANTS])
+def test_vector_env_numpy_methods_equal_single_envs(variant):
+    """Made with compiled=False, the vector env and the single envs run the numpy methods:
+    they agree with each other bitwise too."""
+    env_id, kw = variant
+    test_vector_env_equals_single_envs((env_id, {**kw, "compiled": False}), AutoresetMode.NEXT_STEP)
 
 
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP], ids=["next", "same"])

@@ -7,9 +7,8 @@ jackknife where the system has one, truncation by a short time limit, at differe
 in different sub-envs). Rewards, flags and infos must be identical under gymnasium's
 `data_equivalence(..., exact=True)`: the same keys, the same `_key` masks, the same values
 including the entries behind a False mask (zero, as gymnasium's `_add_info` leaves them),
-`final_obs` / `final_info` included. Observations too, bitwise, except under the fused
-compiled step (Unicycle-v0), whose stepped rows' cos/sin are within one float32 rounding
-(envs/fused.py). With rendering on, sub-env 0's frames are those of the first sub-env of
+`final_obs` / `final_info` included. Observations too, bitwise (native and single envs run
+the same compiled step row by row). With rendering on, sub-env 0's frames are those of the first sub-env of
 SyncVectorEnv (one trail point per step, none doubled by an autoreset).
 
 AsyncVectorEnv starts one process per sub-env: the default suite runs it on a
@@ -66,29 +65,17 @@ def _actions(rng: np.random.Generator, hi: np.ndarray) -> np.ndarray:
     return act
 
 
-def _same_obs(a, b, fused: bool) -> bool:
-    if not fused:
-        return data_equivalence(a, b, exact=True)
-    return a.dtype == b.dtype and a.shape == b.shape and np.allclose(a, b, rtol=0, atol=2.0**-23)
-
-
-def _same_final_obs(a, b, fused: bool) -> bool:
-    if not fused:
-        return data_equivalence(a, b, exact=True)
-    return all((x is None and y is None) or (x is not None and y is not None and _same_obs(x, y, True)) for x, y in zip(a, b))
-
-
-def _check(native_result, ref_result, fused: bool, what: str) -> None:
+def _check(native_result, ref_result, what: str) -> None:
     *head, info_n = native_result
     *ref_head, info_r = ref_result
     if len(head) == 1:  # a reset: (obs, info)
-        assert _same_obs(head[0], ref_head[0], fused), what
+        assert data_equivalence(head[0], ref_head[0], exact=True), what
     else:
-        assert _same_obs(head[0], ref_head[0], fused), (what, "obs")
+        assert data_equivalence(head[0], ref_head[0], exact=True), (what, "obs")
         assert data_equivalence(head[1:], ref_head[1:], exact=True), (what, "reward/terminated/truncated", head[1:], ref_head[1:])
     info_n, info_r = dict(info_n), dict(info_r)
     fo_n, fo_r = info_n.pop("final_obs", None), info_r.pop("final_obs", None)
-    assert (fo_n is None) == (fo_r is None) and (fo_n is None or _same_final_obs(fo_n, fo_r, fused)), (what, "final_obs")
+    assert (fo_n is None) == (fo_r is None) and (fo_n is None or data_equivalence(fo_n, fo_r, exact=True)), (what, "final_obs")
     assert data_equivalence(info_n, info_r, exact=True), (what, "info", info_n, info_r)
 
 
@@ -100,16 +87,15 @@ def _compare(env_id: str, kw: dict, mode: AutoresetMode, reference: type, render
     native = gym.make_vec(env_id, num_envs=N, max_episode_steps=MAX_STEPS, autoreset_mode=mode, **kw, **render_kw)
     assert isinstance(native, NonholonomicVectorEnv)
     ref = reference([lambda: gym.make(env_id, max_episode_steps=MAX_STEPS, **kw, **render_kw) for _ in range(N)], autoreset_mode=mode)
-    fused = native._fused_step() is not None
     seen = {"keys": set(), "final_info": set(), "staggered": False, "true": set()}
     try:
-        _check(native.reset(seed=11), ref.reset(seed=11), fused, "reset")
+        _check(native.reset(seed=11), ref.reset(seed=11), "reset")
         rng = np.random.default_rng(3)
         hi = native.single_action_space.high
         for k in range(STEPS):
             act = _actions(rng, hi)
             rn, rr = native.step(act), ref.step(act)
-            _check(rn, rr, fused, f"step {k}")
+            _check(rn, rr, f"step {k}")
             if render:
                 assert np.array_equal(native.render(), ref.render()[0]), f"frame {k}"
             done = rr[2] | rr[3]
@@ -147,7 +133,7 @@ def test_runs_cover_out_of_bounds_jackknife_and_truncation():
 @pytest.mark.parametrize("mode", MODES, ids=MODE_IDS)
 @pytest.mark.parametrize("env_id", ["Unicycle-v0", "NTrailer-v0", "UnicycleGoal-v0"])
 def test_render_frames_equal_sync_vector_env(env_id, mode):
-    """Sub-env 0's frames through autoresets: one trail point per step (the fused env too)."""
+    """Sub-env 0's frames through autoresets: one trail point per step."""
     _compare(env_id, {}, mode, gym.vector.SyncVectorEnv, render=True)
 
 

@@ -74,8 +74,8 @@ def _same_info(a, b, exact, what, n):
             for i in np.flatnonzero(mb):
                 if isinstance(b[k][i], dict):
                     _same_obs(a[k][i], b[k][i], exact, f"{what} final_obs[{i}]")
-                else:  # Box envs (the fused kernel's obs: within one float32 rounding)
-                    np.testing.assert_allclose(a[k][i], b[k][i], rtol=0, atol=2.0**-23, err_msg=what)
+                else:  # Box envs
+                    assert np.array_equal(a[k][i], b[k][i]), what
         elif k == "final_info":
             _same_info(a[k], b[k], exact, f"{what} final_info", n)
         else:
@@ -260,7 +260,7 @@ def test_goal_reset_options_per_sub_env():
 @pytest.mark.parametrize("env_id", ["Unicycle-v0", "NTrailer-v0", "UnicycleDynamic-v0"])
 def test_box_env_infos_equal_sync_vector_env(env_id, mode):
     """The info convention above (keys, `_key` masks, final_info, a SAME_STEP reset row with
-    its reset info only) holds for Box-observation envs too (the fused Unicycle-v0 kernel, the
+    its reset info only) holds for Box-observation envs too (the compiled Unicycle-v0 step, the
     jackknife key of NTrailer-v0, a dynamic plant); their observations and rewards are compared
     in tests/envs/test_vector.py."""
     n = 4

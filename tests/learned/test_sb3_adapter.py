@@ -9,7 +9,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize  # noqa: E402
-from test_vector import NATIVE_IDS, NATIVE_VARIANTS, _exact_twins, _flat, _small_arena  # noqa: E402
+from test_vector import NATIVE_IDS, NATIVE_VARIANTS, _flat, _small_arena  # noqa: E402
 
 from baselines.sb3.vec_adapter import NativeVecEnv, make_native_vec_env  # noqa: E402
 
@@ -35,7 +35,7 @@ def test_adapter_transitions_equal_dummy_vec_env(variant):
     kw = _small_arena(env_id, kw)  # frequent out-of-bounds terminations
     n = 3
     native, dummy = _pair(env_id, kw, n, max_steps=20)
-    exact = _exact_twins(native.venv.env)
+    exact = True  # the same compiled step (or numpy methods) row by row in both
     native.seed(3)
     dummy.seed(3)
     assert _same(native.reset(), dummy.reset(), exact)

@@ -156,7 +156,9 @@ FAULTS = {
 @pytest.mark.parametrize("fault", sorted(FAULTS))
 def test_integrator_faults_end_the_episode_with_the_previous_state(variant, fault, monkeypatch):
     env_id, kw = variant
-    env = make_raw(env_id, **kw)
+    # the numpy methods: a monkeypatched plant is a Python override, which the compiled step
+    # refuses (its own faults: tests/envs/test_kernels.py::test_kernel_nan_flow_is_a_fault)
+    env = make_raw(env_id, **kw, compiled=False)
     obs0, _ = env.reset(seed=0)
     before = np.array(env.state, copy=True)
     p = plant_of(env)

@@ -29,13 +29,26 @@ def test_exact_flow_matches_solve_ivp(w):
 def test_sinc_is_within_an_ulp_of_the_exact_value_on_both_branches():
     """`integrators.sinc` (Taylor polynomial below SINC_POLY_MAX, sin(x)/x above) against
     sin(x)/x in 200-bit arithmetic (mpmath): at most 1 ulp everywhere, and the polynomial on
-    average far below the 0.34 ulp of float sin(x)/x; batched, scalar and 0-d values agree
-    bitwise, including at the branch point, 0, -0, subnormals and non-finite inputs."""
+    average far below the 0.34 ulp of float sin(x)/x; batched, 0-d and the compiled kernels'
+    values (`kernels.runtime.sinc`) agree bitwise, including at the branch point, 0, -0,
+    subnormals and non-finite inputs."""
     import math
 
     import mpmath
+    import numba
 
-    from nonholonomic_envs.integrators import SINC_POLY_MAX, sinc, sinc_scalar
+    from nonholonomic_envs.integrators import SINC_POLY_MAX, sinc
+    from nonholonomic_envs.kernels.runtime import sinc as sinc_row
+
+    @numba.njit
+    def sinc_rows(x):
+        out = np.empty_like(x)
+        for i in range(x.shape[0]):
+            out[i] = sinc_row(x[i])
+        return out
+
+    def sinc_scalar(v):
+        return sinc_rows(np.array([v]))[0]
 
     rng = np.random.default_rng(3)
     edge = [SINC_POLY_MAX, -SINC_POLY_MAX, np.nextafter(SINC_POLY_MAX, 0), np.nextafter(-SINC_POLY_MAX, 0), 0.0, -0.0, 5e-324, 1e-300, 1e-8]

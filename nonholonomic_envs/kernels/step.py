@@ -1,0 +1,301 @@
+"""The composed step kernel: one control period of a kinematic env for every row of a batch.
+
+    step_rows = observe . evaluate . relative . wrap . flow . clip
+
+is generated as one numba function per (system structure, task structure, observation
+layout) from:
+
+* the system's `KernelModel` (`kernels.model`): its exact flow, or RK4 in `substeps`
+  substeps of f(q) + G(q) u printed from the sympy model (with the steering stop of the
+  car-like robots integrated in two pieces at the exact hitting time, as `flow_with_steering_stop`);
+  its goal-frame error and singular set;
+* the task (`PointStabilization.kernel_task`): success, out-of-bounds, the reward
+  r = -dt (e^T W e + c_u |u / u_max|^2) - penalty [out of bounds], the error norm, and the
+  observed shape angles;
+* the env: the action clip, the clock features, the observation clip to the Box.
+
+Everything numeric (parameters, bounds, tolerances, weights, dt) is an argument, so a
+kernel is compiled once per structure and machine (numba's disk cache, `kernels.codegen`).
+The single env calls it with one row, the native vector env with N, the leaderboard with
+the whole suite, all through `NonholonomicEnv.transition`. The numpy methods of the system
+and task stay as the reference (tests/envs/test_kernels.py compares the two, and the flow
+with `solve_ivp`).
+
+The arithmetic is IEEE double without fast-math. The reductions keep numpy's order
+(left to right below 8 terms, numpy's pairwise blocks of 8 above), so the task's terms
+equal the numpy methods' bitwise; the flow is the sympy expression after common-
+subexpression elimination, which rounds differently from a hand-ordered formula by a few
+ulp per step (measured against `solve_ivp`, the kernel is as accurate as the numpy flow).
+A step that is not finite, or whose reward or error overflows, is a numerical fault: the
+row keeps its previous state and terminates (the contract of `NonholonomicEnv.transition`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+import sympy as sp
+
+from nonholonomic_envs.kernels.codegen import load_module, row_source
+from nonholonomic_envs.kernels.model import KernelModel
+
+__all__ = ["TaskLayout", "StepKernel", "step_source", "const_offsets"]
+
+#: the columns of the kernel's float result array (flags as 0.0 / 1.0)
+F_FIELDS = ("reward", "error", "success", "out_of_bounds", "singular", "fault", "terminated")
+#: the packed constants, in order (scal: dt, pos_tol, ang_tol, input_weight, penalty, terminate_on_success)
+CONSTS = ("scal", "p", "u_max", "w", "bound", "obs_lo", "obs_hi", "freqs")
+N_SCAL = 6
+
+
+def const_offsets(km: KernelModel, layout: TaskLayout) -> dict[str, int]:
+    """Where each group of constants starts in the packed array (structural: literals in the source)."""
+    sizes = {"scal": N_SCAL, "p": len(km.p), "u_max": km.m, "w": km.n, "bound": len(layout.lin),
+             "obs_lo": obs_dim(km, layout), "obs_hi": obs_dim(km, layout), "freqs": layout.n_clock}
+    off, k = {}, 0
+    for name in CONSTS:
+        off[name] = k
+        k += sizes[name]
+    off["end"] = k
+    return off
+
+
+def obs_dim(km: KernelModel, layout: TaskLayout) -> int:
+    return km.n + sum(km.angle_mask) + 2 * len(layout.shape) + 2 * layout.n_clock
+
+
+@dataclass(frozen=True)
+class TaskLayout:
+    """The structure a task and env give the kernel (numbers go in `StepKernel.consts`)."""
+
+    lin: tuple[int, ...]           # non-angle error coordinates (position tolerance, bounds)
+    ang: tuple[int, ...]           # angle error coordinates (angle tolerance)
+    shape: tuple[sp.Expr, ...]     # observed shape angles, expressions in q and p (cos, sin each)
+    n_clock: int                   # clock frequencies (sin and cos each)
+
+
+def _tuple(items: Sequence[str]) -> str:
+    return f"({', '.join(items)}{',' if len(items) == 1 else ''})"
+
+
+def _sum(terms: Sequence[str]) -> list[str]:
+    """Lines computing `acc` = the sum of `terms` in numpy's order (np.sum over a last axis):
+    left to right below 8 terms; above, numpy's pairwise sum (8 accumulators over the
+    blocks, combined pairwise, then the remainder), exact up to 128 terms."""
+    k = len(terms)
+    if k == 0:
+        return ["acc = 0.0"]
+    if k < 8:
+        return [f"acc = {' + '.join(terms)}" if k > 1 else f"acc = {terms[0]}"]
+    if k > 128:
+        raise ValueError("more than 128 terms: numpy's pairwise sum recurses there (not generated)")
+    lines = [f"r{j} = {terms[j]}" for j in range(8)]
+    i = 8
+    while i + 8 <= k:
+        lines += [f"r{j} = r{j} + {terms[i + j]}" for j in range(8)]
+        i += 8
+    lines.append("acc = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))")
+    lines += [f"acc = acc + {terms[j]}" for j in range(i, k)]
+    return lines
+
+
+def _flow_source(km: KernelModel) -> str:
+    n, m = km.n, km.m
+    if km.flow is not None:
+        d = sp.Symbol("dt_")
+        exprs = [e.xreplace({km.dt: d}) for e in km.flow]
+        return row_source("flow", exprs, [("q", km.q), ("u", km.u), ("p", km.p), ("d", (d,))], decorator="@njit(**INLINE)").replace(
+            "def flow(q, u, p, d):", "def flow(q, u, p, dt):\n    d = (dt,)")
+    xs = [f"x{k}" for k in range(n)]
+    S = km.substeps
+
+    def rk4(u: str, h: str) -> list[str]:
+        lines = [f"hh = 0.5 * {h}", f"h6 = {h} / 6.0", f"for _ in range({S}):"]
+        lines.append(f"    a = rhs({_tuple(xs)}, {u}, p)")
+        lines.append(f"    b = rhs({_tuple([f'{x} + hh * a[{k}]' for k, x in enumerate(xs)])}, {u}, p)")
+        lines.append(f"    c = rhs({_tuple([f'{x} + hh * b[{k}]' for k, x in enumerate(xs)])}, {u}, p)")
+        lines.append(f"    d = rhs({_tuple([f'{x} + {h} * c[{k}]' for k, x in enumerate(xs)])}, {u}, p)")
+        lines += [f"    {x} = {x} + h6 * (a[{k}] + 2.0 * b[{k}] + 2.0 * c[{k}] + d[{k}])" for k, x in enumerate(xs)]
+        return lines
+
+    body = [f"{x} = q[{k}]" for k, x in enumerate(xs)]
+    if km.stop is None:
+        body += [f"h = dt / {S}.0"] + rk4("u", "h")
+    else:
+        k, j, ip = km.stop
+        stop_u = _tuple(["0.0" if i == j else f"u[{i}]" for i in range(m)])
+        # phi_k is affine in t (it is driven by u_j alone): the hitting time of the stop is exact
+        body += [
+            f"uj = u[{j}]",
+            f"stop = p[{ip}]",
+            f"if uj > 0:\n        t_hit = (stop - x{k}) / uj",
+            f"elif uj < 0:\n        t_hit = (-stop - x{k}) / uj",
+            "else:\n        t_hit = math.inf",
+            "t1 = min(max(t_hit, 0.0), dt)",
+            f"h = t1 / {S}.0",
+        ]
+        body += rk4("u", "h")
+        body += [
+            "if t1 < dt:",
+            f"    x{k} = (1.0 if uj > 0 else -1.0) * stop",  # exactly on the stop
+            f"    us = {stop_u}",
+            f"    h = (dt - t1) / {S}.0",
+        ]
+        body += ["    " + line for line in rk4("us", "h")]
+    rhs = row_source("rhs", km.rhs, [("q", km.q), ("u", km.u), ("p", km.p)], decorator="@njit(**INLINE)")
+    flow = ["@njit(**INLINE)", "def flow(q, u, p, dt):"] + ["    " + line for line in "\n".join(body).split("\n")] + [f"    return {_tuple(xs)}"]
+    return rhs + "\n\n" + "\n".join(flow) + "\n"
+
+
+def step_source(km: KernelModel, layout: TaskLayout) -> str:
+    """The source of the kernel module of this model and task layout."""
+    n, m = km.n, km.m
+    angles = [k for k, a in enumerate(km.angle_mask) if a]
+    parts = [
+        '"""Generated by nonholonomic_envs.kernels.step from a system\'s sympy model; do not edit."""',
+        "import math",
+        "from numba import njit",
+        "from nonholonomic_envs.kernels.runtime import INLINE, KERNEL, sinc, wrap  # noqa: F401",
+        "",
+        _flow_source(km),
+        row_source("relative", km.relative, [("q", km.q), ("g", km.g), ("p", km.p)], decorator="@njit(**INLINE)"),
+    ]
+    if km.singular is None:
+        parts.append("@njit(**INLINE)\ndef singular(q, p):\n    return False\n")
+    else:
+        parts.append(row_source("singular_", [sp.Piecewise((1, km.singular), (0, True))], [("q", km.q), ("p", km.p)], decorator="@njit(**INLINE)")
+                     + "\n\n@njit(**INLINE)\ndef singular(q, p):\n    return singular_(q, p)[0] != 0\n")
+    if layout.shape:
+        parts.append(row_source("shape", layout.shape, [("q", km.q), ("p", km.p)], decorator="@njit(**INLINE)"))
+
+    off = const_offsets(km, layout)
+    e = [f"e{k}" for k in range(n)]
+    U, W, BND, LO, HI, FR = off["u_max"], off["w"], off["bound"], off["obs_lo"], off["obs_hi"], off["freqs"]
+    body = [
+        "B = state.shape[0]",
+        f"p = c[{off['p']}:{off['p'] + len(km.p)}]",
+        "dt = c[0]",
+        "pos_tol = c[1]",
+        "ang_tol = c[2]",
+        "c_u = c[3]",
+        "penalty = c[4]",
+        "stop_on_success = c[5] != 0.0",
+        "for i in range(B):",
+    ]
+    row: list[str] = []
+    row.append(f"q = {_tuple([f'state[i, {k}]' for k in range(n)])}")
+    row.append(f"g = {_tuple([f'goal[i, {k}]' for k in range(n)])}")
+    for j in range(m):
+        row.append(f"v{j} = float(a[i, {j}])")
+    # a non-finite action: the row's reward is NaN (the caller raises; nothing else is written)
+    row.append(f"if not ({' and '.join(f'math.isfinite(v{j})' for j in range(m))}):\n    out_f[i, 0] = math.nan\n    continue")
+    for j in range(m):
+        row.append(f"if clip:\n    v{j} = min(max(v{j}, -c[{U + j}]), c[{U + j}])")
+    row.append(f"u = {_tuple([f'v{j}' for j in range(m)])}")
+    row.append("y = flow(q, u, p, dt)")
+    xs = [f"x{k}" for k in range(n)]
+    row += [f"x{k} = wrap(y[{k}])" if k in angles else f"x{k} = y[{k}]" for k in range(n)]
+    row.append(f"fault = not math.isfinite({' + '.join(xs)})")
+    row.append("if fault:  # a sum is finite iff its terms are, unless it overflows: then check each")
+    row.append(f"    fault = not ({' and '.join(f'math.isfinite({x})' for x in xs)})")
+    row.append("if fault:")
+    row += [f"    x{k} = q[{k}]" for k in range(n)]
+    row.append("for attempt in range(2):")
+    ev: list[str] = []
+    ev.append(f"x = {_tuple(xs)}")
+    ev.append(f"{', '.join(e)}{',' if n == 1 else ''} = relative(x, g, p)")
+    ev.append("oob = False")
+    for b, k in enumerate(layout.lin):
+        ev.append(f"if abs(x{k}) > c[{BND + b}]:\n    oob = True")
+    ev.append("sing = singular(x, p)")
+    ev += _sum([f"e{k} * e{k}" for k in layout.lin])
+    ev.append("success = math.sqrt(acc) < pos_tol")
+    for k in layout.ang:
+        ev.append(f"success = success and abs(e{k}) < ang_tol")
+    ev += _sum([f"c[{W + k}] * (e{k} * e{k})" for k in range(n)])
+    ev.append("cost = acc")
+    ev += _sum([f"(u[{j}] / c[{U + j}]) * (u[{j}] / c[{U + j}])" for j in range(m)])
+    ev.append("cost = cost + c_u * acc")
+    ev.append("reward = -dt * cost - penalty * (1.0 if oob else 0.0)")
+    ev += _sum([f"e{k} * e{k}" for k in range(n)])
+    ev.append("err = math.sqrt(acc)")
+    ev.append("if fault or (math.isfinite(reward) and math.isfinite(err)):\n    break")
+    ev.append("fault = True  # a finite state whose cost overflows (a runaway step)")
+    ev += [f"x{k} = q[{k}]" for k in range(n)]
+    row += ["    " + line for line in "\n".join(ev).split("\n")]
+    row += [f"out_state[i, {k}] = x{k}" for k in range(n)]
+    row += [f"out_e[i, {k}] = e{k}" for k in range(n)]
+    row += ["out_f[i, 0] = reward", "out_f[i, 1] = err", "out_f[i, 2] = 1.0 if success else 0.0", "out_f[i, 3] = 1.0 if oob else 0.0",
+            "out_f[i, 4] = 1.0 if sing else 0.0", "out_f[i, 5] = 1.0 if fault else 0.0",
+            "out_f[i, 6] = 1.0 if (oob or sing or fault or (stop_on_success and success)) else 0.0"]
+    # the observation: the encoded error, the shape angles, the clock features, clipped to the Box
+    obs: list[str] = []
+    for k in range(n):
+        obs += [f"math.cos(e{k})", f"math.sin(e{k})"] if km.angle_mask[k] else [f"e{k}"]
+    if layout.shape:
+        row.append("s = shape(x, p)")
+        for k in range(len(layout.shape)):
+            obs += [f"math.cos(s[{k}])", f"math.sin(s[{k}])"]
+    if layout.n_clock:
+        row.append("tn = t[i] + dt")
+        obs += [f"math.sin(c[{FR + k}] * tn)" for k in range(layout.n_clock)]
+        obs += [f"math.cos(c[{FR + k}] * tn)" for k in range(layout.n_clock)]
+    for j, o in enumerate(obs):
+        row.append(f"out_obs[i, {j}] = min(max({o}, c[{LO + j}]), c[{HI + j}])")
+    body += ["    " + line for line in "\n".join(row).split("\n")]
+    kernel = ["@njit(**KERNEL)", "def step_rows(state, goal, t, a, c, clip, out_state, out_e, out_f, out_obs):"]
+    kernel += ["    " + line for line in body]
+    parts.append("\n".join(kernel) + "\n")
+    return "\n\n".join(parts)
+
+
+class StepKernel:
+    """The compiled step of one env configuration: its generated module and packed constants."""
+
+    def __init__(self, km: KernelModel, layout: TaskLayout, consts: dict[str, np.ndarray]) -> None:
+        source = step_source(km, layout)
+        self.module = load_module(f"{km.structure[1].lower()}", source)
+        self._fn = self.module.step_rows
+        self.n, self.m, self.obs_dim = km.n, km.m, obs_dim(km, layout)
+        off = const_offsets(km, layout)
+        c = np.empty(off["end"])
+        for name in CONSTS:
+            v = np.asarray(consts[name], dtype=float).ravel()
+            end = off[CONSTS[CONSTS.index(name) + 1]] if name != CONSTS[-1] else off["end"]
+            if v.size != end - off[name]:
+                raise ValueError(f"kernel constants {name!r}: {v.size} values, the layout has {end - off[name]}")
+            c[off[name] : end] = v
+        self.consts = c
+        self._f1 = np.empty((1, len(F_FIELDS)))  # the one-row results (copied out at once)
+        self._e1 = np.empty((1, self.n))
+        self._t1 = np.empty(1)
+
+    def __call__(self, state: np.ndarray, goal: np.ndarray, t: np.ndarray, a: np.ndarray, *, clip: bool) -> dict[str, Any]:
+        """The fields of `Transition` (t excluded) and the observation, for rows (B, n)."""
+        B = state.shape[0]
+        out_state = np.empty((B, self.n))
+        out_e = np.empty((B, self.n))
+        out_f = np.empty((B, len(F_FIELDS)))
+        out_obs = np.empty((B, self.obs_dim), dtype=np.float32)
+        self._fn(state, goal, t, a, self.consts, clip, out_state, out_e, out_f, out_obs)
+        flags = out_f[:, 2:].T != 0.0
+        return {
+            "state": out_state, "e": out_e, "reward": out_f[:, 0].copy(), "error": out_f[:, 1].copy(),
+            "success": flags[0], "out_of_bounds": flags[1], "singular": flags[2], "fault": flags[3], "terminated": flags[4],
+            "obs": out_obs,
+        }
+
+    def step_one(self, state: np.ndarray, goal: np.ndarray, t: float, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[float]]:
+        """One row (the single env's step, action clipped here): (state', obs, [reward, error,
+        success, out_of_bounds, singular, fault, terminated]) as fresh arrays and floats. The
+        action may be of any real dtype; a non-finite one gives a NaN reward and nothing else."""
+        out_state = np.empty((1, self.n))
+        out_obs = np.empty((1, self.obs_dim), dtype=np.float32)
+        t1 = self._t1
+        t1[0] = t
+        self._fn(state.reshape(1, -1), goal.reshape(1, -1), t1, a.reshape(1, -1), self.consts, True, out_state, self._e1, self._f1, out_obs)
+        return out_state[0], out_obs[0], self._f1[0].tolist()
+
+

@@ -37,7 +37,7 @@ def run_episode(env, agent, *, seed: int, steps: int | None, options: dict | Non
     obs, info = env.reset(seed=seed, options=options)
     u = env.unwrapped
     limit = steps if steps is not None else (env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else 400)
-    qs, ts, errs, acts, trail = [u.state.copy()], [u.t], [info["error"]], [], [u.drawer.trail_point(u.system, u.q)]
+    qs, ts, errs, acts, trail = [u.state.copy()], [u.t], [info["error"]], [], [u.active_drawer.trail_point(u.system, u.q)]
     succ = [info["is_success"]]
     if frames is not None:
         frames.append(env.render())
@@ -48,14 +48,14 @@ def run_episode(env, agent, *, seed: int, steps: int | None, options: dict | Non
         obs, r, term, trunc, info = env.step(a[0])
         qs.append(u.state.copy()); ts.append(u.t); errs.append(info["error"]); acts.append(np.asarray(a[0], dtype=float))
         succ.append(info["is_success"])
-        trail.append(u.drawer.trail_point(u.system, u.q))
+        trail.append(u.active_drawer.trail_point(u.system, u.q))
         if frames is not None:
             frames.append(env.render())
         if term or trunc:
             break
     return {
         "q": np.asarray(qs), "t": np.asarray(ts), "error": np.asarray(errs), "u": np.asarray(acts),
-        "trail": np.asarray(trail), "goal": u.goal.copy(), "goal_point": u.drawer.trail_point(u.system, u.goal),
+        "trail": np.asarray(trail), "goal": u.goal.copy(), "goal_point": u.active_drawer.trail_point(u.system, u.goal),
         "is_success": np.asarray(succ),
     }
 

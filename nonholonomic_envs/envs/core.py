@@ -166,7 +166,8 @@ class NonholonomicEnv(Rebuildable, gym.Env):
     env_defaults: ClassVar[dict[str, Any]] = {}
     #: Extra keyword names the subclass's `make_system` understands (beyond Params fields).
     system_kwargs: ClassVar[tuple[str, ...]] = ()
-    #: The drawer module/object with `draw(canvas, system, q, ghost=False)` and `trail_point(system, q)`.
+    #: The drawer module/object with `draw(canvas, system, q, ghost=False)` and `trail_point(system, q)`;
+    #: None: the generic view (`rendering.generic`: the configuration as a point and as numbers).
     drawer: ClassVar[Any] = None
     #: A dynamic plant class (`systems.dynamics.DynamicSystem`), or None for the kinematic
     #: model and its order-2 lift `SecondOrder(system)`.
@@ -534,9 +535,18 @@ class NonholonomicEnv(Rebuildable, gym.Env):
         lo, hi = self._obs_clip
         return np.minimum(np.maximum(obs, lo), hi).astype(np.float32)
 
+    @property
+    def active_drawer(self) -> Any:
+        """The env's drawer, or the generic view (`rendering.generic`) if it declares none."""
+        if self.drawer is not None:
+            return self.drawer
+        from nonholonomic_envs.envs.rendering import generic
+
+        return generic
+
     def _after_step(self) -> None:
-        if self.drawer is not None and self.render_mode is not None:
-            self._trail.append(self.drawer.trail_point(self.system, self.q))
+        if self.render_mode is not None:
+            self._trail.append(self.active_drawer.trail_point(self.system, self.q))
             if len(self._trail) > 2000:
                 del self._trail[:1000]
         if self.render_mode == "human":
@@ -556,7 +566,7 @@ class NonholonomicEnv(Rebuildable, gym.Env):
         super().reset(seed=seed)
         self.goal, self.state = self.sample_reset(self.np_random, options)
         self.t = 0.0
-        self._trail = [self.drawer.trail_point(self.system, self.q)] if self.drawer is not None else []
+        self._trail = [self.active_drawer.trail_point(self.system, self.q)]
         e = self.task.error(self.q, self.goal)
         info = self._info(e, bool(self._is_success(self.state, e)))
         if self.render_mode == "human":
@@ -665,10 +675,11 @@ class NonholonomicEnv(Rebuildable, gym.Env):
         c = self._canvas
         c.clear()
         c.grid(1.0)
-        self.drawer.draw(c, self.system, self.goal, ghost=True)
+        drawer = self.active_drawer
+        drawer.draw(c, self.system, self.goal, ghost=True)
         if len(self._trail) >= 2:
             c.polyline(np.asarray(self._trail), Colors.trail, 2)
-        self.drawer.draw(c, self.system, self.q, ghost=False)
+        drawer.draw(c, self.system, self.q, ghost=False)
         c.scale_bar(1.0)
         e = self.task.error(self.q, self.goal)
         speed = f"  |v| = {float(np.linalg.norm(self.plant.velocity(self.state))):.2f}" if self.order == 2 else ""

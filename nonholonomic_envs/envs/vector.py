@@ -533,7 +533,7 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
 
     # ----- rendering ------------------------------------------------------------------------
     def _trail_point(self) -> np.ndarray | None:
-        drawer = getattr(self.env, "drawer", None)
+        drawer = getattr(self.env, "active_drawer", None)
         if drawer is None:
             return None
         plant = getattr(self.env, "plant", None)

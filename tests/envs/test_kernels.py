@@ -305,3 +305,16 @@ def test_rebinding_a_configuration_attribute_rebuilds_the_kernel():
     assert env.step_kernel() is not k1
     tr = env.transition(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1), np.array([[1.0, 0.0]]))
     assert tr.state[0, 0] == pytest.approx(0.1)
+
+
+def test_a_new_system_renders_without_a_drawer(monkeypatch):
+    """No drawer: the generic view (the first two coordinates as a point, the numbers)."""
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    pytest.importorskip("pygame")
+    env = _Chained3Env(render_mode="rgb_array", render_size=(128, 128))
+    env.reset(seed=0, options={"state": [1.0, 1.0, 0.0]})
+    a = env.render()
+    env.step(np.array([-1.0, -1.0], dtype=np.float32))
+    b = env.render()
+    assert a.shape == (128, 128, 3) and a.dtype == np.uint8 and not np.array_equal(a, b)
+    assert len(env._trail) == 2

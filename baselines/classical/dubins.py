@@ -62,7 +62,7 @@ def dubins_segments(start, goal, R: float, tol: float = 1e-7) -> list[tuple[int,
 
     Raises RuntimeError if no candidate reaches the goal (not expected: some word always does).
     """
-    from baselines.classical.parking import integrate_segments
+    from baselines.classical.parking import end_pose
 
     x0, y0, t0 = (float(v) for v in start)
     x1, y1, t1 = (float(v) for v in goal)
@@ -70,18 +70,24 @@ def dubins_segments(start, goal, R: float, tol: float = 1e-7) -> list[tuple[int,
     d = math.hypot(dx, dy) / R
     th = math.atan2(dy, dx) if d > 0 else 0.0
     alpha, beta = _mod(t0 - th), _mod(t1 - th)
-    best, best_len = None, math.inf
-    turn = {"L": 1, "R": -1, "S": 0}
+    cands = []
     for word, lens in _candidates(alpha, beta, d):
-        segs = [(turn[c], R * v) for c, v in zip(word, lens)]
+        segs = [(_TURN[c], R * v) for c, v in zip(word, lens)]
         total = sum(s for _, s in segs)
-        end = integrate_segments(start, segs, R)
-        err = max(abs(end[0] - x1), abs(end[1] - y1), abs(math.remainder(end[2] - t1, TWO_PI)))
-        if err < tol * max(1.0, R) and total < best_len:
-            best, best_len = segs, total
-    if best is None:
-        raise RuntimeError("no Dubins word reaches the goal")
-    return [(t, s) for t, s in best if s > 1e-12]
+        if total < math.inf:  # (a NaN or infinite length is never the shortest)
+            cands.append((total, segs))
+    # the shortest candidate that ends at the goal; checking in order of length and stopping
+    # at the first that does integrates ~1 word instead of all six (the stable sort keeps the
+    # earliest word among equal lengths, as a scan with a strict < does)
+    for _, segs in sorted(cands, key=lambda c: c[0]):
+        ex, ey, eth = end_pose(x0, y0, t0, segs, R)
+        err = max(abs(ex - x1), abs(ey - y1), abs(math.remainder(eth - t1, TWO_PI)))
+        if err < tol * max(1.0, R):
+            return [(t, s) for t, s in segs if s > 1e-12]
+    raise RuntimeError("no Dubins word reaches the goal")
+
+
+_TURN = {"L": 1, "R": -1, "S": 0}
 
 
 def steady_state_radius(lengths, l_max_angle: float) -> float:

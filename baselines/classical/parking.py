@@ -76,7 +76,7 @@ from baselines.classical.base import scale_to_bounds, wrap
 from baselines.classical.car import car_decode
 from baselines.classical.iterative import CarIterativeAgent
 
-__all__ = ["rs_segments", "integrate_segments", "CarParkingAgent", "turning_radius"]
+__all__ = ["rs_segments", "integrate_segments", "end_pose", "CarParkingAgent", "turning_radius"]
 
 #: stages of the per-env state machine
 PLAN, STEER, DRIVE, LOCAL = 0, 1, 2, 3
@@ -108,9 +108,9 @@ def rs_segments(start, R: float) -> list[tuple[int, float]]:
     return out
 
 
-def integrate_segments(start, segs, R: float) -> np.ndarray:
-    """The rear axle pose after driving `segs` from `start`, in closed form (arcs of radius R)."""
-    x, y, th = (float(v) for v in start)
+def end_pose(x: float, y: float, th: float, segs, R: float) -> tuple[float, float, float]:
+    """`integrate_segments` on Python floats (the planners' inner loop; no array per call):
+    the same operations, so the same bits (Python's float % rounds as numpy's)."""
     for turn, s in segs:
         if turn == 0:
             x, y = x + s * math.cos(th), y + s * math.sin(th)
@@ -119,7 +119,13 @@ def integrate_segments(start, segs, R: float) -> np.ndarray:
             th1 = th + k * s
             x, y = x + (math.sin(th1) - math.sin(th)) / k, y - (math.cos(th1) - math.cos(th)) / k
             th = th1
-    return np.array([x, y, wrap(th)])
+    return x, y, (th + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def integrate_segments(start, segs, R: float) -> np.ndarray:
+    """The rear axle pose after driving `segs` from `start`, in closed form (arcs of radius R)."""
+    x, y, th = (float(v) for v in start)
+    return np.array(end_pose(x, y, th, segs, R))
 
 
 class PathParkingAgent(Agent):

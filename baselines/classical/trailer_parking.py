@@ -124,6 +124,10 @@ class TrailerParkingAgent(PathParkingAgent):
             return []
         best, best_len = None, math.inf
         for a in [need + 0.25 * k for k in range(25)] + ([-x] if -x > need else []):
+            # a path to (-a, 0) is at least as long as the straight line there: an entry
+            # whose bound already exceeds the best total (by more than rounding) cannot win
+            if math.hypot(x + a, y) + a > best_len * (1.0 + 1e-9) + 1e-9:
+                continue
             segs = dubins_segments(pose, (-a, 0.0, 0.0), self.R)
             total = sum(s for _, s in segs) + a
             if total < best_len:

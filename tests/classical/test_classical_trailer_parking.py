@@ -102,3 +102,24 @@ def test_batched_predict_equals_per_env_predict():
     envs = [gym.make("NTrailer-v0", n_trailers=1, terminate_on_success=False, max_episode_steps=10**6) for _ in range(3)]
     first = [e.reset(seed=i)[0] for i, e in enumerate(envs)]
     check_batched_equals_single("parking", envs, first, lambda e: e.reset(seed=7)[0], steps=60, reset_step=25)
+
+
+@pytest.mark.parametrize("n_trailers", (1, 2))
+def test_plan_path_is_the_shortest_over_every_approach_entry(n_trailers):
+    """The agent skips entries by the straight-line bound; the plan it returns must be the
+    minimum total over every entry of its grid, each planned by `dubins_segments` directly."""
+    env = gym.make("NTrailer-v0", n_trailers=n_trailers)
+    agent = make_agent("parking", env)
+    rng = np.random.default_rng(7)
+    for _ in range(40):
+        x, y, th = rng.uniform(-4, 4), rng.uniform(-4, 4), rng.uniform(-np.pi, np.pi)
+        e = np.concatenate([[x, y, 0.0], np.full(n_trailers + 1, th) + rng.uniform(-0.3, 0.3, n_trailers + 1)])
+        pose = np.array([x, y, th])
+        segs = agent.plan_path(e, pose)
+        need = agent.approach_needed(e)
+        if segs == []:
+            continue
+        entries = [need + 0.25 * k for k in range(25)] + ([-x] if -x > need else [])
+        totals = [sum(s for _, s in dubins_segments(pose, (-a, 0.0, 0.0), agent.R)) + a for a in entries]
+        best = entries[int(np.argmin(totals))]
+        assert segs == dubins_segments(pose, (-best, 0.0, 0.0), agent.R)

@@ -248,7 +248,7 @@ class IterativeAgent(OpenLoopAgent):
                 self._count[i] = 0
                 self.iterations[i] += 1
             self._pending[todo] = False
-            self._pack()
+            self._pack(todo)
         u = self._replay(self.steps - self.k0)
         u[~on] = 0.0
         self.steps += on

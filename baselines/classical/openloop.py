@@ -102,13 +102,32 @@ class OpenLoopAgent(ClassicalAgent):
             self.plans[i] = None
         self._pending[mask] = True
 
-    def _pack(self) -> None:
-        """All plans in one (sum K_i, m) array with per-env offsets: `control` is one gather."""
-        lengths = np.array([0 if p is None else p.shape[0] for p in self.plans], dtype=np.int64)
-        self._length = lengths
-        self._offset = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
-        parts = [p for p in self.plans if p is not None and p.shape[0]]
-        self._flat = np.concatenate(parts) if parts else np.zeros((0, self.constants.m))
+    #: rows of dead plan stretches tolerated in the packed array beyond the live plans' size
+    pack_slack: int = 4096
+
+    def _pack(self, rows: np.ndarray | None = None) -> None:
+        """All plans in one (sum K_i, m) array with per-env offsets: `control` is one gather.
+
+        rows: only these envs' plans changed; they are appended (the rows' old stretches are
+        left unused until the array holds twice the live plans, then it is rebuilt), so an
+        iterative agent re-planning a few envs does not copy every env's plan each time.
+        """
+        if rows is None or self._length.shape[0] != len(self.plans):
+            lengths = np.array([0 if p is None else p.shape[0] for p in self.plans], dtype=np.int64)
+            self._length = lengths
+            self._offset = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+            parts = [p for p in self.plans if p is not None and p.shape[0]]
+            self._flat = np.concatenate(parts) if parts else np.zeros((0, self.constants.m))
+            return
+        rows = np.asarray(rows, dtype=np.int64)
+        lengths = np.array([0 if self.plans[i] is None else self.plans[i].shape[0] for i in rows], dtype=np.int64)
+        self._length[rows] = lengths
+        self._offset[rows] = self._flat.shape[0] + np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+        parts = [self.plans[i] for i in rows if self.plans[i] is not None and self.plans[i].shape[0]]
+        if parts:
+            self._flat = np.concatenate([self._flat, *parts])
+        if self._flat.shape[0] > 2 * int(self._length.sum()) + self.pack_slack:
+            self._pack()
 
     #: Longest plan (in control periods) the agent executes. Near a chart limit of the chained
     #: transformation (heading +-pi/2 for the car) z0 is huge and the time-scaled plan would
@@ -124,8 +143,7 @@ class OpenLoopAgent(ClassicalAgent):
         Memoized (read-only arrays): see the module docstring.
         """
         e0 = np.ascontiguousarray(e0, dtype=float)
-        key = (_chart_key(self.chart), self.method, tuple(sorted((k, _exact(v)) for k, v in self.timing.items())),
-               float(self.dt), tuple(np.asarray(self.constants.u_max, dtype=float).ravel()), self.max_plan_steps, e0.tobytes())
+        key = (self._plan_key(), e0.tobytes())
         hit = _PLAN_CACHE.get(key)
         if hit is not None:
             _PLAN_CACHE.move_to_end(key)
@@ -136,6 +154,18 @@ class OpenLoopAgent(ClassicalAgent):
         if len(_PLAN_CACHE) > PLAN_CACHE_SIZE:
             _PLAN_CACHE.popitem(last=False)
         return u, s
+
+    def _plan_key(self) -> tuple:
+        """Everything but e0 that a plan depends on. Built once per agent: an iterative agent
+        looks plans up every few steps, and the chart's and timing's exact stand-ins cost more
+        than the lookup itself. Rebuilt if the timing, dt, u_max or max_plan_steps are
+        replaced (the chart's parameters are fixed at construction)."""
+        stamp = (id(self.timing), len(self.timing), self.dt, self.max_plan_steps, id(self.constants))
+        if getattr(self, "_key_stamp", None) != stamp:
+            self._key = (_chart_key(self.chart), self.method, tuple(sorted((k, _exact(v)) for k, v in self.timing.items())),
+                         float(self.dt), tuple(np.asarray(self.constants.u_max, dtype=float).ravel()), self.max_plan_steps)
+            self._key_stamp = stamp
+        return self._key
 
     def plan_from(self, z0: np.ndarray):
         """The chained-form plan from z0 to the goal (`chained.plan`); None: no plan (u = 0)."""

@@ -137,3 +137,29 @@ def test_car_inside_the_chart_parks():
             obs, _, term, _, info = env.step(a)
             assert not term, info
         assert np.max(np.abs(env.unwrapped.state)) < 1e-4, (q0, env.unwrapped.state)
+
+
+def test_replay_reads_each_envs_own_plan_across_replans():
+    """The plans are packed into one array, re-planned envs appended (and the array rebuilt
+    when it grows): at every step of an obs-noise rollout, with envs re-planning at different
+    times, the replayed input of env i must be row k of its own plan (0 after it)."""
+    cfg = load_config()
+    spec = resolve(cfg, "Unicycle-v0", "obs_noise", episodes=12)
+    env = make_env("Unicycle-v0", spec.env_kwargs)
+    agent = make_agent("iterative", agent_constants(env, spec))
+    agent.pack_slack = 0  # rebuild the packed array whenever half of it is dead
+    checked = []
+    act = agent.act
+
+    def checking_act(obs, active=None):
+        u = act(obs, active)
+        k = agent.steps - 1 - agent.k0  # the step index replayed this period
+        for i, p in enumerate(agent.plans):
+            row = p[k[i]] if p is not None and 0 <= k[i] < p.shape[0] else np.zeros(2)
+            assert np.array_equal(agent._replay(k)[i], row)
+        checked.append(len({int(x) for x in agent.k0}))
+        return u
+
+    agent.act = checking_act
+    rollout(env, agent, spec)
+    assert max(checked) > 3  # the envs' plans started at several different steps

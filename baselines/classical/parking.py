@@ -241,7 +241,10 @@ class PathParkingAgent(Agent):
         phidot = u2 off the stop; neither involves l) minus the commanded inputs estimate an
         additive input bias (exponential average); an estimate significant against its own
         spread (sensor noise makes the differences noisy) is subtracted from the command."""
-        _, pose, phi = self.decode_pose(obs)
+        decoded = self.decode_pose(obs)
+        # `_act` (and a subclass's) reads the same observation: decoded once per step
+        self._decoded = (obs, decoded)
+        _, pose, phi = decoded
         B = pose.shape[0]
         if self._bias.shape[0] != B:
             self._bias = np.zeros((B, 2))
@@ -260,7 +263,10 @@ class PathParkingAgent(Agent):
             d = r - self._bias
             self._bias = np.where(upd, self._bias + a * d, self._bias)
             self._bias_var = np.where(upd, (1 - a) * (self._bias_var + a * d * d), self._bias_var)
-        u = self._act(obs)
+        try:
+            u = self._act(obs)
+        finally:
+            self._decoded = None
         se = np.sqrt(self._bias_var * self.bias_gain / (2 - self.bias_gain))
         comp = np.where(np.abs(self._bias) > self.bias_z * se, self._bias, 0.0)
         cmd = u - comp
@@ -276,8 +282,16 @@ class PathParkingAgent(Agent):
         self._valid = np.ones(B, dtype=bool)
         return cmd
 
+    def _decode_once(self, obs: np.ndarray):
+        """`decode_pose(obs)`, taken from `act`'s decoding of the same array if there is one
+        (the arrays are read, never written)."""
+        memo = getattr(self, "_decoded", None)
+        if memo is not None and memo[0] is obs:
+            return memo[1]
+        return self.decode_pose(obs)
+
     def _act(self, obs: np.ndarray) -> np.ndarray:
-        e, pose, phi_meas = self.decode_pose(obs)
+        e, pose, phi_meas = self._decode_once(obs)
         B = e.shape[0]
         u = np.zeros((B, 2))
         planning = (self.stage == PLAN)

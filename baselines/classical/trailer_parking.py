@@ -147,7 +147,7 @@ class TrailerParkingAgent(PathParkingAgent):
         return self.on_approach | self.done
 
     def _act(self, obs):
-        e, pose, _ = self.decode_pose(obs)
+        e, pose, _ = self._decode_once(obs)
         # arcs: the distance left is the heading change left (a model error in l changes the
         # arc's radius, not the heading it must reach); passed: re-plan now
         arc = (self.stage == DRIVE) & (self.turn != 0)

@@ -76,11 +76,12 @@ envs:
   CarLike-v0:
     # the chained-chart agents are local: the chart of section 7.8.1 holds only for
     # |theta_e| < pi/2, and half of the default starts (headings uniform on the circle) lie
-    # outside it. They park 1.5-40 % nominal (samson 1.5 %, piecewise and polynomial 31 %,
-    # sinusoidal 40 %) and at most 12 % in any robustness suite, for about 7 s of the
-    # default run's CPU: full run only (--full). `parking` (Reeds-Shepp, global) and
-    # `iterative` (the chart's agent with feedback, parking's finishing stage) stay.
-    full_run_agents: [piecewise, polynomial, sinusoidal, samson]
+    # outside it. The open-loop plans and samson park 1.5-40 % nominal (samson 1.5 %,
+    # piecewise and polynomial 31 %, sinusoidal 40 %) and at most 12 % in any robustness
+    # suite; iterative (the chart's agent with feedback) 35-38 %, 0 % under input
+    # disturbance, and it is measured inside the default run anyway as parking's finishing
+    # stage. Together about 11 s of the default run's CPU: full run only (--full).
+    full_run_agents: [piecewise, polynomial, sinusoidal, samson, iterative]
     env_kwargs: {dt: 0.05, u_max: [2.0, 2.0]}
     horizon: 600          # 30 s
     cases:                # a lateral (parallel-parking) offset: the hardest direction

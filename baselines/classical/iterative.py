@@ -131,13 +131,17 @@ class IterativeAgent(OpenLoopAgent):
     rho_min: homogeneous error below which no plan is made; noise_z: no plan either when every
     coordinate of the averaged error is within noise_z standard errors of zero (the standard
     error from the pooled spread of the observations at rest: 0 without sensor noise).
+    noisy_timing: planner keyword arguments used instead of `timing` for an env once its
+    observations at rest have spread (sensor noise, or an input disturbance moving the system
+    while it should rest; the spread is exactly 0 otherwise): e.g. shorter plans, so that
+    less noise accumulates in each open-loop stretch. None: `timing` throughout.
     """
 
     #: defaults per chart dimension n (planner timing on the unit homogeneous sphere)
     DEFAULT_TIMING = {"sinusoidal": {"t1": 0.3, "T": 1.0}, "polynomial": {"T": 3.0}, "piecewise": {"T": 3.0}}
 
     def __init__(self, constants: EnvConstants, chart: ChainedChart, method: str = "sinusoidal", rest_steps: int = 5,
-                 rho_min: float = 1e-4, noise_z: float = 4.0, **timing) -> None:
+                 rho_min: float = 1e-4, noise_z: float = 4.0, noisy_timing: dict | None = None, **timing) -> None:
         if int(rest_steps) < 1:
             raise ValueError(f"rest_steps must be >= 1, got {rest_steps}")
         if not rho_min >= 0:
@@ -153,6 +157,11 @@ class IterativeAgent(OpenLoopAgent):
         self._acc = self._sq = self._ss = np.zeros((0, chart.n))
         self._count = self._dof = np.zeros(0, dtype=np.int64)
         self.iterations = np.zeros(0, dtype=np.int64)
+        self._noisy_timing = None if noisy_timing is None else {**self.timing, **noisy_timing}
+
+    #: a pooled spread at rest (per-sample std) above this counts as noise; the rounding of
+    #: the running sums leaves ~1e-8 for errors of a few m
+    noise_floor: float = 1e-6
 
     def allocate(self, n_envs: int) -> None:
         super().allocate(n_envs)
@@ -240,13 +249,21 @@ class IterativeAgent(OpenLoopAgent):
                 replan[go] = True
         todo = np.flatnonzero(replan)
         if todo.size:
-            for i in todo:
-                self.plans[i], self.scales[i] = self.make_plan(e[i])
-                self.k0[i] = self.steps[i]
-                self._acc[i] = 0.0
-                self._sq[i] = 0.0
-                self._count[i] = 0
-                self.iterations[i] += 1
+            quiet = self.timing
+            noisy = np.zeros(todo.size, dtype=bool)
+            if self._noisy_timing is not None and self._ss.shape[1]:
+                noisy = np.any(self._ss[todo] > self.noise_floor**2 * np.maximum(self._dof[todo], 1)[:, None], axis=-1)
+            try:
+                for j, i in enumerate(todo):
+                    self.timing = self._noisy_timing if noisy[j] else quiet  # (make_plan reads self.timing)
+                    self.plans[i], self.scales[i] = self.make_plan(e[i])
+                    self.k0[i] = self.steps[i]
+                    self._acc[i] = 0.0
+                    self._sq[i] = 0.0
+                    self._count[i] = 0
+                    self.iterations[i] += 1
+            finally:
+                self.timing = quiet
             self._pending[todo] = False
             self._pack(todo)
         u = self._replay(self.steps - self.k0)

@@ -156,16 +156,19 @@ class OpenLoopAgent(ClassicalAgent):
         return u, s
 
     def _plan_key(self) -> tuple:
-        """Everything but e0 that a plan depends on. Built once per agent: an iterative agent
-        looks plans up every few steps, and the chart's and timing's exact stand-ins cost more
-        than the lookup itself. Rebuilt if the timing, dt, u_max or max_plan_steps are
+        """Everything but e0 that a plan depends on. Built once per timing dict: an iterative
+        agent looks plans up every few steps, and the chart's and timing's exact stand-ins cost
+        more than the lookup itself. Rebuilt if the timing, dt, u_max or max_plan_steps are
         replaced (the chart's parameters are fixed at construction)."""
         stamp = (id(self.timing), len(self.timing), self.dt, self.max_plan_steps, id(self.constants))
-        if getattr(self, "_key_stamp", None) != stamp:
-            self._key = (_chart_key(self.chart), self.method, tuple(sorted((k, _exact(v)) for k, v in self.timing.items())),
-                         float(self.dt), tuple(np.asarray(self.constants.u_max, dtype=float).ravel()), self.max_plan_steps)
-            self._key_stamp = stamp
-        return self._key
+        memo = self.__dict__.setdefault("_keys", {})
+        hit = memo.get(stamp)
+        if hit is None:
+            key = (_chart_key(self.chart), self.method, tuple(sorted((k, _exact(v)) for k, v in self.timing.items())),
+                   float(self.dt), tuple(np.asarray(self.constants.u_max, dtype=float).ravel()), self.max_plan_steps)
+            # the timing dict is kept alive with its key, so its id is not reused by another
+            hit = memo[stamp] = (self.timing, key)
+        return hit[1]
 
     def plan_from(self, z0: np.ndarray):
         """The chained-form plan from z0 to the goal (`chained.plan`); None: no plan (u = 0)."""

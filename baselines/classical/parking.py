@@ -26,7 +26,15 @@ starts) no chained-form law applies. This agent parks from any start in three st
 3. Finish. Once the measured pose is within `near` of the goal (|(x_e, y_e)| < near_pos,
    |theta_e| < near_ang) the local stabilizer takes over for good: the iterative steering of
    the car's chained chart (`iterative.CarIterativeAgent`, section 7.8.1 chart, valid for
-   |theta_e| < pi/2), which also returns phi to 0.
+   |theta_e| < pi/2), which also returns phi to 0. Once its observations at rest have
+   spread (sensor noise, or an input disturbance moving the car while it should rest) its
+   sinusoidal plans are shorter (t1 = 0.09 s, T = 0.3 s per sinusoid instead of 0.3 s and
+   1 s: 0.69 s per plan instead of 2.3 s; `IterativeAgent` noisy_timing). Every open-loop
+   plan carries the input noise of its periods to its end: under the input-disturbance suite
+   the 2.3 s plans left the car 0.01-0.1 m off the goal when the episode ended mid-plan (12
+   of 65 episodes failed, all in this stage, with heading and phi within tolerance); the
+   short plans let the feedback act three times as often. Without noise (the spread at rest
+   is exactly 0) the plans are the long ones, which converge in fewer iterations.
 
 Input-bias rejection (`PathParkingAgent.act`): the measured rear-axle speed along the heading
 and the measured steering rate, minus the commanded ones, estimate an additive input bias
@@ -56,13 +64,15 @@ headings uniform on the circle, 30 s, dt = 0.05, u_max = (2, 2), nominal toleran
     nominal             100 %        100 %
     start_perturbed     100 %        100 %
     param_mismatch      100 %        100 %      (wheelbase +10 % in the agent's model)
-    obs_noise            95.4 %       96.9 %
-    input_disturbance    81.5 %       80.0 %    (coarse tolerance 0.2 m / 0.3 rad: 100 %)
+    obs_noise            98.5 %      100 %
+    input_disturbance   100 %         89.2 %
 
-The input-disturbance target (90 %) is missed: the bias is compensated, but the white input
-noise (5 % of u_max per period) moves the car by a random walk while the local stage waits at
-rest between plans (final error median 0.036 m). Without the bias compensation the suite
-scored 20 %.
+With the config's seed changed to 1 (65 other starts and draws, the same suites; rear drive)
+obs_noise scores 98.5 % and input_disturbance 96.9 %. With the 2.3 s finishing plans
+throughout, input_disturbance scored 81.5 % (seed 1: 73.8 %; front drive 80.0 %) and
+obs_noise 95.4 %; with the short plans throughout (also without noise) 93.8 % (seed 1:
+93.8 %), for 1.5 times the CPU time over the five suites (more iterations to converge).
+Without the bias compensation the input-disturbance suite scored 20 %.
 """
 
 from __future__ import annotations
@@ -356,13 +366,15 @@ class CarParkingAgent(PathParkingAgent):
     """
 
     name = "parking"
+    #: the finisher's sinusoidal plan timing (s) once noise is seen, module docstring stage 3
+    NOISY_FINISH_TIMING = {"t1": 0.09, "T": 0.3}
 
     def __init__(self, constants: EnvConstants, speed: float = 1.5, near_pos: float = 0.1, near_ang: float = 0.2,
                  min_segment: float = 0.02, phi_gain: float = 0.2, **local_kwargs) -> None:
         super().__init__(constants, speed, min_segment, phi_gain)
         self.R = turning_radius(self.l, self.phi_max)
         self.near_pos, self.near_ang = float(near_pos), float(near_ang)
-        self.local = CarIterativeAgent(constants, **local_kwargs)
+        self.local = CarIterativeAgent(constants, **{"noisy_timing": self.NOISY_FINISH_TIMING, **local_kwargs})
 
     def decode_pose(self, obs):
         e = car_decode(obs, self.constants.angle_mask)  # (x_e, y_e, theta_e, phi_e, phi)

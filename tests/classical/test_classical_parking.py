@@ -161,3 +161,37 @@ def test_constant_input_bias_is_rejected():
     e = ro.e[:, -1]
     assert ro.alive[:, -1].all()
     assert np.all(np.hypot(e[:, 0], e[:, 1]) < 0.05) and np.all(np.abs(e[:, 2:]) < 0.1), e
+
+
+def _suite_rollout(suite, episodes=6, **kw):
+    from baselines.leaderboard.runner import agent_constants, rollout
+    from baselines.leaderboard.suites import load_config, make_env, resolve
+
+    spec = resolve(load_config(), "CarLike-v0", suite, episodes=episodes)
+    env = make_env("CarLike-v0", spec.env_kwargs)
+    agent = make_agent("parking", agent_constants(env, spec), **kw)
+    lengths = []
+    act = agent.local.act
+
+    def recording_act(obs, active=None):
+        k0 = agent.local.k0.copy()
+        u = act(obs, active)
+        lengths.extend(agent.local.plans[i].shape[0] for i in np.flatnonzero(agent.local.k0 != k0) if agent.local.plans[i].shape[0])
+        return u
+
+    agent.local.act = recording_act
+    return rollout(env, agent, spec), lengths
+
+
+def test_finisher_keeps_its_long_plans_without_noise_and_shortens_them_with_noise():
+    """Without noise the observations at rest do not spread: the rollout is the same as with
+    noisy_timing switched off. With sensor noise the finisher's plans after the first noisy
+    rest window last t1 + 2 T = 0.69 s (14 periods of 0.05 s; time-scaled for u_max: longer)
+    instead of 2.3 s (46 periods)."""
+    quiet, _ = _suite_rollout("nominal")
+    off, _ = _suite_rollout("nominal", noisy_timing=None)
+    assert np.array_equal(quiet.u, off.u) and np.array_equal(quiet.q, off.q)
+    _, lengths = _suite_rollout("obs_noise")
+    assert min(lengths) == int(np.ceil(0.69 / 0.05 - 1e-9))  # time scaling only lengthens a plan
+    _, lengths_off = _suite_rollout("obs_noise", noisy_timing=None)
+    assert min(lengths_off) == int(np.ceil(2.3 / 0.05 - 1e-9))

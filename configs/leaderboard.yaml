@@ -100,6 +100,9 @@ envs:
     driving_velocity: {input: 0}
     mismatch: {params: {l: 1.1}}    # the car's wheelbase
   ChainedForm-v0:
+    # samson (time-varying feedback) converges too slowly for the 20 s horizon: 0-1.6 % in
+    # every suite (coarse tolerance 5-9 %): full run only, to keep the default run's budget
+    full_run_agents: [samson]
     env_kwargs: {dt: 0.05, u_max: [2.0, 2.0]}
     horizon: 400          # 20 s
     driving_velocity: {input: 0}    # v1
@@ -114,6 +117,10 @@ envs:
 
   # ----- dynamic level (section 7.6) and the space robot (section 7.5.2) ------------------
   UnicycleDynamic-v0:
+    # dfl linearizes the position only (the heading is not controlled, and the law is
+    # singular at rest, where every episode starts and ends): 0-3 % in every suite, by
+    # construction; full run only, to keep the default run's budget
+    full_run_agents: [dfl]
     env_kwargs: {dt: 0.05, tau_max: [4.0, 0.8]}
     horizon: 400          # 20 s
     cases:                # the chapter's unicycle cases, starting at rest

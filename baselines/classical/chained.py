@@ -246,7 +246,7 @@ def plan_sinusoidal(z0, zf, t1: float = 2.0, T: float = 4.0) -> Plan:
     n = z0.shape[0]
     w = 2.0 * math.pi / T
     segs = [Segment(t1, _constant((zf[0] - z0[0]) / t1, (zf[1] - z0[1]) / t1))]
-    z = _integrate(z0, segs[0])
+    z = _integrate(z0, segs[0]) if n > 2 else z0
     for k in range(1, n - 1):
         delta = zf[k + 1] - z[k + 1]
         # balanced amplitudes |a| = |b|: the smallest peak input for this change
@@ -254,7 +254,8 @@ def plan_sinusoidal(z0, zf, t1: float = 2.0, T: float = 4.0) -> Plan:
         b = math.copysign(a, delta) if a > 0 else 0.0
         seg = Segment(T, lambda t, a=a, b=b, k=k: (a * np.sin(w * t), b * np.cos(k * w * t)))
         segs.append(seg)
-        z = _integrate(z, seg)
+        if k < n - 2:  # the state after the last period is not needed (a third of the cost for n = 4)
+            z = _integrate(z, seg)
     return Plan(tuple(segs), "sinusoidal")
 
 

@@ -159,9 +159,10 @@ class IterativeAgent(OpenLoopAgent):
         self.iterations = np.zeros(0, dtype=np.int64)
         self._noisy_timing = None if noisy_timing is None else {**self.timing, **noisy_timing}
 
-    #: a pooled spread at rest (per-sample std) above this counts as noise; the rounding of
-    #: the running sums leaves ~1e-8 for errors of a few m
-    noise_floor: float = 1e-6
+    #: a pooled spread at rest (per-sample std) above this counts as noise; identical samples
+    #: leave < 1e-6 by the rounding of the running sums for errors up to 25 (random samples,
+    #: windows of 5-20); the leaderboard's sensor noise and input-noise drift are >= 1e-3
+    noise_floor: float = 1e-5
 
     def allocate(self, n_envs: int) -> None:
         super().allocate(n_envs)

@@ -74,6 +74,14 @@ envs:
     driving_velocity: {input: 0}    # the wheel's spin rate phidot (driving velocity rho phidot)
     mismatch: {params: {rho: 1.1}}  # the agent believes the disk radius 10 % larger
   CarLike-v0:
+    # the chained-chart agents are local: the chart of section 7.8.1 holds only for
+    # |theta_e| < pi/2, and half of the default starts (headings uniform on the circle) lie
+    # outside it. The open-loop plans and samson park 1.5-40 % nominal (samson 1.5 %,
+    # piecewise and polynomial 31 %, sinusoidal 40 %) and at most 12 % in any robustness
+    # suite; iterative (the chart's agent with feedback) 35-38 %, 0 % under input
+    # disturbance, and it is measured inside the default run anyway as parking's finishing
+    # stage. Together about 11 s of the default run's CPU: full run only (--full).
+    full_run_agents: [piecewise, polynomial, sinusoidal, samson, iterative]
     env_kwargs: {dt: 0.05, u_max: [2.0, 2.0]}
     horizon: 600          # 30 s
     cases:                # a lateral (parallel-parking) offset: the hardest direction
@@ -92,6 +100,9 @@ envs:
     driving_velocity: {input: 0}
     mismatch: {params: {l: 1.1}}    # the car's wheelbase
   ChainedForm-v0:
+    # samson (time-varying feedback) converges too slowly for the 20 s horizon: 0-1.6 % in
+    # every suite (coarse tolerance 5-9 %): full run only, to keep the default run's budget
+    full_run_agents: [samson]
     env_kwargs: {dt: 0.05, u_max: [2.0, 2.0]}
     horizon: 400          # 20 s
     driving_velocity: {input: 0}    # v1
@@ -106,6 +117,10 @@ envs:
 
   # ----- dynamic level (section 7.6) and the space robot (section 7.5.2) ------------------
   UnicycleDynamic-v0:
+    # dfl linearizes the position only (the heading is not controlled, and the law is
+    # singular at rest, where every episode starts and ends): 0-3 % in every suite, by
+    # construction; full run only, to keep the default run's budget
+    full_run_agents: [dfl]
     env_kwargs: {dt: 0.05, tau_max: [4.0, 0.8]}
     horizon: 400          # 20 s
     cases:                # the chapter's unicycle cases, starting at rest

@@ -26,7 +26,15 @@ starts) no chained-form law applies. This agent parks from any start in three st
 3. Finish. Once the measured pose is within `near` of the goal (|(x_e, y_e)| < near_pos,
    |theta_e| < near_ang) the local stabilizer takes over for good: the iterative steering of
    the car's chained chart (`iterative.CarIterativeAgent`, section 7.8.1 chart, valid for
-   |theta_e| < pi/2), which also returns phi to 0.
+   |theta_e| < pi/2), which also returns phi to 0. Once its observations at rest have
+   spread (sensor noise, or an input disturbance moving the car while it should rest) its
+   sinusoidal plans are shorter (t1 = 0.09 s, T = 0.3 s per sinusoid instead of 0.3 s and
+   1 s: 0.69 s per plan instead of 2.3 s; `IterativeAgent` noisy_timing). Every open-loop
+   plan carries the input noise of its periods to its end: under the input-disturbance suite
+   the 2.3 s plans left the car 0.01-0.1 m off the goal when the episode ended mid-plan (12
+   of 65 episodes failed, all in this stage, with heading and phi within tolerance); the
+   short plans let the feedback act three times as often. Without noise (the spread at rest
+   is exactly 0) the plans are the long ones, which converge in fewer iterations.
 
 Input-bias rejection (`PathParkingAgent.act`): the measured rear-axle speed along the heading
 and the measured steering rate, minus the commanded ones, estimate an additive input bias
@@ -56,13 +64,15 @@ headings uniform on the circle, 30 s, dt = 0.05, u_max = (2, 2), nominal toleran
     nominal             100 %        100 %
     start_perturbed     100 %        100 %
     param_mismatch      100 %        100 %      (wheelbase +10 % in the agent's model)
-    obs_noise            95.4 %       96.9 %
-    input_disturbance    81.5 %       80.0 %    (coarse tolerance 0.2 m / 0.3 rad: 100 %)
+    obs_noise            98.5 %      100 %
+    input_disturbance   100 %         89.2 %
 
-The input-disturbance target (90 %) is missed: the bias is compensated, but the white input
-noise (5 % of u_max per period) moves the car by a random walk while the local stage waits at
-rest between plans (final error median 0.036 m). Without the bias compensation the suite
-scored 20 %.
+With the config's seed changed to 1 (65 other starts and draws, the same suites; rear drive)
+obs_noise scores 98.5 % and input_disturbance 96.9 %. With the 2.3 s finishing plans
+throughout, input_disturbance scored 81.5 % (seed 1: 73.8 %; front drive 80.0 %) and
+obs_noise 95.4 %; with the short plans throughout (also without noise) 93.8 % (seed 1:
+93.8 %), for 1.5 times the CPU time over the five suites (more iterations to converge).
+Without the bias compensation the input-disturbance suite scored 20 %.
 """
 
 from __future__ import annotations
@@ -76,7 +86,7 @@ from baselines.classical.base import scale_to_bounds, wrap
 from baselines.classical.car import car_decode
 from baselines.classical.iterative import CarIterativeAgent
 
-__all__ = ["rs_segments", "integrate_segments", "CarParkingAgent", "turning_radius"]
+__all__ = ["rs_segments", "integrate_segments", "end_pose", "CarParkingAgent", "turning_radius"]
 
 #: stages of the per-env state machine
 PLAN, STEER, DRIVE, LOCAL = 0, 1, 2, 3
@@ -108,9 +118,9 @@ def rs_segments(start, R: float) -> list[tuple[int, float]]:
     return out
 
 
-def integrate_segments(start, segs, R: float) -> np.ndarray:
-    """The rear axle pose after driving `segs` from `start`, in closed form (arcs of radius R)."""
-    x, y, th = (float(v) for v in start)
+def end_pose(x: float, y: float, th: float, segs, R: float) -> tuple[float, float, float]:
+    """`integrate_segments` on Python floats (the planners' inner loop; no array per call):
+    the same operations, so the same bits (Python's float % rounds as numpy's)."""
     for turn, s in segs:
         if turn == 0:
             x, y = x + s * math.cos(th), y + s * math.sin(th)
@@ -119,7 +129,13 @@ def integrate_segments(start, segs, R: float) -> np.ndarray:
             th1 = th + k * s
             x, y = x + (math.sin(th1) - math.sin(th)) / k, y - (math.cos(th1) - math.cos(th)) / k
             th = th1
-    return np.array([x, y, wrap(th)])
+    return x, y, (th + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def integrate_segments(start, segs, R: float) -> np.ndarray:
+    """The rear axle pose after driving `segs` from `start`, in closed form (arcs of radius R)."""
+    x, y, th = (float(v) for v in start)
+    return np.array(end_pose(x, y, th, segs, R))
 
 
 class PathParkingAgent(Agent):
@@ -235,7 +251,10 @@ class PathParkingAgent(Agent):
         phidot = u2 off the stop; neither involves l) minus the commanded inputs estimate an
         additive input bias (exponential average); an estimate significant against its own
         spread (sensor noise makes the differences noisy) is subtracted from the command."""
-        _, pose, phi = self.decode_pose(obs)
+        decoded = self.decode_pose(obs)
+        # `_act` (and a subclass's) reads the same observation: decoded once per step
+        self._decoded = (obs, decoded)
+        _, pose, phi = decoded
         B = pose.shape[0]
         if self._bias.shape[0] != B:
             self._bias = np.zeros((B, 2))
@@ -254,7 +273,10 @@ class PathParkingAgent(Agent):
             d = r - self._bias
             self._bias = np.where(upd, self._bias + a * d, self._bias)
             self._bias_var = np.where(upd, (1 - a) * (self._bias_var + a * d * d), self._bias_var)
-        u = self._act(obs)
+        try:
+            u = self._act(obs)
+        finally:
+            self._decoded = None
         se = np.sqrt(self._bias_var * self.bias_gain / (2 - self.bias_gain))
         comp = np.where(np.abs(self._bias) > self.bias_z * se, self._bias, 0.0)
         cmd = u - comp
@@ -270,8 +292,16 @@ class PathParkingAgent(Agent):
         self._valid = np.ones(B, dtype=bool)
         return cmd
 
+    def _decode_once(self, obs: np.ndarray):
+        """`decode_pose(obs)`, taken from `act`'s decoding of the same array if there is one
+        (the arrays are read, never written)."""
+        memo = getattr(self, "_decoded", None)
+        if memo is not None and memo[0] is obs:
+            return memo[1]
+        return self.decode_pose(obs)
+
     def _act(self, obs: np.ndarray) -> np.ndarray:
-        e, pose, phi_meas = self.decode_pose(obs)
+        e, pose, phi_meas = self._decode_once(obs)
         B = e.shape[0]
         u = np.zeros((B, 2))
         planning = (self.stage == PLAN)
@@ -336,13 +366,15 @@ class CarParkingAgent(PathParkingAgent):
     """
 
     name = "parking"
+    #: the finisher's sinusoidal plan timing (s) once noise is seen, module docstring stage 3
+    NOISY_FINISH_TIMING = {"t1": 0.09, "T": 0.3}
 
     def __init__(self, constants: EnvConstants, speed: float = 1.5, near_pos: float = 0.1, near_ang: float = 0.2,
                  min_segment: float = 0.02, phi_gain: float = 0.2, **local_kwargs) -> None:
         super().__init__(constants, speed, min_segment, phi_gain)
         self.R = turning_radius(self.l, self.phi_max)
         self.near_pos, self.near_ang = float(near_pos), float(near_ang)
-        self.local = CarIterativeAgent(constants, **local_kwargs)
+        self.local = CarIterativeAgent(constants, **{"noisy_timing": self.NOISY_FINISH_TIMING, **local_kwargs})
 
     def decode_pose(self, obs):
         e = car_decode(obs, self.constants.angle_mask)  # (x_e, y_e, theta_e, phi_e, phi)

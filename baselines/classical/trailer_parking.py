@@ -124,6 +124,10 @@ class TrailerParkingAgent(PathParkingAgent):
             return []
         best, best_len = None, math.inf
         for a in [need + 0.25 * k for k in range(25)] + ([-x] if -x > need else []):
+            # a path to (-a, 0) is at least as long as the straight line there: an entry
+            # whose bound already exceeds the best total (by more than rounding) cannot win
+            if math.hypot(x + a, y) + a > best_len * (1.0 + 1e-9) + 1e-9:
+                continue
             segs = dubins_segments(pose, (-a, 0.0, 0.0), self.R)
             total = sum(s for _, s in segs) + a
             if total < best_len:
@@ -143,7 +147,7 @@ class TrailerParkingAgent(PathParkingAgent):
         return self.on_approach | self.done
 
     def _act(self, obs):
-        e, pose, _ = self.decode_pose(obs)
+        e, pose, _ = self._decode_once(obs)
         # arcs: the distance left is the heading change left (a model error in l changes the
         # arc's radius, not the heading it must reach); passed: re-plan now
         arc = (self.stage == DRIVE) & (self.turn != 0)

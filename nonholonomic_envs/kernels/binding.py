@@ -27,8 +27,10 @@ def touched() -> None:
 #: method the kernel reproduces -> the kernel description a subclass must override with it
 #: (None: the kernel has the base class's formula only; a Python override needs compiled = False)
 SYSTEM_CONTRACT: dict[str, tuple[str, ...]] = {
-    "step": ("flow_expr", "_build_symbolic"),
-    "flow": ("flow_expr", "_build_symbolic", "steering_stop"),
+    # an overridden flow is a closed form or a special integration: `_build_symbolic` alone
+    # (which the kernel would integrate with RK4) does not describe it
+    "step": ("flow_expr", "steering_stop"),
+    "flow": ("flow_expr", "steering_stop"),
     "qdot": ("_build_symbolic",),
     "wrap": ("angle_mask",),
     "relative": ("relative_expr",),

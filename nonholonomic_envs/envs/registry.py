@@ -101,6 +101,13 @@ ENVS: list[EnvEntry] = [
         variants=({}, {"clock": True}),
     ),
     EnvEntry(
+        id="PlateBall-v0",
+        entry_point="nonholonomic_envs.envs.plate_ball:PlateBallEnv",
+        max_episode_steps=600,
+        description="plate-ball system: a ball rolling without slip or spin on a plane, growth (2, 3, 5); position and orientation",
+        variants=({}, {"clock": True}, {"order": 2}),
+    ),
+    EnvEntry(
         id="UnicycleGoal-v0",
         entry_point="nonholonomic_envs.envs.unicycle:UnicycleEnv",
         max_episode_steps=400,

@@ -40,6 +40,14 @@ def test_analyze_env_json(capsys):
     assert d["brockett"]["satisfied"] is False
 
 
+def test_analyze_plate_ball_json(capsys):
+    """The plate-ball rolling distribution: (2, 3, 5) (Bor & Montgomery 2009), not chained."""
+    d = _json(capsys, ["analyze", "PlateBall-v0", "--kwarg", "r=0.4", "--json"])
+    assert d["growth_vector"] == [2, 3, 5] and d["relative_growth_vector"] == [2, 1, 2]
+    assert d["degree_of_nonholonomy"] == 3 and d["classification"] == "completely nonholonomic"
+    assert d["chained_form_convertible"] is False and d["generic"] is True
+
+
 def test_analyze_example_with_kwargs_json(capsys):
     d = _json(capsys, ["analyze", "omni", "--kwarg", "r=0.05", "l=0.2", "--json"])
     assert d["classification"] == "partially nonholonomic" and d["integrable_constraints"] == 1

@@ -44,6 +44,35 @@ def test_rolling_disk_brackets_growth_and_class():
     assert murray_test(s).convertible  # (2, 1, 1): always convertible (section 7.8.1)
 
 
+# ----- plate-ball system (not in chapter 7) -----------------------------------------------------------
+def test_plate_ball_growth_vector_is_2_3_5():
+    """The rolling distribution of a ball on a plane has growth vector (2, 3, 5) (Bor & Montgomery
+    (2009), "G2 and the rolling distribution", L'Enseignement Math. 55; Agrachev (2007), "Rolling
+    balls and octonions"; Brockett & Dai (1992) for the plate-ball brackets). The brackets in
+    closed form: [g1, g2] is a pure spin about the vertical (psi only), and the two brackets of
+    length 3 are pure rotations about the world y and x axes with no translation, i.e. g1 and g2
+    minus their rolling translations."""
+    s = env_system("PlateBall-v0")
+    sym = s.symbolic()
+    x, y, ps, th, ph = sym.q
+    r = sp.nsimplify(s.params.r)
+    g1, g2 = sym.G[:, 0], sym.G[:, 1]
+    g3 = lie_bracket(g1, g2, sym.q)
+    assert sp.simplify(g3 - sp.Matrix([0, 0, -1, 0, 0])) == sp.zeros(5, 1)
+    g4, g5 = lie_bracket(g1, g3, sym.q), lie_bracket(g2, g3, sym.q)
+    assert sp.simplify(g4 + g2 - sp.Matrix([0, r, 0, 0, 0])) == sp.zeros(5, 1)
+    assert sp.simplify(g5 - g1 + sp.Matrix([r, 0, 0, 0, 0])) == sp.zeros(5, 1)
+    # full rank wherever the chart is defined: det = r^2 / cos(theta)
+    assert sp.simplify(sp.Matrix.hstack(g1, g2, g3, g4, g5).det() - r**2 / sp.cos(th)) == 0
+    a = analyze(s)
+    assert a.growth_vector == [2, 3, 5] and a.relative_growth_vector == [2, 1, 2]
+    assert a.degree_of_nonholonomy == 3 and a.classification == "completely nonholonomic" and a.accessible
+    assert analyze(s, at=[0.0, 0.0, 0.0, 0.0, 0.0]).growth_vector == [2, 3, 5]
+    # chained forms have (2, 3, 4, ..., n): a (2, 3, 5) distribution is not convertible (section 7.8.1)
+    assert not murray_test(s).convertible
+    assert dict(field_singularities(s)) == {th: [-sp.pi / 2, sp.pi / 2]}
+
+
 # ----- car-like robot ----------------------------------------------------------------------------------
 def test_car_front_drive_wriggle_and_slide():
     s = env_system("CarLike-v0", drive="front")

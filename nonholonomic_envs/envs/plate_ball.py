@@ -22,7 +22,8 @@ class BallStabilization(PointStabilization):
     density proportional to cos(theta) (sin(theta) uniform): in Z-Y-X angles that is the
     uniform (Haar) measure of SO(3) restricted to the box, so the default box
     (psi, phi in [-pi, pi), theta in [-pi/2, pi/2]) gives a uniformly random orientation rather
-    than one crowded near gimbal lock.
+    than one crowded near gimbal lock. Random goals (`goal_low`/`goal_high`, or the
+    goal-conditioned mode, which draws them from the start box) use the same measure.
     """
 
     theta_index = 3
@@ -34,17 +35,29 @@ class BallStabilization(PointStabilization):
     def __init__(self, system: System, config=None, **kwargs: Any) -> None:
         super().__init__(system, config, **kwargs)
         i = self.theta_index
-        for v, name in ((self.start_low, "start_low"), (self.start_high, "start_high")):
+        boxes = [(self.start_low, "start_low"), (self.start_high, "start_high")]
+        if self.goal_low is not None:
+            boxes += [(self.goal_low, "goal_low"), (self.goal_high, "goal_high")]
+        for v, name in boxes:
             if abs(v[i]) > THETA_LIMIT:
                 raise ValueError(f"{name}[{i}] (theta) must lie in [-pi/2, pi/2], the Euler chart's range, got {v[i]!r}")
 
-    def sample_start(self, rng: np.random.Generator, goal: np.ndarray) -> np.ndarray:
+    def _haar_box(self, rng: np.random.Generator, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+        """Uniform in the box, except sin(theta) uniform: the Haar measure of SO(3) on the box."""
         i = self.theta_index
-        low, high = self.start_low.copy(), self.start_high.copy()
+        low, high = low.copy(), high.copy()
         low[i], high[i] = np.sin(low[i]), np.sin(high[i])
         q = uniform(rng, low, high)
         q[i] = np.arcsin(q[i])
         return self.system.wrap(q)
+
+    def sample_start(self, rng: np.random.Generator, goal: np.ndarray) -> np.ndarray:
+        return self._haar_box(rng, self.start_low, self.start_high)
+
+    def sample_goal(self, rng: np.random.Generator) -> np.ndarray:
+        if self.goal_low is None:
+            return self.goal.copy()
+        return self._haar_box(rng, self.goal_low, self.goal_high)
 
 
 class PlateBallEnv(NonholonomicEnv):
@@ -111,8 +124,9 @@ class PlateBallEnv(NonholonomicEnv):
     x, y uniform in [-2, 2] m and a uniformly random orientation (psi, phi uniform in
     [-pi, pi), sin(theta) uniform in [-1, 1]: the Haar measure of SO(3)); a `start_low`/
     `start_high` box keeps that density restricted to the box (theta bounds within
-    [-pi/2, pi/2]). The goal is the origin. `reset(options={"state": q0, "goal": qf})` sets
-    either (|theta| < pi/2 required).
+    [-pi/2, pi/2]). The goal is the origin; random goals (`goal_low`/`goal_high`, or
+    `goal_conditioned=True`, which draws them from the start box) use the same measure.
+    `reset(options={"state": q0, "goal": qf})` sets either (|theta| < pi/2 required).
 
     ## Episode End
 

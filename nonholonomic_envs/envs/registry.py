@@ -105,7 +105,7 @@ ENVS: list[EnvEntry] = [
         entry_point="nonholonomic_envs.envs.plate_ball:PlateBallEnv",
         max_episode_steps=600,
         description="plate-ball system: a ball rolling without slip or spin on a plane, growth (2, 3, 5); position and orientation",
-        variants=({}, {"clock": True}, {"order": 2}),
+        variants=({}, {"clock": True}, {"order": 2}, {"goal_conditioned": True}),
     ),
     EnvEntry(
         id="UnicycleGoal-v0",

@@ -71,7 +71,10 @@ chart this holds wherever G is defined (`nonholonomic-envs analyze PlateBall-v0`
 Flow. Under a zero-order-hold input the world angular velocity omega is constant, so the ball
 rolls along a straight line: p(t) = p0 + r t (u1, u2) and R(t) = exp(t omega^) R0, a rotation
 about the fixed horizontal axis omega (Rodrigues' formula). `flow` uses this exact solution and
-reads the Euler angles back from R(t), continuing psi and phi from q0 by less than pi per step.
+reads the Euler angles back from R(t) on q0's sheet, each angle the representative within pi of
+q0's: the exact solution modulo 2 pi (`step` wraps the angles anyway), and the unwrapped one
+whenever no angle turns by pi or more within the step. The order-2 lift (7.43) has no such
+closed form and is integrated on SO(3) too (`PlateBallSecondOrder`).
 """
 
 from __future__ import annotations

@@ -235,13 +235,16 @@ def test_singular_set_is_the_gimbal_lock():
     assert terminated and info["gimbal_lock"] and np.all(np.isfinite(obs))
 
 
-def test_default_start_orientation_is_uniform_on_SO3():
-    """The start sampler's orientations are Haar distributed: each entry of a uniformly random
-    rotation matrix is uniform on [-1, 1] (its columns are uniform on the sphere)."""
-    env = gym.make("PlateBall-v0")
+@pytest.mark.parametrize("which", ["start", "goal"])
+def test_default_start_and_goal_orientations_are_uniform_on_SO3(which):
+    """The start sampler's orientations (and the random goals of the goal-conditioned mode) are
+    Haar distributed: each entry of a uniformly random rotation matrix is uniform on [-1, 1]
+    (its columns are uniform on the sphere)."""
+    env = gym.make("PlateBall-v0", goal_conditioned=which == "goal")
     task = env.unwrapped.task
     rng = np.random.default_rng(7)
-    q = np.array([task.sample_start(rng, task.goal) for _ in range(4000)])
+    draw = (lambda: task.sample_start(rng, task.goal)) if which == "start" else (lambda: task.sample_goal(rng))
+    q = np.array([draw() for _ in range(4000)])
     assert not np.any(env.unwrapped.system.singular(q))
     R = euler_to_rotation(q[:, 2:])
     for i, j in ((0, 0), (2, 2), (1, 2), (2, 0)):
@@ -250,7 +253,8 @@ def test_default_start_orientation_is_uniform_on_SO3():
 
 @pytest.mark.parametrize("kw, name", [({"r": 0.0}, "r"), ({"r": -0.1}, "r"), ({"r": float("nan")}, "r"),
                                       ({"start_low": [-2, -2, -3, -2.0, -3]}, "start_low"),
-                                      ({"start_high": [2, 2, 3, 1.7, 3]}, "start_high")])
+                                      ({"start_high": [2, 2, 3, 1.7, 3]}, "start_high"),
+                                      ({"goal_low": [-1, -1, -3, -1.7, -3], "goal_high": [1, 1, 3, 1.0, 3]}, "goal_low")])
 def test_invalid_arguments_are_named(kw, name):
     with pytest.raises(ValueError, match=name):
         gym.make("PlateBall-v0", **kw)

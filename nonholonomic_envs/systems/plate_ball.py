@@ -2,11 +2,12 @@
 
 Not in chapter 7; the classical reference problem of Brockett & Dai (1992), "Non-holonomic
 kinematics and the role of elliptic functions in constructive controllability" (in Li &
-Canny, eds., Nonholonomic Motion Planning, Kluwer), and Jurdjevic (1993), "The geometry of the
-plate-ball problem", Arch. Rational Mech. Anal. 124: a ball between two horizontal plates,
-the lower one fixed, rolled by moving the upper one. Rolling contact kinematics as in Murray,
-Li & Sastry (1994), "A Mathematical Introduction to Robotic Manipulation", chapter 5 (the
-contact equations of a sphere on a plane).
+Canny, eds., Nonholonomic Motion Planning, Kluwer, 1993), and Jurdjevic (1993), "The geometry
+of the plate-ball problem", Arch. Rational Mech. Anal. 124: a ball between two horizontal
+plates, the lower one fixed, rolled by moving the upper one. The contact constraints are the
+rolling-contact kinematics of Murray, Li & Sastry (1994), "A Mathematical Introduction to
+Robotic Manipulation", for a sphere on a plane with no spin, written here in a rotation-matrix
+chart instead of their contact coordinates.
 
 Configuration. q = (x, y, psi, theta, phi): (x, y) the contact point on the plane (the ball's
 centre is above it at height r) and the orientation R in SO(3) of a body frame attached to the
@@ -65,8 +66,13 @@ the ball moves little.
 Growth vector. The distribution span{g1, g2} is the rolling distribution of a ball on a plane:
 completely nonholonomic with growth vector (2, 3, 5) at every point (Bor & Montgomery (2009),
 "G2 and the rolling distribution", L'Enseignement Math. 55; Agrachev (2007), "Rolling balls and
-octonions", Proc. Steklov Inst. Math. 258), so Chow's theorem gives controllability; in the
-chart this holds wherever G is defined (`nonholonomic-envs analyze PlateBall-v0`).
+octonions", Proc. Steklov Inst. Math. 258), so Chow's theorem gives controllability. In the
+chart (tests/analysis/test_analysis_systems.py): [g1, g2] = (0, 0, -1, 0, 0) is a pure spin
+about the vertical, [g1, [g1, g2]] = -(g2 - r e_y) and [g2, [g1, g2]] = g1 - r e_x are the
+rotations about the world x and y axes without translation, and the five fields have
+determinant r^2 / cos(theta): (2, 3, 5) wherever G is defined
+(`nonholonomic-envs analyze PlateBall-v0`). Not convertible to chained form: Murray's test
+(section 7.8.1) finds dim E_3 = 5 where a chained form has 4.
 
 Flow. Under a zero-order-hold input the world angular velocity omega is constant, so the ball
 rolls along a straight line: p(t) = p0 + r t (u1, u2) and R(t) = exp(t omega^) R0, a rotation

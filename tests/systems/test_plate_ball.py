@@ -114,7 +114,7 @@ def test_chart_ODE_against_the_rotation_ODE_with_time_varying_inputs():
             continue
         assert np.allclose(qT[:2], ball.y[:2, -1], rtol=0, atol=1e-8)
         d = wrap_angle(qT[2:] - _angles_from_scipy(ball.y[2:, -1].reshape(3, 3)))
-        assert np.max(np.abs(d)) < 1e-7, d
+        assert np.max(np.abs(d)) < 1e-9, d  # measured <= 4e-11
 
 
 # ----- the env's step -------------------------------------------------------------------------------
@@ -132,7 +132,7 @@ def test_env_steps_match_solve_ivp(dt):
         ref = solve_ivp(lambda t, x: u.system.G_reference(x) @ a.astype(float), (0, dt), q, rtol=1e-12, atol=1e-12, method="DOP853").y[:, -1]
         d = u.state - ref
         d[2:] = wrap_angle(d[2:])
-        assert np.max(np.abs(d)) < 1e-8, d
+        assert np.max(np.abs(d)) < 1e-10, d  # measured <= 4e-12
         q = u.state.copy()
 
 
@@ -163,7 +163,8 @@ def test_order2_plant_against_the_rotation_ODE_near_gimbal_lock():
         y0 = np.concatenate([q0[:2], Rotation.from_euler("ZYX", q0[2:]).as_matrix().ravel()])
         ref = solve_ivp(_ball_rhs(0.25, lambda t: v0 + a * t), (0, dt), y0, rtol=1e-12, atol=1e-13, method="DOP853").y[:, -1]
         assert np.allclose(x1[:2], ref[:2], rtol=0, atol=1e-12)
-        assert np.max(np.abs(euler_to_rotation(x1[2:5]) - ref[2:].reshape(3, 3))) < 1e-8
+        # the fourth-order Magnus truncation at |v| <= 8 rad/s, |a| <= 16 rad/s^2: measured <= 8e-9
+        assert np.max(np.abs(euler_to_rotation(x1[2:5]) - ref[2:].reshape(3, 3))) < 3e-8
         assert np.allclose(x1[5:], v0 + a * dt, rtol=0, atol=1e-14)
 
 
@@ -181,11 +182,11 @@ def test_constraint_residual_along_flow_trajectories():
         u = RNG.uniform(-8, 8, 2)
         for t in (0.1, 0.4, 1.3):
             qdot = _derivative(lambda tt: s.flow(q0, u, tt), t)
-            # the flow is exact: what remains is the differencing error (measured <= 7e-9)
-            assert s.constraint_residual(s.flow(q0, u, t), qdot) < 1e-7
+            # the flow is exact: what remains is the differencing error (measured <= 3e-11)
+            assert s.constraint_residual(s.flow(q0, u, t), qdot) < 1e-9
     # the order-2 plant's orientation is a fourth-order Magnus approximation, not exact: over
     # one period (dt = 0.05 s, 4 substeps) the residual is its truncation error, measured
-    # <= 4e-7 at these speeds (|v| <= 4 rad/s, |a| <= 16 rad/s^2)
+    # <= 2e-7 at these speeds (|v| <= 4 rad/s, |a| <= 16 rad/s^2)
     env = gym.make("PlateBall-v0", order=2)
     plant = env.unwrapped.plant
     for q0 in _canonical_q(10):

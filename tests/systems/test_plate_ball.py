@@ -104,6 +104,7 @@ def test_chart_ODE_against_the_rotation_ODE_with_time_varying_inputs():
     def u_of_t(t):
         return np.array([1.3 * np.cos(2.0 * t) + 0.2, 0.9 * np.sin(3.0 * t) - 0.4])
 
+    compared = 0
     for q0 in _canonical_q(6):
         T = 2.0
         chart = solve_ivp(lambda t, q: s.G_reference(q) @ u_of_t(t), (0, T), q0, rtol=1e-10, atol=1e-12, method="DOP853")
@@ -115,6 +116,8 @@ def test_chart_ODE_against_the_rotation_ODE_with_time_varying_inputs():
         assert np.allclose(qT[:2], ball.y[:2, -1], rtol=0, atol=1e-8)
         d = wrap_angle(qT[2:] - _angles_from_scipy(ball.y[2:, -1].reshape(3, 3)))
         assert np.max(np.abs(d)) < 1e-9, d  # measured <= 4e-11
+        compared += 1
+    assert compared >= 4
 
 
 # ----- the env's step -------------------------------------------------------------------------------

@@ -8,7 +8,7 @@ import numpy as np
 
 from nonholonomic_envs.envs.core import NonholonomicEnv
 from nonholonomic_envs.envs.rendering import plate_ball as plate_ball_drawer
-from nonholonomic_envs.envs.tasks import PointStabilization, uniform
+from nonholonomic_envs.envs.tasks import PointStabilization, TaskConfig, uniform
 from nonholonomic_envs.systems.base import System
 from nonholonomic_envs.systems.plate_ball import THETA_LIMIT, PlateBall, PlateBallSecondOrder
 
@@ -32,7 +32,7 @@ class BallStabilization(PointStabilization):
     def defaults_for(cls, system: System) -> dict[str, Any]:
         return {"start_low": [-2.0, -2.0, -np.pi, -THETA_LIMIT, -np.pi], "start_high": [2.0, 2.0, np.pi, THETA_LIMIT, np.pi]}
 
-    def __init__(self, system: System, config=None, **kwargs: Any) -> None:
+    def __init__(self, system: System, config: TaskConfig | None = None, **kwargs: Any) -> None:
         super().__init__(system, config, **kwargs)
         i = self.theta_index
         boxes = [(self.start_low, "start_low"), (self.start_high, "start_high")]

@@ -81,22 +81,30 @@ reads the Euler angles back from R(t) on q0's sheet, each angle the representati
 q0's: the exact solution modulo 2 pi (`step` wraps the angles anyway), and the unwrapped one
 whenever no angle turns by pi or more within the step. The order-2 lift (7.43) has no such
 closed form and is integrated on SO(3) too (`PlateBallSecondOrder`).
+
+Compiled step. `flow_expr`, `relative_expr` and `singular_expr` state `flow`, `relative` and
+`singular` as sympy expressions of the same formulas (Rodrigues' rotation times R(q), the
+angles by atan2 on q's sheet; the angles of R(q) R(q_f)^T; |wrap(theta)| >= pi/2), with r a
+kernel parameter (`param_symbol`), so the order-1 envs run the generated kernel of
+`nonholonomic_envs.kernels`; the order-2 plant runs the numpy methods.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 import sympy as sp
 
 from nonholonomic_envs.integrators import sinc
+from nonholonomic_envs.kernels.codegen import Sinc, Wrap
 from nonholonomic_envs.systems.base import Params, SymbolicModel, System, param, wrap_angle
 from nonholonomic_envs.systems.second_order import SecondOrder
 
 __all__ = ["PlateBall", "PlateBallParams", "PlateBallSecondOrder", "euler_to_rotation", "rotation_to_euler", "roll_rotation", "so3_exp",
-           "world_omega"]
+           "world_omega", "euler_to_rotation_expr", "rotation_to_euler_expr", "roll_rotation_expr"]
 
 #: The chart covers |theta| < pi/2; `singular` flags the rest (gimbal lock).
 THETA_LIMIT = math.pi / 2
@@ -160,6 +168,45 @@ def so3_exp(w: np.ndarray) -> np.ndarray:
     return E
 
 
+def euler_to_rotation_expr(psi: sp.Expr, theta: sp.Expr, phi: sp.Expr) -> sp.Matrix:
+    """`euler_to_rotation` as a sympy matrix (for the compiled step, `kernels`)."""
+    cps, sps = sp.cos(psi), sp.sin(psi)
+    cth, sth = sp.cos(theta), sp.sin(theta)
+    cph, sph = sp.cos(phi), sp.sin(phi)
+    return sp.Matrix(
+        [
+            [cps * cth, cps * sth * sph - sps * cph, cps * sth * cph + sps * sph],
+            [sps * cth, sps * sth * sph + cps * cph, sps * sth * cph - cps * sph],
+            [-sth, cth * sph, cth * cph],
+        ]
+    )
+
+
+def rotation_to_euler_expr(R: sp.Matrix) -> tuple[sp.Expr, sp.Expr, sp.Expr]:
+    """`rotation_to_euler` as sympy expressions: (psi, theta, phi) by atan2, |(R00, R10)| as a
+    square root (math.hypot in numpy; the two agree to an ulp of cos(theta))."""
+    def atan2(y: sp.Expr, x: sp.Expr) -> sp.Expr:
+        return sp.atan2(y, x, evaluate=False)  # kept as atan2: sympy would write atan(y / x) where it knows x > 0
+
+    return (atan2(R[1, 0], R[0, 0]), atan2(-R[2, 0], sp.sqrt(R[0, 0] ** 2 + R[1, 0] ** 2)), atan2(R[2, 1], R[2, 2]))
+
+
+def roll_rotation_expr(u: Sequence[sp.Expr], dt: sp.Expr) -> sp.Matrix:
+    """`roll_rotation` as a sympy matrix: Rodrigues' formula of `so3_exp` for w = dt (-u2, u1, 0)."""
+    wx, wy = -dt * u[1], dt * u[0]
+    a2 = wx**2 + wy**2
+    a = sp.sqrt(a2)
+    s1 = Sinc(a)
+    s2 = sp.Rational(1, 2) * Sinc(a / 2) ** 2
+    return sp.Matrix(
+        [
+            [1 + s2 * (wx * wx - a2), s2 * wx * wy, s1 * wy],
+            [s2 * wx * wy, 1 + s2 * (wy * wy - a2), -s1 * wx],
+            [-s1 * wy, s1 * wx, 1 - s2 * a2],
+        ]
+    )
+
+
 def world_omega(u: np.ndarray) -> np.ndarray:
     """The world angular velocity omega = (-u2, u1, 0) of rolling rates u (..., 2) -> (..., 3)."""
     u = np.asarray(u, dtype=float)
@@ -193,7 +240,7 @@ class PlateBall(System):
 
     def _build_symbolic(self) -> SymbolicModel:
         x, y, ps, th, ph = sp.symbols("x y psi theta phi", real=True)
-        r = sp.Rational(str(float(self.params.r)))  # exact decimal
+        r = self.param_symbol("r")  # an exact decimal for the analysis, a symbol in the kernel
         G = sp.Matrix(
             [
                 [r, 0],
@@ -335,6 +382,30 @@ class PlateBall(System):
 
     def singular_reason(self) -> str:
         return "gimbal_lock"
+
+    # the compiled step's view (nonholonomic_envs.kernels) -------------------------------------
+    def flow_expr(self, q, u, dt):
+        """`flow` as expressions: R = exp(dt omega^) R(q), p = p(q) + r dt u, and the angles of R
+        on q's sheet (the second reading (psi + pi, pi - theta, phi + pi) where cos(theta) < 0),
+        each continued from q's by q_k + wrap(angle - q_k), as `from_rotation(near=q)`."""
+        r = self.param_symbol("r")
+        R = roll_rotation_expr(u, dt) * euler_to_rotation_expr(q[2], q[3], q[4])
+        psi, theta, phi = rotation_to_euler_expr(R)
+        other = sp.cos(q[3]) < 0
+        sheet = (
+            sp.Piecewise((psi + sp.pi, other), (psi, True)),
+            sp.Piecewise((sp.pi - theta, other), (theta, True)),
+            sp.Piecewise((phi + sp.pi, other), (phi, True)),
+        )
+        return [q[0] + (r * dt) * u[0], q[1] + (r * dt) * u[1]] + [q[k] + Wrap(a - q[k]) for k, a in zip((2, 3, 4), sheet)]
+
+    def relative_expr(self, q, goal):
+        """`relative` as expressions: (p - p_f, the chart's angles of R(q) R(q_f)^T)."""
+        Re = euler_to_rotation_expr(q[2], q[3], q[4]) * euler_to_rotation_expr(goal[2], goal[3], goal[4]).T
+        return [q[0] - goal[0], q[1] - goal[1], *rotation_to_euler_expr(Re)]
+
+    def singular_expr(self, q):
+        return sp.Abs(Wrap(q[3])) >= sp.pi / 2
 
     def singular_condition(self) -> str:
         return "|theta| >= pi/2 (the body x axis vertical, where the Z-Y-X Euler chart fails)"

@@ -39,7 +39,7 @@ def test_every_kinematic_env_has_a_kernel():
     """Order-1 envs of a kinematic system run the compiled step; the others say why not."""
     ids = {v[0] for v in KERNEL_VARIANTS}
     for env_id in ("Unicycle-v0", "ChainedForm-v0", "RollingDisk-v0", "CarLike-v0", "NTrailer-v0", "PPR-v0", "SpaceRobot-v0",
-                   "UnicycleGoal-v0", "CarLikeGoal-v0", "SpaceRobotGoal-v0"):
+                   "PlateBall-v0", "UnicycleGoal-v0", "CarLikeGoal-v0", "SpaceRobotGoal-v0"):
         assert env_id in ids, env_id
     for v in registered_variants():
         env = gym.make(v[0], **v[1]).unwrapped
@@ -131,7 +131,8 @@ def _solve(system, q0, u, dt):
     return solve_ivp(rhs, (0.0, dt), q0, rtol=1e-12, atol=1e-13, method="DOP853").y[:, -1]
 
 
-@pytest.mark.parametrize("env_id", ["Unicycle-v0", "ChainedForm-v0", "RollingDisk-v0", "CarLike-v0", "NTrailer-v0", "PPR-v0", "SpaceRobot-v0"])
+@pytest.mark.parametrize("env_id", ["Unicycle-v0", "ChainedForm-v0", "RollingDisk-v0", "CarLike-v0", "NTrailer-v0", "PPR-v0", "SpaceRobot-v0",
+                                    "PlateBall-v0"])
 def test_kernel_flow_against_solve_ivp(env_id):
     """The kernel's state after one step against solve_ivp of the sympy G(q) u (steering
     inputs small enough not to reach the stop): exact flows to 1e-12, RK4 to its own error."""

@@ -171,6 +171,49 @@ def test_order2_plant_against_the_rotation_ODE_near_gimbal_lock():
         assert np.allclose(x1[5:], v0 + a * dt, rtol=0, atol=1e-14)
 
 
+@pytest.mark.parametrize("dt", [0.05, 0.7])
+def test_compiled_step_against_the_rotation_ODE_on_both_sheets(dt):
+    """The compiled step (one row of `transition`) against solve_ivp of Rdot = omega^ R on SO(3),
+    compared as rotations: from canonical starts, within 1e-3 of gimbal lock, and from the
+    second reading (psi + pi, pi - theta, phi + pi) of the same starts, which the step keeps."""
+    env = gym.make("PlateBall-v0", dt=dt, r=0.4, state_bound=50.0).unwrapped
+    assert env.kernel_unavailable is None
+    goal = np.zeros((1, 5))
+    for k, q0 in enumerate(_canonical_q(12)):
+        if k % 3 == 0:
+            q0[3] = np.sign(q0[3]) * np.arccos(1e-3)
+        u = RNG.uniform(-8, 8, 2)
+        R0 = Rotation.from_euler("ZYX", q0[2:]).as_matrix()
+        y0 = np.concatenate([q0[:2], R0.ravel()])
+        ref = solve_ivp(_ball_rhs(0.4, lambda t: u), (0, dt), y0, rtol=1e-12, atol=1e-13, method="DOP853").y[:, -1]
+        other = np.concatenate([q0[:2], wrap_angle(q0[2:] + np.pi * np.array([1.0, 0.0, 1.0]))])
+        other[3] = wrap_angle(np.pi - q0[3])
+        assert np.allclose(euler_to_rotation(other[2:]), R0, atol=1e-15)
+        for start, sheet in ((q0, 1.0), (other, -1.0)):
+            tr = env.transition(start[None], goal, np.zeros(1), u[None])
+            q1 = tr.state[0]
+            assert np.allclose(q1[:2], ref[:2], rtol=0, atol=1e-13)
+            # solve_ivp's own error over turns of up to 5.6 rad: measured <= 8e-13 (5e-14 at dt = 0.05)
+            assert np.max(np.abs(euler_to_rotation(q1[2:]) - ref[2:].reshape(3, 3))) < 3e-12
+            assert np.sign(np.cos(q1[3])) == sheet and bool(tr.singular[0]) is (sheet < 0)
+
+
+def test_compiled_step_takes_the_radius_as_data():
+    """Two radii share one generated kernel; each step moves the contact point by r dt u."""
+    a = gym.make("PlateBall-v0", r=0.25).unwrapped
+    b = gym.make("PlateBall-v0", r=0.6).unwrapped
+    assert a.step_kernel().module is b.step_kernel().module
+    q0, u = np.array([[0.1, -0.2, 0.3, 0.4, 0.5]]), np.array([[2.0, -1.0]])
+    for env, r in ((a, 0.25), (b, 0.6)):
+        x = env.transition(q0, np.zeros((1, 5)), np.zeros(1), u).state[0]
+        assert np.allclose(x[:2], q0[0, :2] + r * env.dt * u[0], rtol=0, atol=1e-15)
+
+
+def test_order2_plant_runs_the_numpy_methods():
+    env = gym.make("PlateBall-v0", order=2).unwrapped
+    assert env.step_kernel() is None and "order-2" in env.kernel_unavailable
+
+
 # ----- constraints along trajectories -----------------------------------------------------------
 def _derivative(f, t, h=1e-4):
     """d/dt f at t by the fourth-order central difference (error O(h^4))."""

@@ -5,9 +5,9 @@ Gymnasium's native `CartPoleVectorEnv` at the same N (steps of one sub-env per s
 
 Both are stepped with pre-sampled batched actions (16 arrays, cycled), NEXT_STEP autoreset,
 and their registered episode lengths, so resets are included in both. For an env with a
-compiled step (`nonholonomic_envs.kernels`) the kernel alone is timed too, on the same batch
-(`kernel_only`), and the full step's time over the kernel's is printed: the distance of the
-vector env to its model's own arithmetic floor.
+compiled step (`nonholonomic_envs.kernels`) the kernel's own time inside the real steps is
+measured too (`kernel_share`), and the full step's time over the kernel's is printed: the
+distance of the vector env to its model's own arithmetic floor.
 """
 
 from __future__ import annotations
@@ -34,26 +34,33 @@ def stepper(venv, steps: int):
     return run
 
 
-def kernel_only(venv, steps: int):
-    """The env's compiled step alone on the vector env's batch (no autoreset, no infos, no
-    action validation): the arithmetic floor of the full vector step, as a rate."""
-    import numpy as np
+def kernel_share(venv, steps: int) -> float:
+    """The fraction of the full vector step's time spent in its compiled kernel, measured in
+    real steps (the kernel's numba call timed inside them): 1 / this is the step's time over
+    its kernel's, the distance of the vector env to its model's own arithmetic floor."""
+    import time
 
     kernel = venv.env.step_kernel()
-    venv.reset(seed=0)
-    venv.action_space.seed(0)
-    actions = [np.asarray(venv.action_space.sample(), dtype=float) for _ in range(16)]
-    state, goal, t = venv.state.copy(), venv.goal.copy(), venv.t.copy()
-    n = venv.num_envs
-    k = [0]
+    fn = kernel._fn
+    spent = [0.0]
 
-    def run() -> int:
-        for _ in range(steps):
-            kernel(state, goal, t, actions[k[0] & 15], clip=True)
-            k[0] += 1
-        return steps * n
+    def timed(*args):
+        t0 = time.perf_counter()
+        fn(*args)
+        spent[0] += time.perf_counter() - t0
 
-    return run
+    run = stepper(venv, steps)
+    run()  # warm
+    kernel._fn = timed
+    try:
+        spent[0] = 0.0
+        t0 = time.perf_counter()
+        for _ in range(5):
+            run()
+        total = time.perf_counter() - t0
+    finally:
+        kernel._fn = fn
+    return spent[0] / total
 
 
 def trig_floor(n: int, steps: int):
@@ -111,11 +118,10 @@ def main(argv=None) -> dict:
             row = {"id": env_id, "num_envs": n, "class": native, **res}
             kern = ""
             if getattr(getattr(venv, "env", None), "step_kernel", None) is not None and venv.env.step_kernel() is not None:
-                # the full step's cost over the kernel's own, interleaved with the full step
-                kres = interleaved(stepper(venv, steps), kernel_only(venv, steps), args.rounds, args.min_time)
-                row["kernel_per_s"] = kres["reference_per_s"]
-                row["step_over_kernel_time"] = 1.0 / kres["ratio"]
-                kern = f"   kernel alone {kres['reference_per_s']:12.0f} steps/s (step time / kernel time {1.0 / kres['ratio']:.2f})"
+                share = kernel_share(venv, steps)
+                row["kernel_share"] = share
+                row["step_over_kernel_time"] = 1.0 / share
+                kern = f"   kernel {100 * share:4.1f} % of the step (step time / kernel time {1.0 / share:.2f})"
             rows.append(row)
             print(f"{env_id:28s} N={n:6d} {native:24s} {res['candidate_per_s']:12.0f} steps/s   "
                   f"CartPoleVectorEnv {res['reference_per_s']:12.0f} steps/s   ratio {res['ratio']:.2f} "

@@ -134,9 +134,12 @@ def _flow_source(km: KernelModel) -> str:
             f"elif uj < 0:\n        t_hit = (-stop - x{k}) / uj",
             "else:\n        t_hit = math.inf",
             "t1 = min(max(t_hit, 0.0), dt)",
-            f"h = t1 / {S}.0",
+            # a row already on the stop and pushing into it has t1 = 0: its first piece is
+            # x + 0 * k = x exactly (k is finite inside the stop), so it is skipped
+            "if t1 > 0.0:",
+            f"    h = t1 / {S}.0",
         ]
-        body += rk4("u", "h")
+        body += ["    " + line for line in rk4("u", "h")]
         body += [
             "if t1 < dt:",
             f"    x{k} = (1.0 if uj > 0 else -1.0) * stop",  # exactly on the stop

@@ -42,7 +42,7 @@ def sinc(x: np.ndarray) -> np.ndarray:
     polynomial is the more accurate of the two: against 200-bit mpmath over |x| < 0.25 both
     err by at most 1 ulp, the polynomial by 0.003 ulp on average and sin(x) / x by 0.34
     (tests/systems/test_unicycle.py). It also needs no libm call, so a compiled kernel vectorizes it
-    (`envs.fused_kernels`), and it is 1 at x = 0 without a special case. np.sinc(x / pi)
+    (`kernels.runtime.sinc`), and it is 1 at x = 0 without a special case. np.sinc(x / pi)
     would round-trip through pi.
     """
     x = np.asarray(x, dtype=float)

@@ -1,8 +1,8 @@
 """Plain pickle (and `copy.deepcopy`) of objects that hold generated code.
 
-Envs, systems and tasks keep code generated for their own constants: unrolled scalar twins
-(`scalar.compile_function`), sympy-lambdified kernels, closures around them, compiled-kernel
-handles and caches keyed by object identity or memory address. None of it pickles by
+Envs, systems and tasks keep code generated for their own constants: sympy-lambdified
+reference functions, closures around them, handles of the compiled step (`kernels`) and
+caches keyed by object identity or memory address. None of it pickles by
 reference, and all of it is a function of the object's other attributes. `Rebuildable`
 therefore pickles only those other attributes and makes the code again when the object is
 loaded:

@@ -170,8 +170,7 @@ def record_plan(env_id: str, agent: str | Any, plan: EpisodePlan, progress: Call
     B, T = len(plan.seeds), plan.horizon
     venv = make_vector_env(env_id, B, max_episode_steps=T, autoreset_mode=AutoresetMode.DISABLED, **plan.env_kwargs)
     try:
-        # the numpy methods, bitwise the leaderboard's and the single env's (no fused kernel)
-        venv.use_fused = False
+        # the compiled step, row for row the leaderboard's and the single env's
         proto = venv.env
         ag = _make_agent(agent, proto)
         if hasattr(ag, "reset"):

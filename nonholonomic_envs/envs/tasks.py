@@ -237,7 +237,8 @@ class PointStabilization(Rebuildable):
 
         q (the configuration itself) is unused here; a task whose observation also carries
         absolute coordinates (e.g. the space robot's shape angles) overrides this method,
-        so that `observe`, the vector env and the scalar twin share one definition."""
+        so that `observe` and the vector env share one definition (the compiled step's is
+        `kernel_shape_expr`)."""
         return encode_angles(e, self.angle_mask)
 
     def obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:

@@ -12,20 +12,18 @@ and every (auto)reset calls the prototype's `sample_reset(rng_i, options)` with 
 own generator. Nothing here is specific to a system, a task or an order: a state x = (q, v)
 or a Dict observation is whatever the prototype's methods return.
 
-Fused step. Where `envs.fused` has a compiled kernel for the prototype (today
-`Unicycle-v0` under its own task; any override falls back), clip, transition and observation
-run in one numba call instead (`fused_step_for`), and a second one gives the autoreset rows'
-first observation, error and success: the same state, reward, flags and info bitwise, the
-stepped rows' observation cos/sin within one float32 rounding (tests/envs/test_fused.py).
-`use_fused = False` on an instance forces the numpy methods. The autoreset draws of all rows
-are one compiled call for every env (`envs.draws.RowDraws`: each sub-env's own generator, the
-values of `rng.random`).
+Compiled step. The prototype's `step_kernel()` (`nonholonomic_envs.kernels`) clips, steps
+and observes all rows in one numba call, the one the single env makes for one row; the
+autoreset rows' first observation, error and success come from the numpy methods. Made with
+`compiled=False`, the prototype runs the numpy methods throughout. The autoreset draws of all
+rows are one compiled call for every env (`envs.draws.RowDraws`: each sub-env's own
+generator, the values of `rng.random`).
 
 Equivalence with single envs. `reset(seed=s)` seeds sub-env i with s + i (gymnasium's
 convention for vector envs), or with seed[i] when a list is given. Sub-env i then produces
 exactly the sequence of `gym.make(ID, **kwargs)` reset with seed s + i and stepped with the
-same actions, with the single env reset by hand after each episode end (tests/envs/test_vector.py:
-bitwise for envs whose scalar twins mirror the batched arithmetic, 1e-12 otherwise).
+same actions, with the single env reset by hand after each episode end, bitwise
+(tests/envs/test_vector.py: both run the same compiled step, or the same numpy methods, per row).
 
 Autoreset. `metadata["autoreset_mode"]` is NEXT_STEP by default, like gymnasium's native
 vector envs (`CartPoleVectorEnv`): the step that ends an episode returns its last

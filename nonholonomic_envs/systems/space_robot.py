@@ -339,7 +339,7 @@ class SpaceRobot(System):
 
         B depends on the relative angles theta_i - theta_j only (theta_1 is cyclic), so it is
         evaluated at theta(0, phi): the same matrix, without theta_1's rounding in every
-        difference, and exactly independent of theta_1 (the scalar twin relies on it)."""
+        difference, and exactly independent of theta_1."""
         rel = np.array(q, dtype=float, copy=True)
         rel[..., 0] = 0.0
         return np.sum(self.inertia_matrix(self.theta(rel)), axis=-2)
@@ -369,7 +369,7 @@ class SpaceRobot(System):
 
         Column by column: the n(n-1)/2 cosines cos(theta_i - theta_j) at theta(0, phi), w_j
         = sum_i B_ij (i ascending; B_jj = H_jj + J_j), the tail sums and s . u as whole-batch
-        operations (the scalar twin `step_scalar` performs the same operations, bitwise)
+        operations
         instead of (..., n, n) matrices; the same s as `s(q)` to rounding (tested)."""
         q = np.asarray(q, dtype=float)
         u = np.asarray(u, dtype=float)

@@ -116,8 +116,7 @@ def env_step_kernel(env: Any):
 
     km = _model(env.system)
     task = env.task
-    task_q = tuple(sp.Symbol(f"s_{k}", real=True) for k in range(km.n))
-    shape = tuple(sp.sympify(s).xreplace(dict(zip(task_q, km.q))) for s in task.kernel_shape_expr(task_q))
+    shape = tuple(sp.sympify(s) for s in task.kernel_shape_expr(km.q))
     layout = TaskLayout(lin=tuple(int(i) for i in task._lin_idx), ang=tuple(int(i) for i in task._ang_idx), shape=shape,
                         n_clock=len(env.clock_frequencies) if env.clock else 0)
     lo, hi = env._obs_clip

@@ -79,7 +79,7 @@ class KernelPrinter(PythonCodePrinter):
         return super()._print_Pow(expr, rational=rational)
 
 
-def row_source(name: str, outputs: Sequence[sp.Expr], inputs: Sequence[tuple[str, Sequence[sp.Symbol]]], *, decorator: str = "@njit_inline") -> str:
+def row_source(name: str, outputs: Sequence[sp.Expr], inputs: Sequence[tuple[str, Sequence[sp.Symbol]]], *, decorator: str = "@njit(**INLINE)") -> str:
     """Source of `def name(<arrays>): return (<outputs>)` computing `outputs` from scalar loads.
 
     `inputs` are (array argument name, its symbols): symbol k of argument `q` is read as
@@ -87,7 +87,8 @@ def row_source(name: str, outputs: Sequence[sp.Expr], inputs: Sequence[tuple[str
     arithmetic is the model's as written, with shared subterms computed once."""
     printer = KernelPrinter({"fully_qualified_modules": True, "standard": "python3"})
     names: dict[sp.Symbol, sp.Symbol] = {}
-    lines = [decorator, f"def {name}({', '.join(arg for arg, _ in inputs)}):"] if decorator else [f"def {name}({', '.join(arg for arg, _ in inputs)}):"]
+    lines = [decorator] if decorator else []
+    lines.append(f"def {name}({', '.join(arg for arg, _ in inputs)}):")
     for arg, symbols in inputs:
         for k, s in enumerate(symbols):
             local = sp.Symbol(f"{arg}_{k}")

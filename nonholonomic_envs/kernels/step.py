@@ -264,12 +264,12 @@ class StepKernel:
         self.n, self.m, self.obs_dim = km.n, km.m, obs_dim(km, layout)
         off = const_offsets(km, layout)
         c = np.empty(off["end"])
-        for name in CONSTS:
+        for name, following in zip(CONSTS, CONSTS[1:] + ("end",)):
             v = np.asarray(consts[name], dtype=float).ravel()
-            end = off[CONSTS[CONSTS.index(name) + 1]] if name != CONSTS[-1] else off["end"]
-            if v.size != end - off[name]:
-                raise ValueError(f"kernel constants {name!r}: {v.size} values, the layout has {end - off[name]}")
-            c[off[name] : end] = v
+            start, end = off[name], off[following]
+            if v.size != end - start:
+                raise ValueError(f"kernel constants {name!r}: {v.size} values, the layout has {end - start}")
+            c[start:end] = v
         self.consts = c
         self._f1 = np.empty((1, len(F_FIELDS)))  # the one-row results (copied out at once)
         self._e1 = np.empty((1, self.n))

@@ -208,13 +208,10 @@ def test_a_new_system_gets_its_kernel_from_the_sympy_model():
         np.testing.assert_allclose(tr.state[0], want, atol=1e-14)
 
 
-class _SqrtChain(System):
+class _SqrtChain(_Chained3):
     """x3dot = sqrt(x1) u1: the flow is NaN for x1 < 0 (a model evaluated outside its domain)."""
 
     name = "sqrt_chain_test"
-    state_names = ("x1", "x2", "x3")
-    input_names = ("u1", "u2")
-    angle_mask = (False, False, False)
 
     def _build_symbolic(self):
         x1, x2, x3 = sp.symbols("x1 x2 x3", real=True)

@@ -121,6 +121,13 @@ class Canvas:
         self.pg.draw.line(self.surface, Colors.text, (x1, y0 - 5), (x1, y0 + 5), 2)
         self.text(f"{length:g} m", (x0, y0 - 20))
 
+    def inset(self) -> tuple[np.ndarray, float]:
+        """(centre, radius) in world coordinates of a small round inset in the upper-right
+        corner (the drawers' view of an angle the top view cannot show)."""
+        xmin, xmax, ymin, ymax = self.extent
+        r = 0.09 * (xmax - xmin)
+        return np.array([xmax - 1.6 * r, ymax - 1.9 * r]), r
+
     def to_array(self) -> np.ndarray:
         """The canvas as an (H, W, 3) uint8 array."""
         return np.ascontiguousarray(np.transpose(self.pg.surfarray.pixels3d(self.surface), (1, 0, 2))).copy()

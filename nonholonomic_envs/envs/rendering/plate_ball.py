@@ -27,12 +27,6 @@ def trail_point(system, q: np.ndarray) -> np.ndarray:
     return np.asarray(q[:2], dtype=float)
 
 
-def _inset(canvas: Canvas) -> tuple[np.ndarray, float]:
-    xmin, xmax, ymin, ymax = canvas.extent
-    r = 0.09 * (xmax - xmin)
-    return np.array([xmax - 1.6 * r, ymax - 1.9 * r]), r
-
-
 def _marker(canvas: Canvas, p: np.ndarray, d: np.ndarray, radius: float, color, size: int) -> None:
     tip = p + radius * d[:2]
     canvas.dot(tip, color, size)
@@ -55,7 +49,7 @@ def draw(canvas: Canvas, system, q: np.ndarray, *, ghost: bool = False) -> None:
     for k in (0, 2):
         _marker(canvas, p, R[:, k], r, Colors.goal if ghost else AXIS_COLORS[k], 4)
     # inset: the ball enlarged, seen from above, its three body axes as spokes
-    c, rad = _inset(canvas)
+    c, rad = canvas.inset()
     if ghost:
         for k in range(3):
             canvas.line(c, c + rad * R[:2, k], Colors.goal, 3)

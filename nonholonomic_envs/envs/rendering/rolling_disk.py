@@ -21,12 +21,6 @@ def trail_point(system, q: np.ndarray) -> np.ndarray:
     return np.asarray(q[:2], dtype=float)
 
 
-def _inset(canvas: Canvas) -> tuple[np.ndarray, float]:
-    xmin, xmax, ymin, ymax = canvas.extent
-    r = 0.09 * (xmax - xmin)
-    return np.array([xmax - 1.6 * r, ymax - 1.9 * r]), r
-
-
 def draw(canvas: Canvas, system, q: np.ndarray, *, ghost: bool = False) -> None:
     x, y, th, ph = (float(v) for v in q[:4])
     rho = float(system.params.rho)
@@ -48,7 +42,7 @@ def draw(canvas: Canvas, system, q: np.ndarray, *, ghost: bool = False) -> None:
         canvas.dot(marker, Colors.background, 2)
     canvas.dot(p, edge, 3)
     # side view: +x of the inset is the disk's forward direction
-    c, r = _inset(canvas)
+    c, r = canvas.inset()
     spoke = c + r * np.array([np.sin(ph), np.cos(ph)])
     if ghost:
         canvas.line(c, spoke, Colors.goal, 3)

@@ -1,6 +1,6 @@
 """numba for the compiled kernels: whether it is installed, and compiling a kernel once.
 
-The hand-written kernels (`envs.draws_kernel`, `systems.space_robot_kernels`) are functions of rows and scalars, all compiled with
+The hand-written kernel (`envs.draws_kernel`) is a function of rows and scalars, compiled with
 `KERNEL_OPTIONS`; numba compiles them on first use and keeps the machine code in its on-disk
 cache next to the source. The kernel modules (or `compiled`) are imported only then, so
 `import nonholonomic_envs` stays fast, and without numba every caller keeps its numpy path.

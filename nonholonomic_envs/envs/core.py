@@ -251,6 +251,7 @@ class NonholonomicEnv(Rebuildable, gym.Env):
             # an instance attribute, so that only goal-conditioned envs look like goal envs
             # to SB3 (which tests hasattr(env.unwrapped, "compute_reward"))
             self.compute_reward = self.goal_mode.compute_reward
+            self.goal_distance = self.goal_mode.goal_distance
 
         self.state: np.ndarray = np.zeros(self.plant.state_dim)
         self.goal: np.ndarray = self.task.goal.copy()
@@ -466,11 +467,11 @@ class NonholonomicEnv(Rebuildable, gym.Env):
         state = np.asarray(state, dtype=float)
         batch = state.shape[:-1]
         n = state.shape[-1]
-        goal = np.broadcast_to(np.asarray(goal, dtype=float), batch + (n,))
+        goal = np.broadcast_to(np.asarray(goal, dtype=float), batch + (self.system.n,))
         a = np.broadcast_to(np.asarray(a, dtype=float), batch + (self.plant.m,))
         t = np.asarray(t, dtype=float)
         tb = np.broadcast_to(t, batch)
-        f = kernel(np.ascontiguousarray(state.reshape(-1, n)), np.ascontiguousarray(goal.reshape(-1, n)),
+        f = kernel(np.ascontiguousarray(state.reshape(-1, n)), np.ascontiguousarray(goal.reshape(-1, self.system.n)),
                    np.ascontiguousarray(tb.reshape(-1)), np.ascontiguousarray(a.reshape(-1, a.shape[-1])), clip=clip)
         if batch != (f["state"].shape[0],):
             f = {k: v.reshape(batch + v.shape[1:]) for k, v in f.items()}

@@ -166,6 +166,18 @@ class GoalMode:
                 flat[k] = np.asarray(inf["u"], dtype=float)
         return flat.reshape(u.shape)
 
+    def goal_distance(self, achieved_goal: Any, desired_goal: Any) -> tuple[np.ndarray, np.ndarray]:
+        """(|e|_2, success) of reaching `achieved_goal` when `desired_goal` was wanted, batched:
+        the task's error norm and success test of the decoded configurations, as in
+        `compute_reward` (for training-time shaping that must survive HER's relabelling)."""
+        ag = np.asarray(achieved_goal, dtype=float)
+        dg = np.asarray(desired_goal, dtype=float)
+        if ag.shape != dg.shape:
+            raise ValueError(f"achieved_goal and desired_goal must have the same shape, got {ag.shape} and {dg.shape}")
+        task = self.env.task
+        e = task.error(self.decode(ag), self.decode(dg))
+        return np.asarray(task.error_norm(e), dtype=float), np.asarray(task.is_success(e), dtype=bool)
+
     def compute_reward(self, achieved_goal: Any, desired_goal: Any, info: Any) -> np.ndarray | float:
         """Reward of reaching `achieved_goal` when `desired_goal` was wanted, batched.
 

@@ -1,7 +1,8 @@
 """Which envs run the compiled step, and the numbers they hand it.
 
-An env runs `kernels.step` when its plant is its kinematic system (order 1) and its env,
-task and system classes describe every method the kernel reproduces. A class that
+An env runs `kernels.step` when its env, task, system and plant classes (the plant: the
+kinematic system itself, its order-2 lift or a dynamic model) describe every method the
+kernel reproduces. A class that
 overrides one of those methods in Python must either describe the change to the kernel too
 (override the paired description: `_build_symbolic` / `flow_expr` for the flow,
 `relative_expr` for the goal-frame error, `singular_expr`, `kernel_shape_expr` for the
@@ -85,12 +86,15 @@ def kernel_unavailable(env: Any) -> str | None:
 
     if not env.compiled:
         return "made with compiled=False"
-    for obj in (type(env), type(env.task), type(env.system)):
+    for obj in (type(env), type(env.task), type(env.system), type(env.plant)):
         if getattr(obj, "compiled", True) is False:
             return f"{obj.__name__} declares compiled = False"
-    if env.order != 1 or env.plant is not env.system:
-        return "order-2 and dynamic plants run the numpy methods (no generated kernel for them yet)"
-    if len(env.system.angle_mask) != env.system.n:
+    plant = env.plant
+    if plant is not env.system and env.system.steering_stop() is not None:
+        # at order 2 the stop acts on the velocity state: the numpy lift zeroes the steering
+        # rate at the stop (`apply_steering_stop` in qdot), a switch the printed G v lacks
+        return f"the steering stop of {type(env.system).__name__} at order 2 is a state-dependent switch the kernel does not generate"
+    if len(plant.angle_mask) != plant.n or len(env.system.angle_mask) != env.system.n:
         return "angle mask and state dimension disagree"
     if not numba_available():
         return "numba is not installed"
@@ -104,6 +108,8 @@ def check_kernel_contract(env: Any) -> None:
     from nonholonomic_envs.systems.base import System
 
     _check(env.system, SYSTEM_CONTRACT, System, "system")
+    if env.plant is not env.system:
+        _check(env.plant, SYSTEM_CONTRACT, System, "plant")
     _check(env.task, TASK_CONTRACT, PointStabilization, "task")
     _check(env, ENV_CONTRACT, NonholonomicEnv, "env")
 
@@ -114,7 +120,7 @@ def env_step_kernel(env: Any):
 
     from nonholonomic_envs.kernels.step import StepKernel, TaskLayout, obs_dim
 
-    km = _model(env.system)
+    km = _model(env.system, env.plant)
     task = env.task
     shape = tuple(sp.sympify(s) for s in task.kernel_shape_expr(km.q))
     layout = TaskLayout(lin=tuple(int(i) for i in task._lin_idx), ang=tuple(int(i) for i in task._ang_idx), shape=shape,
@@ -124,7 +130,8 @@ def env_step_kernel(env: Any):
         raise ValueError(f"the observation of {type(env).__name__} has {len(lo)} entries, the kernel's layout {obs_dim(km, layout)}: "
                          "describe its extra entries in kernel_shape_expr")
     consts = {
-        "scal": [env.dt, task.pos_tol, task.ang_tol, task.config.input_weight, task.config.out_of_bounds_penalty, float(env.terminate_on_success)],
+        "scal": [env.dt, task.pos_tol, task.ang_tol, task.config.input_weight, task.config.out_of_bounds_penalty, float(env.terminate_on_success),
+                 task.config.velocity_weight, task.vel_tol],
         "p": km.params_array(),
         "u_max": env.u_max,
         "w": task.error_weights,
@@ -136,15 +143,22 @@ def env_step_kernel(env: Any):
     return StepKernel(km, layout, consts)
 
 
-def _model(system: Any):
-    """The system's `KernelModel`, memoised per structure and parameter values."""
+def _model(system: Any, plant: Any):
+    """The plant's `KernelModel`, memoised per structure and parameter values (at most
+    `_MODELS_MAX` of them: a parameter sweep does not grow the memo without bound)."""
     from nonholonomic_envs.kernels.model import kernel_model
 
-    key = (tuple(system.kernel_structure()), system.params)
+    key = (tuple(system.kernel_structure()), system.params) if plant is system else (
+        tuple(plant.kernel_structure()), plant.params, tuple(system.kernel_structure()), system.params)
     km = _MODELS.get(key)
     if km is None:
-        km = _MODELS[key] = kernel_model(system)
+        if len(_MODELS) >= _MODELS_MAX:
+            _MODELS.pop(next(iter(_MODELS)))
+        km = _MODELS[key] = kernel_model(system, plant)
     return km
+
+
+_MODELS_MAX = 256
 
 
 _MODELS: dict[Any, Any] = {}

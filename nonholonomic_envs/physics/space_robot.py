@@ -52,7 +52,7 @@ docs/space_robot_validation.md), substep h = 1e-3 s, 5 s of simulated time:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, ClassVar
 
 import numpy as np
 import pymunk
@@ -303,6 +303,9 @@ class SpaceRobotPhysics(SpaceRobotDynamic):
     """
 
     Params = SpaceRobotPhysicsParams
+    #: pymunk steps this plant, not a formula: the env runs the numpy methods around it
+    #: (`kernels.binding`); the compiled step would integrate the nominal model instead.
+    compiled: ClassVar[bool] = False
     #: Documented agreement of `step` with the nominal model over 5 s (100 periods) of
     #: simulated time, on every state coordinate [rad, rad/s]: pymunk is not the model, it
     #: approximates the same physics (measured <= 4.2e-4 rad, docs/space_robot_validation.md).

@@ -345,6 +345,18 @@ class System(Rebuildable, ABC):
             sym = symbols[name] = (sp.Symbol(f"param_{name}", real=True), v)
         return sym[0]
 
+    #: True for a model whose expressions keep parameter values as numbers (a reduction computed
+    #: with them): the compiled kernel then takes every number of its flow as data
+    #: (`kernels.model._lift_numbers`), so parameter sets of one structure share a compilation.
+    #: Lifting reorders sympy's sums (their terms are sorted by the new symbols), so the
+    #: results can change in the last bit; the systems with parameter symbols do not use it.
+    kernel_numbers_as_data: ClassVar[bool] = False
+
+    def kernel_symbolic(self) -> SymbolicModel:
+        """The model the compiled kernel integrates, built while `param_symbol` hands out
+        symbols (`kernels.model.kernel_model`): `_build_symbolic` itself here."""
+        return self._build_symbolic()
+
     def kernel_structure(self) -> tuple[Any, ...]:
         """What, besides parameter values, changes this system's kernel (e.g. the drive, the
         number of trailers): two systems with equal structure share one compiled kernel."""

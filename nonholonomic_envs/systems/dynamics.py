@@ -591,6 +591,8 @@ class DynamicSystem(SecondOrder):
 
     action_bound_name: ClassVar[str] = "tau_max"
     kinematic_cls: ClassVar[type[System]]
+    #: the reduction is computed with the parameter values: the kernel lifts them into data
+    kernel_numbers_as_data: ClassVar[bool] = True
     #: sympy simplification in `reduce` (turn off for large models).
     simplify: ClassVar[bool] = True
 
@@ -636,6 +638,11 @@ class DynamicSystem(SecondOrder):
         ks = self.system.symbolic()
         A = None if ks.A is None else sp.Matrix.vstack(ks.A, sp.zeros(self.system.m, ks.A.shape[1]))
         return SymbolicModel(q=tuple(self.reduced.q) + tuple(self.reduced.v), G=g, A=A, f=f)
+
+    def kernel_symbolic(self) -> SymbolicModel:
+        """The reduced model [G v; M^{-1} (G^T S tau - m)] as the compiled kernel integrates it:
+        the reduction is made with the parameter values substituted (`symbolic()`)."""
+        return self.symbolic()
 
     def G(self, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float)

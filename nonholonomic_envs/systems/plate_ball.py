@@ -93,7 +93,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import ClassVar, Sequence
 
 import numpy as np
 import sympy as sp
@@ -423,7 +423,12 @@ class PlateBallSecondOrder(SecondOrder):
     expansion and some of its applications", Phys. Rep. 470, section 5). R stays a rotation and
     the fields never blow up, unlike RK4 in the Euler chart near gimbal lock; the angles are
     read back after each substep, continuing psi and phi.
+
+    The compiled step would integrate the Euler-chart model with RK4 instead, so this plant
+    runs the numpy methods (`compiled = False`, `kernels.binding`).
     """
+
+    compiled: ClassVar[bool] = False
 
     def flow(self, x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
         x = np.asarray(x, dtype=float)

@@ -24,7 +24,7 @@ the inputs are the accelerations a1..am.
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import ClassVar, Sequence
 
 import numpy as np
 import sympy as sp
@@ -109,7 +109,17 @@ class SecondOrder(System):
         return tuple(sp.Symbol(n, real=True) for n in self._v_names)
 
     def _build_symbolic(self) -> SymbolicModel:
-        ks = self._system.symbolic()
+        return self._lift(self._system.symbolic())
+
+    def kernel_symbolic(self) -> SymbolicModel:
+        """(7.43) of the kinematic model with its parameters as the kernel's symbols."""
+        return self._lift(self._system._build_symbolic())
+
+    def singular_expr(self, x: Sequence[sp.Symbol]) -> sp.Basic | None:
+        """The kinematic system's singular set, in the configuration part of x."""
+        return self._system.singular_expr(tuple(x)[: self._system.n])
+
+    def _lift(self, ks: SymbolicModel) -> SymbolicModel:
         v = sp.Matrix(self._velocity_symbols())
         n, m = ks.n, ks.m
         qdot = ks.G * v

@@ -26,10 +26,10 @@ below evaluates vdot as P thetaddot with thetaddot = B^{-1} (P^T tau - n): for a
 zero angular momentum the full equations and the reduced ones coincide, because the rows of
 [1 G]^{-1} below the first are P (P 1 = 0, P G = I), so P B^{-1} P^T = (G^T B G)^{-1}.
 
-The env's plant integrates this model with compiled row kernels when numba is available
-(`space_robot_kernels`: the same right-hand side and RK4 stages, equal to the numpy path to
-rounding; `SpaceRobotDynamic.flow`, `.computed_torque`); the numpy kernels here stay the
-reference and the fallback.
+The env's compiled step (`nonholonomic_envs.kernels`) integrates the chapter-form reduction
+(`SpaceRobotDynamic._build_symbolic`, sympy) with RK4; the numpy kernels here are the
+reference it is tested against (`transition_reference`) and the fast `qdot` of the analysis
+and the agents.
 
 `tests/systems/test_space_robot_dynamics.py` checks the kernel against (i) the reduced model in the
 chapter's form (M, m by sympy from the geometric B), (ii) the Euler-Lagrange equations
@@ -40,7 +40,6 @@ pymunk rigid-body twin (`nonholonomic_envs.physics`).
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any, Callable, ClassVar
@@ -49,7 +48,6 @@ import numpy as np
 import sympy as sp
 
 from nonholonomic_envs.integrators import rk4_step
-from nonholonomic_envs.jit import numba_available
 from nonholonomic_envs.systems.base import Params, SymbolicModel
 from nonholonomic_envs.systems.second_order import SecondOrder
 from nonholonomic_envs.systems.space_robot import SpaceRobot, SpaceRobotParams, _exact
@@ -261,6 +259,8 @@ class SpaceRobotDynamic(SecondOrder):
 
     action_bound_name: ClassVar[str] = "tau_max"
     Params = SpaceRobotDynamicParams
+    #: the reduction is computed with the body parameters: the kernel lifts them into data
+    kernel_numbers_as_data: ClassVar[bool] = True
 
     def __init__(self, params: SpaceRobotDynamicParams | None = None, *, system: SpaceRobot | None = None, **kwargs: Any) -> None:
         if params is not None and not isinstance(params, SpaceRobotDynamicParams):
@@ -299,6 +299,11 @@ class SpaceRobotDynamic(SecondOrder):
         A = sp.Matrix.vstack(ks.A, sp.zeros(self.n_bodies - 1, 1))
         return SymbolicModel(q=tuple(sym.q) + tuple(sym.v), G=g, A=A, f=f)
 
+    def kernel_symbolic(self) -> SymbolicModel:
+        """The compiled step integrates the chapter-form reduction with the body parameters
+        substituted (`symbolic()`: built once per parameter set)."""
+        return self.symbolic()
+
     # The reference kernels are lambdified with common-subexpression elimination: the
     # reduced model's entries share M(phi) and m(phi, v), and compiling them one by one (the
     # base class default) takes minutes for n = 3.
@@ -329,76 +334,8 @@ class SpaceRobotDynamic(SecondOrder):
         out[..., nb:, :] = np.linalg.inv(self.dynamics.M(self.configuration(x)))
         return out
 
-    # compiled path (numba, `space_robot_kernels`) ----------------------------------------
-    def _kernels(self):
-        """The compiled row kernels, or None: without numba, or when this instance's arithmetic
-        is not the class's own (a subclass or an instance attribute overriding the kernels it
-        replaces, e.g. a test's monkeypatch), where the numpy methods are used."""
-        k = _row_kernels()
-        if k is None:
-            return None
-        dyn = self.dynamics
-        if not (_provided_by(self, "qdot", SpaceRobotDynamic) and _provided_by(dyn, "xdot", SpaceRobotDynamics) and "M" not in vars(dyn)):
-            return None
-        return k
-
-    @cached_property
-    def _kernel_constants(self) -> tuple[np.ndarray, tuple[float, ...], np.ndarray]:
-        """(H, diag(B) = H_ii + J_i, P) of the chain, as the kernels take them."""
-        c = self.chain
-        H = np.ascontiguousarray(c.H, dtype=float)
-        return H, tuple(float(b) for b in H.diagonal() + np.asarray(c.inertias, dtype=float)), np.ascontiguousarray(c.P, dtype=float)
-
-    def _rows(self, x: np.ndarray, u: np.ndarray) -> tuple[tuple[int, ...], np.ndarray, np.ndarray] | None:
-        """(batch shape, x rows (N, n), u rows (N, n-1)) broadcast and contiguous, or None if
-        the shapes do not fit (the numpy path then raises its own error)."""
-        if x.ndim < 1 or u.ndim < 1 or x.shape[-1] != self.n or u.shape[-1] != self.n_bodies - 1:
-            return None
-        if x.ndim == 2 and u.shape == (x.shape[0], u.shape[-1]):  # the env's batches: no copies
-            if x.flags.c_contiguous and u.flags.c_contiguous:
-                return x.shape[:1], x, u
-            return x.shape[:1], np.ascontiguousarray(x), np.ascontiguousarray(u)
-        try:
-            batch = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
-        except ValueError:
-            return None
-        X = np.ascontiguousarray(np.broadcast_to(x, batch + x.shape[-1:]).reshape(-1, x.shape[-1]), dtype=float)
-        U = np.ascontiguousarray(np.broadcast_to(u, batch + u.shape[-1:]).reshape(-1, u.shape[-1]), dtype=float)
-        return batch, X, U
-
-    def flow(self, x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
-        """RK4 with `substeps` substeps of the reduced model under constant tau (angles not
-        wrapped): `System.flow` (rk4_step of `qdot`), compiled row by row when numba is
-        available (`space_robot_kernels.flow_rows`, `flow_rows3` for three bodies: the same
-        stages; equal to rounding)."""
-        k = self._kernels()
-        x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
-        rows = None if k is None else self._rows(x, u)
-        if rows is None:
-            return super().flow(x, u, dt)
-        batch, X, U = rows
-        out = np.empty_like(X)
-        H, D, P = self._kernel_constants
-        (k.flow_rows3 if self.n_bodies == 3 else k.flow_rows)(X, U, float(dt), int(self.substeps), H, D, P, out)
-        return out.reshape(batch + (self.n,))
-
     def computed_torque(self, x: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """The torque (7.42) giving vdot = a at x: tau = M a + m(phi, v), (..., n-1).
-
-        Compiled row by row when numba is available (`space_robot_kernels.computed_torque_rows`:
-        M = (P B^{-1} P^T)^{-1}, equal to G^T B G to rounding), else with numpy."""
-        x = np.asarray(x, dtype=float)
-        k = self._kernels()
-        rows = None if k is None else self._rows(x, np.asarray(a, dtype=float))
-        if rows is not None:
-            batch, X, A = rows
-            out = np.empty_like(A)
-            H, D, P = self._kernel_constants
-            k.computed_torque_rows(X, A, H, D, P, out)
-            return out.reshape(batch + (self.n_bodies - 1,))
-        return self._computed_torque_numpy(x, a)
-
-    def _computed_torque_numpy(self, x: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """The torque (7.42) giving vdot = a at x: tau = M a + m(phi, v), (..., n-1)."""
         x = np.asarray(x, dtype=float)
         M = self.dynamics.M(self.configuration(x))
         vdot0 = self.f(x)[..., self.n_bodies :]  # = -M^{-1} m
@@ -427,16 +364,6 @@ def _cse_lambdify(expr: sp.Matrix, q: tuple[sp.Symbol, ...]) -> Callable[[np.nda
     return evaluate
 
 
-@functools.cache
-def _row_kernels():
-    """`space_robot_kernels` (imported, hence numba-compiled, on first use), or None without numba."""
-    if not numba_available():
-        return None
-    from nonholonomic_envs.systems import space_robot_kernels
-
-    return space_robot_kernels
-
-
 _SYMBOLIC_CACHE: dict = {}
 _LAMBDIFY_CACHE: dict = {}
 
@@ -448,10 +375,3 @@ def _cached_lambdify(params: SpaceRobotParams, which: str, symbolic: Callable[[]
         sym = symbolic()
         _LAMBDIFY_CACHE[key] = _cse_lambdify(getattr(sym, which), sym.q)
     return _LAMBDIFY_CACHE[key]
-
-
-def _provided_by(obj: object, name: str, cls: type) -> bool:
-    """True if `obj.name` is `cls`'s own definition (not overridden by a subclass, not shadowed
-    by an instance attribute): the row kernels reproduce exactly that definition."""
-    owner = next((k for k in type(obj).__mro__ if name in k.__dict__), None)
-    return owner is cls and name not in getattr(obj, "__dict__", {})

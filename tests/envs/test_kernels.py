@@ -35,15 +35,24 @@ KERNEL_VARIANTS = _kernel_variants()
 KIDS = [variant_id(v) for v in KERNEL_VARIANTS]
 
 
-def test_every_kinematic_env_has_a_kernel():
-    """Order-1 envs of a kinematic system run the compiled step; the others say why not."""
+def test_every_env_but_the_physics_twin_has_a_kernel():
+    """Every registered env and variant runs the compiled step, at order 1 and 2 and with a
+    dynamic plant, except the plants integrated otherwise (the pymunk twin, the plate-ball's
+    SO(3) integrator at order 2) and the order-2 lift of a system with a steering stop; those
+    say why not."""
     ids = {v[0] for v in KERNEL_VARIANTS}
-    for env_id in ("Unicycle-v0", "ChainedForm-v0", "RollingDisk-v0", "CarLike-v0", "NTrailer-v0", "PPR-v0", "SpaceRobot-v0",
-                   "PlateBall-v0", "UnicycleGoal-v0", "CarLikeGoal-v0", "SpaceRobotGoal-v0"):
+    for env_id in ("Unicycle-v0", "UnicycleDynamic-v0", "ChainedForm-v0", "RollingDisk-v0", "CarLike-v0", "NTrailer-v0", "PPR-v0",
+                   "SpaceRobot-v0", "SpaceRobotDynamic-v0", "PlateBall-v0", "UnicycleGoal-v0", "CarLikeGoal-v0", "SpaceRobotGoal-v0"):
         assert env_id in ids, env_id
     for v in registered_variants():
         env = gym.make(v[0], **v[1]).unwrapped
-        assert (env.kernel_unavailable is None) == (env.order == 1 and env.plant is env.system), v
+        stop_at_order_2 = env.plant is not env.system and env.system.steering_stop() is not None
+        integrated_otherwise = (v[0], v[1]) in (("SpaceRobotPhysics-v0", {}), ("SpaceRobotPhysics-v0", {"n_bodies": 2}),
+                                                ("SpaceRobotPhysics-v0", {"clock": True}), ("PlateBall-v0", {"order": 2}))
+        expected = integrated_otherwise or stop_at_order_2
+        assert (env.kernel_unavailable is not None) == expected, (v, env.kernel_unavailable)
+        if stop_at_order_2:
+            assert "steering stop" in env.kernel_unavailable
 
 
 def _batch(env, rng, B=400):
@@ -70,6 +79,11 @@ def _batch(env, rng, B=400):
     u = env.clip_action(rng.uniform(-1.5, 1.5, (B, env.plant.m)) * env.u_max)
     u[B // 3 : B // 3 + 10] = 0.0
     t = rng.uniform(0.0, 10.0, B)
+    if env.order == 2:  # (q, v): velocities of either sign, some at rest (success needs rest)
+        v = rng.normal(scale=0.5, size=(B, env.plant.m))
+        v[B // 3 : B // 3 + 10] = 0.0
+        v[B // 3 + 10 : B // 3 + 20] = rng.choice([-1.0, 1.0], (10, env.plant.m)) * env.task.vel_tol * 0.999
+        return env.plant.join(q, v), goal, t, u
     return q, goal, t, u
 
 
@@ -146,6 +160,26 @@ def test_kernel_flow_against_solve_ivp(env_id):
         want = env.system.wrap(_solve(env.system, q0, u, env.dt))
         d = env.system.relative(tr.state[0], want)
         assert np.max(np.abs(d)) < (1e-12 if exact else 1e-9), (q0, u, d)
+
+
+@pytest.mark.parametrize("env_id,kw", [("UnicycleDynamic-v0", {}), ("SpaceRobotDynamic-v0", {}), ("Unicycle-v0", {"order": 2}),
+                                       ("PPR-v0", {"order": 2}), ("ChainedForm-v0", {"order": 2})])
+def test_kernel_flow_of_second_order_and_dynamic_plants_against_solve_ivp(env_id, kw):
+    """Order 2 (7.43) and the reduced dynamic models (7.40)-(7.42): the kernel's state after one
+    step against solve_ivp of the plant's sympy model f(x) + g(x) u (lambdified from
+    `symbolic()`, not the numpy methods), from moving states, to the RK4 error."""
+    env = gym.make(env_id, **kw).unwrapped
+    plant = env.plant
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        q0 = env.task.sample_start(rng, env.task.goal)
+        x0 = plant.join(q0, rng.normal(scale=0.5, size=plant.m))
+        u = rng.uniform(-0.5, 0.5, plant.m) * env.u_max
+        tr = env.transition(x0[None], env.task.goal[None], np.zeros(1), u[None])
+        want = solve_ivp(lambda _, x: plant.f_reference(x) + plant.G_reference(x) @ u, (0.0, env.dt), x0, rtol=1e-12, atol=1e-13,
+                         method="DOP853").y[:, -1]
+        d = plant.wrap(tr.state[0] - want)
+        assert np.max(np.abs(d)) < 1e-8, (x0, u, d)
 
 
 def test_steering_stop_is_hit_exactly():
@@ -316,3 +350,19 @@ def test_a_new_system_renders_without_a_drawer(monkeypatch):
     b = env.render()
     assert a.shape == (128, 128, 3) and a.dtype == np.uint8 and not np.array_equal(a, b)
     assert len(env._trail) == 2
+
+
+@pytest.mark.parametrize("env_id,a,b", [("UnicycleDynamic-v0", {"m": 1.3, "J": 0.2}, {"m": 2.5, "J": 0.05}),
+                                        ("SpaceRobotDynamic-v0", {"m": (1.1, 2.0, 1.5)}, {"m": (1.3, 2.2, 1.7), "l": (1.0, 0.9, 1.1)})])
+def test_a_dynamic_plant_compiles_once_for_its_parameter_values(env_id, a, b):
+    """The reductions keep parameter values as numbers; the kernel lifts them into data, so two
+    parameter sets of one structure share a module, and each still equals its numpy methods."""
+    envs = [gym.make(env_id, **kw).unwrapped for kw in (a, b)]
+    assert envs[0].step_kernel().module is envs[1].step_kernel().module
+    rng = np.random.default_rng(5)
+    for env in envs:
+        x, goal, t, u = _batch(env, rng, B=200)
+        tr, ref = env.transition(x, goal, t, u), env.transition_reference(x, goal, t, u)
+        np.testing.assert_allclose(tr.state, ref.state, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(tr.reward, ref.reward, rtol=1e-12, atol=1e-12)
+    assert not np.allclose(envs[0].transition(x, goal, t, u).state, envs[1].transition(x, goal, t, u).state)

@@ -149,3 +149,102 @@ def test_alive_bonus_adds_a_constant_per_step_both_ways():
             break
     venv = NativeVecEnv("Unicycle-v0", 2)
     assert VecShapedReward(venv, alive_bonus=0.5).shaping.alive_bonus == 0.5
+
+
+GOAL_WRAPPERS = [("baselines.sb3.wrappers.UnitActions", {}), ("baselines.sb3.wrappers.GoalShapedReward", dict(SHAPING))]
+# starts and goals drawn from a small box with loose tolerances: successes, ends and resets happen
+GOAL_CASE = {"pos_tol": 1.0, "ang_tol": 3.0, "state_bound": 2.5, "start_low": [-0.6, -0.6, -1.0], "start_high": [0.6, 0.6, 1.0],
+             "max_episode_steps": 15}
+
+
+def _by_hand(env, achieved, desired, base):
+    """The shaping of (achieved, desired) by hand: decode with atan2, the unicycle's goal-frame
+    error written out (R(theta_g)^T (p - p_g), wrapped theta - theta_g), math.log."""
+    p, b, w, s = (SHAPING[k] for k in ("step_penalty", "success_bonus", "log_weight", "log_scale"))
+    out = []
+    for ag, dg, r in zip(np.atleast_2d(achieved), np.atleast_2d(desired), np.atleast_1d(base)):
+        th, thg = math.atan2(ag[3], ag[2]), math.atan2(dg[3], dg[2])
+        dx, dy = ag[0] - dg[0], ag[1] - dg[1]
+        ex, ey = math.cos(thg) * dx + math.sin(thg) * dy, -math.sin(thg) * dx + math.cos(thg) * dy
+        eth = (th - thg + math.pi) % (2 * math.pi) - math.pi
+        err = math.sqrt(ex * ex + ey * ey + eth * eth)
+        ok = math.hypot(ex, ey) < env.task.pos_tol and abs(eth) < env.task.ang_tol
+        out.append(r - p - w * math.log1p(err / s) + b * ok)
+    return np.array(out)
+
+
+def test_goal_shaped_reward_relabels_with_hers_call_both_ways():
+    """GoalShapedReward (per env, DummyVecEnv) and VecGoalShapedReward (native): HER's call
+    `env_method("compute_reward", achieved, desired, infos, indices=[0])` on relabelled goals
+    gives the bare env's compute_reward plus the shaping of those goals, computed by hand; the
+    step reward is the shaped compute_reward of the step's own goals; both paths agree."""
+    venvs = {vec: T.make_train_env("UnicycleGoal-v0", 3, 5, GOAL_CASE, GOAL_WRAPPERS, vec=vec) for vec in ("native", "dummy")}
+    bare = gym.make("UnicycleGoal-v0", **{k: v for k, v in GOAL_CASE.items() if k != "max_episode_steps"}).unwrapped
+    rng = np.random.default_rng(4)
+    for v in venvs.values():
+        v.reset()
+    successes = 0
+    for _ in range(40):
+        a = rng.uniform(-1.0, 1.0, (3, 2)).astype(np.float32)
+        out = {vec: v.step(a) for vec, v in venvs.items()}
+        (on, rn, dn, infn), (od, rd, dd, infd) = out["native"], out["dummy"]
+        assert np.array_equal(dn, dd) and all(np.array_equal(on[k], od[k]) for k in od)
+        np.testing.assert_allclose(rn, rd, rtol=1e-6, atol=1e-6)
+        for i, info in enumerate(infd):
+            last = info.get("terminal_observation", {k: od[k][i] for k in od})
+            base = bare.compute_reward(last["achieved_goal"], last["desired_goal"], info)
+            np.testing.assert_allclose(rd[i], _by_hand(bare, last["achieved_goal"], last["desired_goal"], base)[0], rtol=1e-5, atol=1e-5)
+            successes += bool(info["is_success"])
+        # relabelled goals: other sub-envs' achieved goals
+        ag = np.asarray(od["achieved_goal"], dtype=float)
+        dg = np.roll(ag, 1, axis=0) + rng.normal(scale=0.2, size=ag.shape) * (rng.uniform(size=(3, 1)) < 0.5)
+        infos = [{} for _ in range(3)]
+        want = _by_hand(bare, ag, dg, bare.compute_reward(ag, dg, infos))
+        for v in venvs.values():
+            got = np.asarray(v.env_method("compute_reward", ag, dg, infos, indices=[0])[0], dtype=float)
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    assert successes > 0
+    for v in venvs.values():
+        v.close()
+    with pytest.raises(ValueError, match="goal-conditioned"):
+        T.make_train_env("Unicycle-v0", 2, 0, {}, GOAL_WRAPPERS, vec="native")
+
+
+def test_goal_frame_extractor_is_the_task_error_and_se2_invariant():
+    """GoalFrameExtractor's features against the unicycle task's own goal-frame error (numpy,
+    `task.error` of the decoded configurations), and unchanged when start and goal move by
+    the same planar rigid motion."""
+    import torch as th
+
+    from baselines.sb3.features import GoalFrameExtractor
+
+    env = gym.make("UnicycleGoal-v0", clock=True).unwrapped
+    ext = GoalFrameExtractor(env.observation_space)
+    rng = np.random.default_rng(0)
+    B = 64
+    q = env.system.wrap(rng.uniform([-3, -3, -4], [3, 3, 4], (B, 3)))
+    g = env.system.wrap(rng.uniform([-3, -3, -4], [3, 3, 4], (B, 3)))
+    t = rng.uniform(0, 10, B)
+    obs = env.observe(q, g, t)
+    feats = ext({k: th.as_tensor(np.asarray(v, dtype=np.float32)) for k, v in obs.items()}).numpy()
+    assert feats.shape == (B, ext.features_dim) == (B, 4 + 2 * len(env.clock_frequencies))
+    e = env.task.error(q, g)
+    np.testing.assert_allclose(feats[:, :2], e[:, :2], atol=1e-5)
+    np.testing.assert_allclose(feats[:, 2], np.cos(e[:, 2]), atol=1e-5)
+    np.testing.assert_allclose(feats[:, 3], np.sin(e[:, 2]), atol=1e-5)
+    np.testing.assert_allclose(feats[:, 4:], env.clock_features(t), atol=1e-6)
+    # a rigid motion h = (a, b, phi) applied to both
+    a, b, phi = 1.3, -0.7, 2.1
+    R = np.array([[math.cos(phi), -math.sin(phi)], [math.sin(phi), math.cos(phi)]])
+
+    def move(x):
+        out = x.copy()
+        out[:, :2] = x[:, :2] @ R.T + [a, b]
+        out[:, 2] = x[:, 2] + phi
+        return env.system.wrap(out)
+
+    obs2 = env.observe(move(q), move(g), t)
+    feats2 = ext({k: th.as_tensor(np.asarray(v, dtype=np.float32)) for k, v in obs2.items()}).numpy()
+    np.testing.assert_allclose(feats2, feats, atol=2e-5)
+    with pytest.raises(ValueError, match="goal-env Dict"):
+        GoalFrameExtractor(gym.spaces.Dict({"observation": gym.spaces.Box(-1, 1, (4,))}))

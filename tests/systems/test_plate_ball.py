@@ -210,8 +210,9 @@ def test_compiled_step_takes_the_radius_as_data():
 
 
 def test_order2_plant_runs_the_numpy_methods():
+    """Its Magnus step on SO(3) is not the RK4 the kernel would generate: declared, not silent."""
     env = gym.make("PlateBall-v0", order=2).unwrapped
-    assert env.step_kernel() is None and "order-2" in env.kernel_unavailable
+    assert env.step_kernel() is None and env.kernel_unavailable == "PlateBallSecondOrder declares compiled = False"
 
 
 # ----- constraints along trajectories -----------------------------------------------------------

@@ -142,7 +142,7 @@ def test_torques_are_internal():
     assert pm.kinetic_energy() > 0.01
 
 
-# ----- the compiled kernels (numba, `space_robot_kernels`) ------------------------------------------
+# ----- the plant's flow and the computed torque ------------------------------------------------
 def _plant(n):
     from nonholonomic_envs.systems.space_robot import SpaceRobot
     from nonholonomic_envs.systems.space_robot_dynamics import SpaceRobotDynamic
@@ -157,51 +157,25 @@ def _random_states(plant, rng, batch):
 
 
 @pytest.mark.parametrize("n", [2, 3, pytest.param(4, marks=pytest.mark.slow)])
-def test_compiled_flow_matches_numpy_rk4_and_the_sympy_model(n):
-    """The compiled RK4 (`SpaceRobotDynamic.flow` with numba) equals `System.flow` (rk4_step of
-    the numpy kernel, LAPACK solve) to rounding, for batches of several shapes and a single
-    state (n,); and it integrates the sympy reduced model: solve_ivp of f + g tau at tight
-    tolerance agrees to the RK4 error. (n = 4: the sympy reduction takes ~15 s, so slow; its
-    fast variant without sympy is the next test.)"""
-    pytest.importorskip("numba")
-    from nonholonomic_envs.systems.base import System
-
+def test_flow_integrates_the_sympy_model(n):
+    """`flow` (RK4 of the numpy kernel `SpaceRobotDynamics.xdot`) against solve_ivp of the
+    chapter-form sympy reduction f + g tau at tight tolerance, to the RK4 error. (n = 4: the
+    sympy reduction takes ~15 s, so slow.)"""
     plant = _plant(n)
-    assert plant._kernels() is not None
     rng = np.random.default_rng(10 + n)
-    for batch in [(), (1,), (7,), (2, 3)]:
-        x, tau = _random_states(plant, rng, batch)
-        got = plant.flow(x, tau, 0.05)
-        ref = System.flow(plant, x, tau, 0.05)
-        assert got.shape == ref.shape == batch + (plant.n,)
-        np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
-    # broadcasting a single state against a batch of torques
-    x, tau = _random_states(plant, rng, (4,))
-    np.testing.assert_allclose(plant.flow(x[0], tau, 0.05), System.flow(plant, np.broadcast_to(x[0], x.shape), tau, 0.05), rtol=1e-12, atol=1e-12)
-    # the sympy model (reference kernels lambdified from `_build_symbolic`)
     x, tau = _random_states(plant, rng, (3,))
+    got = plant.flow(x, tau, 0.05)
+    assert got.shape == x.shape
     for i in range(3):
         ivp = solve_ivp(lambda t, y: plant.f_reference(y) + plant.G_reference(y) @ tau[i], (0, 0.05), x[i], rtol=1e-12, atol=1e-13, method="DOP853")
-        np.testing.assert_allclose(plant.flow(x[i], tau[i], 0.05), ivp.y[:, -1], rtol=0, atol=1e-8)
-
-
-def test_compiled_flow_matches_numpy_rk4_four_bodies():
-    pytest.importorskip("numba")
-    from nonholonomic_envs.systems.base import System
-
-    plant = _plant(4)
-    x, tau = _random_states(plant, np.random.default_rng(14), (9,))
-    np.testing.assert_allclose(plant.flow(x, tau, 0.05), System.flow(plant, x, tau, 0.05), rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(plant.flow(x[2], tau[2], 0.05), System.flow(plant, x[2], tau[2], 0.05), rtol=1e-12, atol=1e-12)
-    a = np.random.default_rng(15).normal(size=tau.shape)
-    np.testing.assert_allclose(plant.computed_torque(x, a), plant._computed_torque_numpy(x, a), rtol=1e-11, atol=1e-11)
+        np.testing.assert_allclose(got[i], ivp.y[:, -1], rtol=0, atol=1e-8)
+        np.testing.assert_allclose(plant.flow(x[i], tau[i], 0.05), got[i], rtol=1e-14, atol=1e-14)
 
 
 @pytest.mark.parametrize("n", [2, 3, pytest.param(4, marks=pytest.mark.slow)])
-def test_compiled_computed_torque_matches_numpy_and_the_sympy_model(n):
-    """tau = M a + m(phi, v) (7.42): compiled vs numpy (G^T B G) vs the chapter-form sympy M and
-    m; and the reduced model under that torque has vdot = a."""
-    pytest.importorskip("numba")
+def test_computed_torque_matches_the_sympy_model(n):
+    """tau = M a + m(phi, v) (7.42) against the chapter-form sympy M and m; and the reduced
+    model under that torque has vdot = a."""
     plant = _plant(n)
     sym = plant.dynamics.symbolic
     Mf = sp.lambdify([sym.q], sym.M, modules="numpy", cse=True)
@@ -211,7 +185,6 @@ def test_compiled_computed_torque_matches_numpy_and_the_sympy_model(n):
         x, a = _random_states(plant, rng, batch)
         got = plant.computed_torque(x, a)
         assert got.shape == batch + (n - 1,)
-        np.testing.assert_allclose(got, plant._computed_torque_numpy(x, a), rtol=1e-11, atol=1e-11)
         nb = plant.n_bodies
         vdot = plant.dynamics.xdot(x, got)[..., nb:]
         np.testing.assert_allclose(vdot, a, rtol=1e-10, atol=1e-10)
@@ -219,65 +192,3 @@ def test_compiled_computed_torque_matches_numpy_and_the_sympy_model(n):
             q, v = tuple(xi[:nb]), tuple(xi[nb:])
             ref = np.asarray(Mf(q), dtype=float) @ ai + np.asarray(mf(q, v), dtype=float).ravel()
             np.testing.assert_allclose(ti, ref, rtol=1e-10, atol=1e-10)
-
-
-def test_three_body_kernel_equals_the_general_kernel():
-    """`flow_rows3` (n = 3 written out on scalars, the env's default) vs the general loops."""
-    pytest.importorskip("numba")
-    from nonholonomic_envs.systems import space_robot_kernels as K
-
-    plant = _plant(3)
-    H, D, P = plant._kernel_constants
-    x, tau = _random_states(plant, np.random.default_rng(33), (50,))
-    a, b = np.empty_like(x), np.empty_like(x)
-    K.flow_rows3(x, tau, 0.05, plant.substeps, H, D, P, a)
-    K.flow_rows(x, tau, 0.05, plant.substeps, H, D, P, b)
-    np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-13)
-    assert not np.array_equal(a, x)
-
-
-@pytest.mark.parametrize("n", [3, 4])
-def test_compiled_flow_non_finite_rows_stay_non_finite_and_alone(n):
-    """A NaN/inf state or torque gives a non-finite row (the env's numerical fault), as the
-    numpy path does, and does not touch the other rows (n = 3: `flow_rows3`, n = 4: the
-    general kernel)."""
-    pytest.importorskip("numba")
-    from nonholonomic_envs.systems.base import System
-
-    plant = _plant(n)
-    rng = np.random.default_rng(3)
-    x, tau = _random_states(plant, rng, (6,))
-    x[1, 2] = np.nan
-    x[2, 0] = np.inf
-    x[3, -1] = -np.inf
-    tau[4, 0] = np.inf
-    tau[5, 1] = 1e300  # overflows inside the step
-    with np.errstate(all="ignore"):
-        got = plant.flow(x, tau, 0.05)
-        ref = System.flow(plant, x, tau, 0.05)
-    finite = np.all(np.isfinite(got), axis=-1)
-    assert finite.tolist() == [True, False, False, False, False, False]
-    assert np.array_equal(finite, np.all(np.isfinite(ref), axis=-1))
-    np.testing.assert_allclose(got[0], ref[0], rtol=1e-12, atol=1e-12)
-
-
-def test_flow_falls_back_to_numpy_without_numba_or_with_an_override(monkeypatch):
-    """Without numba (or when an instance overrides the kernel it replaces) flow is
-    `System.flow` itself, bitwise."""
-    from nonholonomic_envs.systems import space_robot_dynamics as srd
-    from nonholonomic_envs.systems.base import System
-
-    plant = _plant(3)
-    rng = np.random.default_rng(4)
-    x, tau = _random_states(plant, rng, (5,))
-    ref = System.flow(plant, x, tau, 0.05)
-    monkeypatch.setattr(srd, "_row_kernels", lambda: None)
-    assert plant._kernels() is None
-    assert np.array_equal(plant.flow(x, tau, 0.05), ref)
-    assert np.array_equal(plant.computed_torque(x, tau), plant._computed_torque_numpy(x, tau))
-    monkeypatch.undo()
-    calls = []
-    orig = plant.qdot
-    monkeypatch.setattr(plant, "qdot", lambda y, u: calls.append(1) or orig(y, u))
-    assert plant._kernels() is None
-    assert np.array_equal(plant.flow(x, tau, 0.05), ref) and len(calls) == 4 * plant.substeps

@@ -154,25 +154,33 @@ SpaceRobot-v0:
         success_bonus: 0.1
 
 UnicycleGoal-v0:
-  n_envs: 4
-  n_timesteps: !!float 1e5
+  # HER ('future', 4 sampled goals) with the policy in the goal frame (GoalFrameExtractor:
+  # the unicycle is SE(2)-invariant, so every relabelled goal teaches the same map) and the
+  # Unicycle-v0 recipe's shaping written as a function of the goals (GoalShapedReward, so HER
+  # relabels it too) on the registered sparse reward; 16 native sub-envs, one update per 4
+  # transitions. The zoo model UnicycleGoal-v0/her-sac keeps its earlier settings in its own
+  # config.yml.
+  n_envs: 16
+  n_timesteps: !!float 1.5e5
   policy: 'MultiInputPolicy'
   learning_rate: !!float 1e-3
-  buffer_size: 400000
-  batch_size: 128
-  learning_starts: 4000
+  buffer_size: 1000000
+  batch_size: 256
+  learning_starts: 8000  # after the first episodes end (16 x 400 steps): HER samples finished episodes
   gamma: 0.98
   tau: 0.02
   train_freq: 1
-  gradient_steps: 1
-  policy_kwargs: "dict(net_arch=[64, 64])"
+  gradient_steps: 4
+  policy_kwargs: "dict(net_arch=[64, 64], features_extractor_class=GoalFrameExtractor)"
   replay_buffer_class: HerReplayBuffer
   replay_buffer_kwargs: "dict(goal_selection_strategy='future', n_sampled_goal=4)"
   normalize: false
-  env_kwargs:
-    out_of_bounds_penalty: 500.0
   env_wrapper:
     - baselines.sb3.wrappers.UnitActions
+    - baselines.sb3.wrappers.GoalShapedReward:
+        log_weight: 0.1
+        log_scale: 0.02
+        success_bonus: 0.1
 
 CarLikeGoal-v0:
   n_envs: 1

@@ -132,7 +132,10 @@ def _safe_eval(text: str, what: str) -> Any:
     import torch.nn as nn
     from stable_baselines3 import HerReplayBuffer
 
-    names = {"dict": dict, "nn": nn, "HerReplayBuffer": HerReplayBuffer, "True": True, "False": False, "None": None}
+    from baselines.sb3.features import GoalFrameExtractor
+
+    names = {"dict": dict, "nn": nn, "HerReplayBuffer": HerReplayBuffer, "GoalFrameExtractor": GoalFrameExtractor,
+             "True": True, "False": False, "None": None}
     tree = ast.parse(text, mode="eval")
     for node in ast.walk(tree):
         if isinstance(node, ast.Name) and node.id not in names:

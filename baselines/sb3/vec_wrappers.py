@@ -14,6 +14,9 @@ using the per-env wrappers.
   + success_bonus is_success, from each sub-env's info of the step (for a sub-env whose
   episode ended and was reset in the same step, the info of its last step, as SB3's adapter
   and DummyVecEnv both give it).
+* `VecGoalShapedReward` (goal-conditioned envs): the shaping as a function of (achieved goal,
+  desired goal) on the step's reward and on `env_method("compute_reward", ...)`, which HER
+  calls for relabelled goals.
 * `VecPotentialShaping`: r' = r + gamma Phi(s') - Phi(s) (`Potential`), Phi(s) from the
   sub-envs' states before the step, Phi(s') from each sub-env's info of the step (its last
   step for a sub-env reset in the same step), 0 at termination.
@@ -30,7 +33,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvStepRetu
 
 from baselines.sb3.wrappers import Potential, RewardShaping
 
-__all__ = ["VecUnitActions", "VecShapedReward", "VecPotentialShaping", "batched_wrapper", "OBS_PRESERVING"]
+__all__ = ["VecUnitActions", "VecShapedReward", "VecGoalShapedReward", "VecPotentialShaping", "batched_wrapper", "OBS_PRESERVING"]
 
 
 class VecUnitActions(VecEnvWrapper):
@@ -72,6 +75,43 @@ class VecShapedReward(VecEnvWrapper):
         error = np.array([info["error"] for info in infos], dtype=np.float64)
         success = np.array([bool(info.get("is_success", False)) for info in infos])
         # from the float32 reward, as ShapedReward does, so both paths round alike
+        shaped = self.shaping(np.asarray(rewards, dtype=np.float32).astype(np.float64), error, success)
+        return obs, shaped.astype(np.float32), dones, infos
+
+
+class VecGoalShapedReward(VecEnvWrapper):
+    """Batched `GoalShapedReward`: the same `RewardShaping` of (compute_reward, |e|, success) of
+    the goals, on each step and on HER's `env_method("compute_reward", ...)`."""
+
+    def __init__(self, venv: VecEnv, step_penalty: float = 0.0, success_bonus: float = 0.0, log_weight: float = 0.0,
+                 log_scale: float = 0.05, alive_bonus: float = 0.0) -> None:
+        if not _has_compute_reward(venv):
+            raise ValueError("GoalShapedReward needs a goal-conditioned env (goal_conditioned=True); use ShapedReward otherwise")
+        self.shaping = RewardShaping(step_penalty, success_bonus, log_weight, log_scale, alive_bonus)
+        super().__init__(venv)
+
+    def reset(self):
+        return self.venv.reset()
+
+    def _terms(self, achieved: np.ndarray, desired: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.venv.env_method("goal_distance", achieved, desired, indices=[0])[0]
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
+        base = self.venv.env_method(method_name, *method_args, indices=indices, **method_kwargs)
+        if method_name != "compute_reward":
+            return base
+        achieved, desired = method_args[0], method_args[1]
+        error, success = self._terms(np.asarray(achieved), np.asarray(desired))
+        return [self.shaping(r, error, success) for r in base]
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        achieved, desired = np.array(obs["achieved_goal"], dtype=float), np.array(obs["desired_goal"], dtype=float)
+        for i, info in enumerate(infos):  # a sub-env reset in this step: the goals of its last step
+            last = info.get("terminal_observation")
+            if last is not None:
+                achieved[i], desired[i] = last["achieved_goal"], last["desired_goal"]
+        error, success = self._terms(achieved, desired)
         shaped = self.shaping(np.asarray(rewards, dtype=np.float32).astype(np.float64), error, success)
         return obs, shaped.astype(np.float32), dones, infos
 
@@ -124,7 +164,7 @@ def _current_errors(venv: VecEnv) -> np.ndarray:
 
 
 #: VecEnv wrappers of this module that leave observations untouched
-OBS_PRESERVING = frozenset({"VecUnitActions", "VecShapedReward", "VecPotentialShaping"})
+OBS_PRESERVING = frozenset({"VecUnitActions", "VecShapedReward", "VecGoalShapedReward", "VecPotentialShaping"})
 
 
 def _has_compute_reward(venv: VecEnv) -> bool:

@@ -28,7 +28,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.wrappers import RescaleAction
 
-__all__ = ["UnitActions", "ShapedReward", "RewardShaping", "PotentialShaping", "Potential", "FixedSeedResets", "unit_to_physical", "INFERENCE_NEUTRAL"]
+__all__ = ["UnitActions", "ShapedReward", "GoalShapedReward", "RewardShaping", "PotentialShaping", "Potential", "FixedSeedResets", "unit_to_physical", "INFERENCE_NEUTRAL"]
 
 
 def unit_to_physical(a: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
@@ -99,6 +99,36 @@ class ShapedReward(gym.Wrapper):
         # native adapter, which returns float32 rewards, rounds alike
         r = float(self.shaping(np.float64(np.float32(r)), np.float64(info["error"]), np.bool_(info.get("is_success", False))))
         return obs, r, term, trunc, info
+
+
+class GoalShapedReward(gym.Wrapper):
+    """`ShapedReward` for goal-conditioned envs, as a function of the goals, so HER can relabel it.
+
+    r' = shaping(compute_reward(ag, dg, info), |e(ag, dg)|, success(ag, dg)) with the terms of
+    `RewardShaping`; `compute_reward` is replaced by the same function, so a relabelled
+    transition (same achieved goal, another desired goal) gets the shaped reward of that goal,
+    and the step reward is, as for the bare env, `compute_reward` of the step's own observation.
+    Training only.
+    """
+
+    vec_wrapper = "VecGoalShapedReward"
+
+    def __init__(self, env: gym.Env, step_penalty: float = 0.0, success_bonus: float = 0.0, log_weight: float = 0.0,
+                 log_scale: float = 0.05, alive_bonus: float = 0.0) -> None:
+        super().__init__(env)
+        if not hasattr(env.unwrapped, "compute_reward"):
+            raise ValueError("GoalShapedReward needs a goal-conditioned env (goal_conditioned=True); use ShapedReward otherwise")
+        self.shaping = RewardShaping(step_penalty, success_bonus, log_weight, log_scale, alive_bonus)
+
+    def compute_reward(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
+        base = self.env.unwrapped.compute_reward(achieved_goal, desired_goal, info)
+        error, success = self.env.unwrapped.goal_distance(achieved_goal, desired_goal)
+        r = self.shaping(base, error, success)
+        return float(r) if np.ndim(r) == 0 else r
+
+    def step(self, action: Any):
+        obs, _, term, trunc, info = self.env.step(action)
+        return obs, float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)), term, trunc, info
 
 
 class Potential:
@@ -177,4 +207,4 @@ class FixedSeedResets(gym.Wrapper):
 #: Wrappers that only change actions' units or the training reward: a policy trained
 #: under them runs on the bare env (LearnedAgent undoes UnitActions).
 INFERENCE_NEUTRAL = {"baselines.sb3.wrappers.UnitActions", "baselines.sb3.wrappers.ShapedReward",
-                     "baselines.sb3.wrappers.PotentialShaping"}
+                     "baselines.sb3.wrappers.GoalShapedReward", "baselines.sb3.wrappers.PotentialShaping"}

@@ -28,7 +28,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.wrappers import RescaleAction
 
-__all__ = ["UnitActions", "ShapedReward", "GoalShapedReward", "RewardShaping", "PotentialShaping", "Potential", "FixedSeedResets", "unit_to_physical", "INFERENCE_NEUTRAL"]
+__all__ = ["UnitActions", "ShapedReward", "GoalShapedReward", "RewardShaping", "PotentialShaping", "Potential", "FixedSeedResets",
+           "unit_to_physical", "INFERENCE_NEUTRAL"]
 
 
 def unit_to_physical(a: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:

@@ -187,7 +187,7 @@ def test_goal_shaped_reward_relabels_with_hers_call_both_ways():
     for _ in range(40):
         a = rng.uniform(-1.0, 1.0, (3, 2)).astype(np.float32)
         out = {vec: v.step(a) for vec, v in venvs.items()}
-        (on, rn, dn, infn), (od, rd, dd, infd) = out["native"], out["dummy"]
+        (on, rn, dn, _), (od, rd, dd, infd) = out["native"], out["dummy"]
         assert np.array_equal(dn, dd) and all(np.array_equal(on[k], od[k]) for k in od)
         np.testing.assert_allclose(rn, rd, rtol=1e-6, atol=1e-6)
         for i, info in enumerate(infd):

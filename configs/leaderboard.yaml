@@ -107,6 +107,8 @@ envs:
     horizon: 400          # 20 s
     driving_velocity: {input: 0}    # v1
     mismatch: {input_gain: [1.1, 0.9090909090909091]}  # no physical parameters
+    observation_variants:     # the learned policies trained with clock features (Brockett study)
+      - {clock: true}
   PPR-v0:
     env_kwargs: {dt: 0.05, u_max: [2.0, 2.0]}
     horizon: 200          # 10 s; the chapter's cycle takes T = 4 s

@@ -11,7 +11,8 @@ For each group of models (static, clock; several seeds each) every deterministic
 the zoo's fixed evaluation set (episode k from reset(seed=1_000_000 + k)) with
 `terminate_on_success=False` for twice the env's horizon H, and the study records per episode:
 
-* the error |e|_2 at H and at 2 H, and its minimum and maximum over [H, 2 H];
+* the error |e|_2 at H and at 2 H, and its minimum and maximum over [H, 2 H] (infinite after
+  an episode ended early, out of bounds);
 * whether it is inside the env's tolerance (its own success test) at H and at 2 H, and the
   share of [H, 2 H] spent inside;
 * the motion reversals (sign changes of the driving input u1 outside a deadband of 1e-3
@@ -94,7 +95,10 @@ def rollout(agent: LearnedAgent, env_id: str, env_kwargs: dict[str, Any], n_epis
 def summarize(r: dict[str, np.ndarray], horizon: int) -> dict[str, Any]:
     """Per-episode figures at H and 2 H (module docstring) and their medians / rates."""
     H = horizon
-    err, inside, u, alive, u_max = r["error"], r["inside"], r["u"], r["alive"], r["u_max"]
+    inside, u, alive, u_max = r["inside"], r["u"], r["alive"], r["u_max"]
+    # an episode that ended early (out of bounds, a fault) has no error afterwards: infinite,
+    # so it counts as far from the goal in every median
+    err = np.where(alive, r["error"], np.inf)
     v = u[..., 0]
     dead = 1e-3 * u_max[0]
     rev_first = motion_reversals(v[:, :H], dead)
@@ -103,25 +107,34 @@ def summarize(r: dict[str, np.ndarray], horizon: int) -> dict[str, Any]:
     second = err[:, H:]
     activity = np.mean(np.linalg.norm(u[:, H:] / u_max, axis=-1), axis=-1)
     per = {
-        "error_at_H": err[:, H], "error_at_2H": err[:, -1], "min_error_H_2H": np.nanmin(second, axis=-1),
-        "max_error_H_2H": np.nanmax(second, axis=-1), "inside_at_H": inside[:, H], "inside_at_2H": inside[:, -1],
+        "error_at_H": err[:, H], "error_at_2H": err[:, -1], "min_error_H_2H": np.min(second, axis=-1),
+        "max_error_H_2H": np.max(second, axis=-1), "inside_at_H": inside[:, H], "inside_at_2H": inside[:, -1],
         "share_inside_H_2H": np.mean(inside[:, H:], axis=-1), "reversals_0_H": rev_first, "reversals_H_2H": rev_second,
         "input_activity_H_2H": activity, "alive_at_2H": ok,
     }
-    ratio = per["error_at_2H"] / np.maximum(per["error_at_H"], 1e-12)
+    with np.errstate(invalid="ignore"):  # inf / inf for an episode that ended before H: NaN, left out
+        ratio = per["error_at_2H"] / np.maximum(per["error_at_H"], 1e-12)
     return {
         "episodes": int(len(err)), "ended_early": int((~ok).sum()),
         "success_at_H": float(np.mean(per["inside_at_H"])), "success_at_2H": float(np.mean(per["inside_at_2H"])),
         "median_error_at_H": float(np.median(per["error_at_H"])), "median_error_at_2H": float(np.median(per["error_at_2H"])),
-        "median_error_ratio_2H_over_H": float(np.median(ratio)),
+        "median_error_ratio_2H_over_H": float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else float("nan"),
         "share_error_decreased_2x": float(np.mean(ratio < 0.5)),
         "median_share_inside_H_2H": float(np.median(per["share_inside_H_2H"])),
         "mean_reversals_0_H": float(np.mean(rev_first)), "mean_reversals_H_2H": float(np.mean(rev_second)),
         "share_reversing_H_2H": float(np.mean(rev_second > 0)),
         "median_input_activity_H_2H": float(np.median(activity)),
-        "per_episode": {k: np.asarray(val).tolist() for k, val in per.items()},
-        "median_error_curve": np.nanmedian(err, axis=0).tolist(),
+        "per_episode": {k: _json_list(val) for k, val in per.items()},
+        "median_error_curve": _json_list(np.median(err, axis=0)),
     }
+
+
+def _json_list(values: np.ndarray) -> list:
+    """A list for JSON: non-finite floats (an episode that ended early) as null."""
+    v = np.asarray(values)
+    if v.dtype.kind != "f":
+        return v.tolist()
+    return [float(x) if np.isfinite(x) else None for x in v]
 
 
 def study(env_id: str, groups: dict[str, list[Path]], n_episodes: int = 100) -> dict[str, Any]:
@@ -160,8 +173,9 @@ def plot(res: dict[str, Any], path: Path) -> None:
     colors = {"static": "tab:blue", "clock": "tab:orange"}
     for group, g in res["groups"].items():
         for j, r in enumerate(g["models"]):
-            t = np.arange(len(r["median_error_curve"])) * dt
-            a1.semilogy(t, np.maximum(r["median_error_curve"], 1e-6), color=colors.get(group), lw=1.2, alpha=0.9,
+            curve = np.array([np.nan if c is None else c for c in r["median_error_curve"]], dtype=float)
+            t = np.arange(len(curve)) * dt
+            a1.semilogy(t, np.maximum(curve, 1e-6), color=colors.get(group), lw=1.2, alpha=0.9,
                         label=group if j == 0 else None)
             rev = np.sort(r["per_episode"]["reversals_H_2H"])
             a2.plot(rev, np.linspace(0, 1, len(rev)), color=colors.get(group), lw=1.2, label=group if j == 0 else None)

@@ -35,3 +35,16 @@ def test_summarize_tells_convergence_from_chatter():
     assert per["inside_at_H"] == [True, True] and per["share_inside_H_2H"] == [1.0, 1.0]
     assert s["share_error_decreased_2x"] == 0.5 and s["share_reversing_H_2H"] == 0.5
     assert s["success_at_H"] == s["success_at_2H"] == 1.0 and s["ended_early"] == 0
+
+
+def test_an_episode_that_ends_early_counts_as_far_and_is_reported():
+    H = 4
+    err = np.full((2, 2 * H + 1), 0.01)
+    alive = np.ones((2, 2 * H + 1), dtype=bool)
+    alive[1, 6:] = False  # out of bounds after 6 steps
+    r = {"error": err, "inside": err < 0.05, "u": np.zeros((2, 2 * H, 2)), "alive": alive, "u_max": np.ones(2)}
+    r["inside"][1, 6:] = False
+    s = summarize(r, H)
+    assert s["ended_early"] == 1 and s["success_at_2H"] == 0.5 and s["success_at_H"] == 1.0
+    assert s["per_episode"]["error_at_2H"] == [0.01, None] and s["per_episode"]["max_error_H_2H"] == [0.01, None]
+    assert s["median_error_at_2H"] == float("inf")

@@ -225,7 +225,9 @@ def test_every_zoo_model_is_an_agent():
         assert e.name in {a.name for a in agents_for(constants_of(env))}
         agent = make_agent(e.name, env)
         assert agent.name == e.name and agent.kind == "learned"
-        obs = np.stack([env.reset(seed=s)[0] for s in range(3)])
+        first = [env.reset(seed=s)[0] for s in range(3)]
+        # a batch: stacked arrays, or for a goal env's Dict observation stacked per key
+        obs = {k: np.stack([o[k] for o in first]) for k in first[0]} if isinstance(first[0], dict) else np.stack(first)
         own = zoo.load_agent(e, constants_of(env))
         assert np.array_equal(agent.predict(obs)[0], own.predict(obs)[0])
 

@@ -133,7 +133,7 @@ def _lift_numbers(groups: list[tuple[sp.Expr, ...] | None]) -> tuple[list[tuple[
                 k = (type(node).__name__, str(node), ())
             else:
                 kids = [key(a) for a in node.args]
-                k = memo[node] = (type(node).__name__, "", tuple(sorted(kids) if isinstance(node, (sp.Add, sp.Mul)) else kids))
+                k = (type(node).__name__, "", tuple(sorted(kids) if isinstance(node, (sp.Add, sp.Mul)) else kids))
             memo[node] = k
         return k
 

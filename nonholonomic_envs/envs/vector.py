@@ -459,7 +459,9 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
         if tr.obs is not None and goal_mode is None:
             obs = tr.obs
             if any_reset:
-                obs[idx] = env.observe(self.state[idx], self.goal[idx], self.t[idx])
+                # observe = observe_error(error(q, goal), q) here: the rows' error is e_new already
+                obs[idx] = (env.observe_error(e_new, self.t[idx], self.state[idx]) if self._obs_from_error
+                            else env.observe(self.state[idx], self.goal[idx], self.t[idx]))
         elif self._obs_from_error and tr.e is not None:
             e = tr.e
             if any_reset:  # rows reset in this call: their new error (tr.e is ours to change)

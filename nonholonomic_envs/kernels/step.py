@@ -158,6 +158,29 @@ def _flow_source(km: KernelModel) -> str:
     return rhs + "\n\n" + "\n".join(flow) + "\n"
 
 
+def _hoist_goal_functions(km: KernelModel) -> tuple[list[sp.Expr], list[tuple[sp.Symbol, sp.Expr]]]:
+    """The goal-frame error with its one-argument functions of the goal and parameters alone
+    (cos and sin of the goal heading) replaced by symbols gf_k: (expressions, [(gf_k, f)])."""
+    const = set(km.g) | set(km.p)
+    found: list[sp.Expr] = []
+    for expr in km.relative:
+        for f in sorted(sp.sympify(expr).atoms(sp.Function), key=sp.default_sort_key):
+            if len(f.args) == 1 and f.free_symbols and f.free_symbols <= const and f not in found:
+                found.append(f)
+    hoisted = [(sp.Symbol(f"gf_{k}"), f) for k, f in enumerate(found)]
+    fmap = {f: s for s, f in hoisted}
+    return [sp.sympify(e).xreplace(fmap) for e in km.relative], hoisted
+
+
+def _goal_arguments(hoisted: Sequence[tuple[sp.Symbol, sp.Expr]]) -> list[sp.Expr]:
+    """The distinct arguments of the hoisted goal functions, in order of appearance."""
+    args: list[sp.Expr] = []
+    for _, f in hoisted:
+        if f.args[0] not in args:
+            args.append(f.args[0])
+    return args
+
+
 def step_source(km: KernelModel, layout: TaskLayout) -> str:
     """The source of the kernel module of this model and task layout."""
     n, m, nq = km.n, km.m, km.nq
@@ -169,8 +192,17 @@ def step_source(km: KernelModel, layout: TaskLayout) -> str:
         "from nonholonomic_envs.kernels.runtime import INLINE, KERNEL, sinc, wrap  # noqa: F401",
         "",
         _flow_source(km),
-        row_source("relative", km.relative, [("q", km.q), ("g", km.g), ("p", km.p)], decorator="@njit(**INLINE)"),
     ]
+    rel, hoisted = _hoist_goal_functions(km)
+    parts.append(row_source("relative", rel, [("q", km.q), ("g", km.g), ("p", km.p), ("gf", [s for s, _ in hoisted])],
+                            decorator="@njit(**INLINE)"))
+    if hoisted:
+        args = _goal_arguments(hoisted)
+        parts.append(row_source("goal_args", args, [("g", km.g), ("p", km.p)], decorator="@njit(**INLINE)"))
+        a_syms = sp.symbols(f"ga_:{len(args)}")
+        amap = dict(zip(args, a_syms))
+        parts.append(row_source("goal_funcs", [f.func(amap[f.args[0]]) for _, f in hoisted], [("ga", a_syms)],
+                                decorator="@njit(**INLINE)"))
     if km.singular is None:
         parts.append("@njit(**INLINE)\ndef singular(q, p):\n    return False\n")
     else:
@@ -193,8 +225,11 @@ def step_source(km: KernelModel, layout: TaskLayout) -> str:
         "stop_on_success = c[5] != 0.0",
         "c_v = c[6]",
         "vel_tol = c[7]",
-        "for i in range(B):",
     ]
+    if hoisted:
+        zeros = _tuple(["0.0"] * len(hoisted))
+        body += ["have_gf = False", f"gf = {zeros}", f"la = {_tuple(['0.0'] * len(_goal_arguments(hoisted)))}"]
+    body.append("for i in range(B):")
     row: list[str] = []
     row.append(f"q = {_tuple([f'state[i, {k}]' for k in range(n)])}")
     row.append(f"g = {_tuple([f'goal[i, {k}]' for k in range(nq)])}")
@@ -213,10 +248,20 @@ def step_source(km: KernelModel, layout: TaskLayout) -> str:
     row.append(f"    fault = not ({' and '.join(f'math.isfinite({x})' for x in xs)})")
     row.append("if fault:")
     row += [f"    x{k} = q[{k}]" for k in range(n)]
+    if hoisted:
+        # the goal's own transcendental terms (cos, sin of the goal heading, ...): recomputed
+        # only when their arguments change from the previous row (every row of a fixed-goal
+        # task shares them), so the values are bitwise those of a call per row
+        k_args = len(_goal_arguments(hoisted))
+        same = " and ".join(f"ga[{j}] == la[{j}] and math.copysign(1.0, ga[{j}]) == math.copysign(1.0, la[{j}])" for j in range(k_args))
+        row.append("ga = goal_args(g, p)")
+        row.append(f"if not (have_gf and {same}):\n    gf = goal_funcs(ga)\n    la = ga\n    have_gf = True")
+    else:
+        row.append("gf = ()")
     row.append("for attempt in range(2):")
     ev: list[str] = []
     ev.append(f"x = {_tuple(xs)}")
-    ev.append(f"{', '.join(e)}{',' if nq == 1 else ''} = relative(x, g, p)")
+    ev.append(f"{', '.join(e)}{',' if nq == 1 else ''} = relative(x, g, p, gf)")
     ev.append("oob = False")
     for b, k in enumerate(layout.lin):
         ev.append(f"if abs(x{k}) > c[{BND + b}]:\n    oob = True")

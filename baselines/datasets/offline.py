@@ -305,9 +305,9 @@ def _register(models_dir: Path = MODELS_DIR) -> None:
             raise ValueError(f"no {name} model for {c.env_id} (clock={c.clock})")
 
         algo = next(e.algo for e in _entries(models_dir) if e.name == name)
-        register_agent(name, make, applies,
-                       f"{'behaviour cloning' if algo == 'bc' else 'TD3+BC (torchrl)'} of an expert dataset "
-                       f"(baselines/datasets/models), deterministic", kind="learned")
+        how = {"bc": "behaviour cloning of an expert dataset", "td3bc": "TD3+BC (torchrl) of an expert dataset",
+               "dagger": "DAgger: imitation of a classical agent on its own visited states"}[algo]
+        register_agent(name, make, applies, f"{how} (baselines/datasets/models), deterministic", kind="learned")
 
 
 _register()

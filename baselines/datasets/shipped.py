@@ -51,6 +51,7 @@ SHIPPED = (
     Shipped("Unicycle-v0", "hybrid", 100, 10000, {**_KW, "clock": True}, name="hybrid-clock"),
     Shipped("SpaceRobot-v0", "holonomy", 50, 10000, _KW),
     Shipped("CarLike-v0", "parking", 100, 10000, _KW),
+    Shipped("UnicycleDynamic-v0", "polar+lift", 200, 10000, _KW, name="polar-lift"),
 )
 
 

@@ -165,7 +165,7 @@ def test_shipped_datasets_load_with_their_metadata():
         assert ds.storage.metadata["ref_min_score"] < ds.storage.metadata["ref_max_score"]
 
 
-@pytest.mark.parametrize("i", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("i", [0, *(pytest.param(i, marks=pytest.mark.slow) for i in range(1, len(SHIPPED)))])
 def test_regenerated_dataset_equals_the_shipped_one(tmp_path, i):
     item, shipped = _shipped(i)
     fresh = regenerate(item, tmp_path)

@@ -114,10 +114,14 @@ def fit(net: Any, x: np.ndarray, y: np.ndarray, *, steps: int, batch_size: int, 
 
 def train_dagger(env_id: str, expert_name: str, name: str, *, env_kwargs: dict[str, Any] | None = None, iterations: int = 5,
                  episodes: int = 200, steps: int = 10000, batch_size: int = 512, lr: float = 1e-3,
-                 hidden: tuple[int, ...] = (256, 256), seed: int = 0, models_dir: Path = MODELS_DIR,
-                 log: Any = print) -> dict[str, Any]:
+                 hidden: tuple[int, ...] = (256, 256), seed: int = 0, horizon: int | None = None,
+                 models_dir: Path = MODELS_DIR, log: Any = print) -> dict[str, Any]:
     """Run DAgger (module docstring), save the model `name` of `env_id` under `models_dir`,
-    evaluate it on the zoo's fixed set and re-hash the manifest; returns its record."""
+    evaluate it on the zoo's fixed set and re-hash the manifest; returns its record.
+
+    `iterations=0` is behaviour cloning of the expert's own rollouts. `horizon`: the episode
+    length of the rollouts and of the fixed-set evaluation (default: the registered limit;
+    longer where the expert needs it, e.g. the leaderboard's 80 s for SpaceRobotDynamic-v0)."""
     import gymnasium as gym
     import torch
 
@@ -130,7 +134,9 @@ def train_dagger(env_id: str, expert_name: str, name: str, *, env_kwargs: dict[s
     if iterations < 0 or episodes < 1 or steps < 1:
         raise ValueError(f"iterations must be >= 0, episodes and steps >= 1, got {iterations}, {episodes}, {steps}")
     spec = gym.spec(env_id)
-    horizon = int(spec.max_episode_steps)
+    horizon = int(spec.max_episode_steps) if horizon is None else int(horizon)
+    if horizon < 1:
+        raise ValueError(f"horizon must be >= 1, got {horizon}")
     proto = gym.make(env_id, **kw).unwrapped
     c = constants_of(proto)
     u_max = np.asarray(c.u_max, dtype=np.float32)
@@ -166,9 +172,11 @@ def train_dagger(env_id: str, expert_name: str, name: str, *, env_kwargs: dict[s
            "train": {"algo": "dagger", "iterations": iterations, "episodes_per_iteration": episodes, "horizon": horizon,
                      "fit_steps_per_iteration": steps, "batch_size": batch_size, "lr": lr, "seed": seed,
                      "wall_time_s": round(wall, 1), "history": history, "obs_mean": mean.tolist(), "obs_std": std.tolist()},
+           "eval_horizon": horizon,
            "command": f"python -m baselines.datasets.dagger --env {env_id} --expert {expert_name} --name {name}"
-                      f" --iterations {iterations} --episodes {episodes} --steps {steps} --seed {seed}{extra}"}
-    rec["eval"] = evaluate_fixed_set(lambda o: agent.predict(o)[0], env_id, kw, 100)
+                      f" --iterations {iterations} --episodes {episodes} --steps {steps} --seed {seed}"
+                      + (f" --horizon {horizon}" if horizon != spec.max_episode_steps else "") + extra}
+    rec["eval"] = evaluate_fixed_set(lambda o: agent.predict(o)[0], env_id, kw, 100, max_episode_steps=horizon)
     rel = f"{env_id}/{name}"
     save_model(net, rec, Path(models_dir) / rel)
     manifest = Path(models_dir) / "MANIFEST.json"
@@ -200,10 +208,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--steps", type=int, default=10000, help="gradient steps per fit")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--horizon", type=int, default=None, help="episode length (default: the registered limit)")
     p.add_argument("--models-dir", type=Path, default=MODELS_DIR)
     args = p.parse_args(argv)
     rec = train_dagger(args.env, args.expert, args.name, env_kwargs=_kv(args.env_kwargs), iterations=args.iterations,
-                       episodes=args.episodes, steps=args.steps, seed=args.seed, models_dir=args.models_dir)
+                       episodes=args.episodes, steps=args.steps, seed=args.seed, horizon=args.horizon,
+                       models_dir=args.models_dir)
     ev = rec["eval"]
     print(f"{args.name}: {rec['train']['wall_time_s']} s; fixed set {100 * ev['success_rate']:.0f} % success, "
           f"median final error {ev['median_final_error']:.3g}")

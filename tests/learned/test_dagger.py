@@ -77,5 +77,7 @@ def test_short_training_saves_a_verified_agent(tmp_path):
 def test_bad_arguments_are_named():
     with pytest.raises(ValueError, match="iterations"):
         D.train_dagger("Unicycle-v0", "polar", "x", iterations=-1)
+    with pytest.raises(ValueError, match="horizon"):
+        D.train_dagger("Unicycle-v0", "polar", "x", iterations=0, episodes=1, steps=1, horizon=0)
     with pytest.raises(ValueError, match="does not apply"):
         D.train_dagger("Unicycle-v0", "exponential", "x", iterations=0, episodes=1, steps=1)

@@ -167,21 +167,23 @@ def train_dagger(env_id: str, expert_name: str, name: str, *, env_kwargs: dict[s
     wall = time.perf_counter() - t0
     agent = OfflineAgent(c, net, mean, std, name=name)
     extra = "".join(f" --env-kwargs {k}={v}" if i == 0 else f" {k}={v}" for i, (k, v) in enumerate(kw.items()))
-    rec = {"env_id": env_id, "env_kwargs": kw, "algo": "dagger", "expert": expert_name, "obs_dim": int(len(mean)), "m": int(c.m),
+    algo = "dagger" if iterations > 0 else "bc"  # no iteration: behaviour cloning of the expert's rollouts
+    rec = {"env_id": env_id, "env_kwargs": kw, "algo": algo, "expert": expert_name, "obs_dim": int(len(mean)), "m": int(c.m),
            "hidden": list(hidden),
-           "train": {"algo": "dagger", "iterations": iterations, "episodes_per_iteration": episodes, "horizon": horizon,
+           "train": {"algo": algo, "iterations": iterations, "episodes_per_iteration": episodes, "horizon": horizon,
                      "fit_steps_per_iteration": steps, "batch_size": batch_size, "lr": lr, "seed": seed,
                      "wall_time_s": round(wall, 1), "history": history, "obs_mean": mean.tolist(), "obs_std": std.tolist()},
            "eval_horizon": horizon,
            "command": f"python -m baselines.datasets.dagger --env {env_id} --expert {expert_name} --name {name}"
                       f" --iterations {iterations} --episodes {episodes} --steps {steps} --seed {seed}"
-                      + (f" --horizon {horizon}" if horizon != spec.max_episode_steps else "") + extra}
+                      + (f" --horizon {horizon}" if horizon != spec.max_episode_steps else "")
+                      + (f" --hidden {' '.join(map(str, hidden))}" if tuple(hidden) != (256, 256) else "") + extra}
     rec["eval"] = evaluate_fixed_set(lambda o: agent.predict(o)[0], env_id, kw, 100, max_episode_steps=horizon)
     rel = f"{env_id}/{name}"
     save_model(net, rec, Path(models_dir) / rel)
     manifest = Path(models_dir) / "MANIFEST.json"
     models = [m for m in (json.loads(manifest.read_text())["models"] if manifest.exists() else []) if m["dir"] != rel]
-    models.append({"env_id": env_id, "name": name, "algo": "dagger", "dir": rel, "env_kwargs": kw})
+    models.append({"env_id": env_id, "name": name, "algo": algo, "dir": rel, "env_kwargs": kw})
     write_manifest(Path(models_dir), models)
     return rec
 
@@ -208,11 +210,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--steps", type=int, default=10000, help="gradient steps per fit")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--hidden", type=int, nargs="+", default=[256, 256], help="hidden layer widths")
     p.add_argument("--horizon", type=int, default=None, help="episode length (default: the registered limit)")
     p.add_argument("--models-dir", type=Path, default=MODELS_DIR)
     args = p.parse_args(argv)
     rec = train_dagger(args.env, args.expert, args.name, env_kwargs=_kv(args.env_kwargs), iterations=args.iterations,
-                       episodes=args.episodes, steps=args.steps, seed=args.seed, horizon=args.horizon,
+                       episodes=args.episodes, steps=args.steps, seed=args.seed, horizon=args.horizon, hidden=tuple(args.hidden),
                        models_dir=args.models_dir)
     ev = rec["eval"]
     print(f"{args.name}: {rec['train']['wall_time_s']} s; fixed set {100 * ev['success_rate']:.0f} % success, "

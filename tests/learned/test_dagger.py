@@ -66,7 +66,7 @@ def test_short_training_saves_a_verified_agent(tmp_path):
     assert hist[1]["data"] == hist[0]["labels"] + hist[1]["labels"]
     assert 0.0 <= rec["eval"]["success_rate"] <= 1.0 and len(rec["eval"]["success"]) == 100
     manifest = json.loads((tmp_path / "MANIFEST.json").read_text())
-    assert [m["name"] for m in manifest["models"]] == ["dagger-smoke"]
+    assert [(m["name"], m["algo"]) for m in manifest["models"]] == [("dagger-smoke", "dagger")]
     env = gym.make("Unicycle-v0")
     agent = O.load_model(tmp_path / "Unicycle-v0/dagger-smoke", constants_of(env), "dagger-smoke", tmp_path)
     obs = np.stack([env.reset(seed=s)[0] for s in range(5)])

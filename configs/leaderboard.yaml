@@ -99,6 +99,8 @@ envs:
     horizon: 800          # 40 s
     driving_velocity: {input: 0}
     mismatch: {params: {l: 1.1}}    # the car's wheelbase
+    observation_variants:     # the clone of `parking` with the elapsed time (docs/datasets.md)
+      - {clock: true, clock_frequencies: [0.1]}
   ChainedForm-v0:
     # samson (time-varying feedback) converges too slowly for the 20 s horizon: 0-1.6 % in
     # every suite (coarse tolerance 5-9 %): full run only, to keep the default run's budget
@@ -138,6 +140,8 @@ envs:
     cases:                # section 7.8.4, Figs. 7.15-7.18: (30, -30, 30) deg -> (90, 30, -30) deg
       - {name: section 7.8.4, state: [pi/6, -pi/6, pi/6], goal: [pi/2, pi/6, -pi/6]}
     mismatch: {params: {m: 1.1}}    # every body's mass 10 % larger in the agent's model
+    observation_variants:     # the clone of `holonomy` with the elapsed time (docs/datasets.md)
+      - {clock: true, clock_frequencies: [0.1]}
   SpaceRobotDynamic-v0:
     # torque level (section 7.7); holonomy+lift tracks the two-phase path with computed
     # torque and needs about 58 s for the chapter's case, hence the 80 s horizon

@@ -655,14 +655,14 @@ class NonholonomicEnv(Rebuildable, gym.Env):
             validate_action(action, self.plant.m)
         self.state = state
         self.t = self.t + self.dt
-        info = {"error": error, "is_success": success != 0.0, "t": self.t, "out_of_bounds": oob != 0.0}
+        info = {"error": error, "is_success": success, "t": self.t, "out_of_bounds": oob}
         if singular:
             info[self.plant.singular_reason()] = True
         if fault:
             info["numerical_fault"] = True
         if self.render_mode is not None:
             self._after_step()
-        return obs, reward, terminated != 0.0, False, info
+        return obs, reward, terminated, False, info
 
     # ----- rendering ---------------------------------------------------------------------------
     def render(self):

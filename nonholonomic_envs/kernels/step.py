@@ -47,7 +47,7 @@ from nonholonomic_envs.kernels.model import KernelModel
 
 __all__ = ["TaskLayout", "StepKernel", "step_source", "const_offsets"]
 
-#: the kernel's per-row results: reward and error (float arrays (B,)), then the flags (bool rows of out_b (5, B))
+#: the kernel's per-row results: reward and error (the rows of out_f (2, B)), then the flags (bool rows of out_b (5, B))
 F_FIELDS = ("reward", "error", "success", "out_of_bounds", "singular", "fault", "terminated")
 #: the packed constants, in order (scal: dt, pos_tol, ang_tol, input_weight, penalty,
 #: terminate_on_success, velocity_weight, vel_tol; the last two used at order 2 only)
@@ -236,7 +236,7 @@ def step_source(km: KernelModel, layout: TaskLayout) -> str:
     for j in range(m):
         row.append(f"v{j} = float(a[i, {j}])")
     # a non-finite action: the row's reward is NaN (the caller raises; nothing else is written)
-    row.append(f"if not ({' and '.join(f'math.isfinite(v{j})' for j in range(m))}):\n    out_r[i] = math.nan\n    continue")
+    row.append(f"if not ({' and '.join(f'math.isfinite(v{j})' for j in range(m))}):\n    out_f[0, i] = math.nan\n    continue")
     for j in range(m):
         row.append(f"if clip:\n    v{j} = min(max(v{j}, -c[{U + j}]), c[{U + j}])")
     row.append(f"u = {_tuple([f'v{j}' for j in range(m)])}")
@@ -288,9 +288,10 @@ def step_source(km: KernelModel, layout: TaskLayout) -> str:
     row += ["    " + line for line in "\n".join(ev).split("\n")]
     row += [f"out_state[i, {k}] = x{k}" for k in range(n)]
     row += [f"out_e[i, {k}] = e{k}" for k in range(nq)]
-    # the flags as booleans, one row each: out_b (5, B) = (success, out_of_bounds, singular,
-    # fault, terminated), so the caller hands out contiguous rows without a conversion
-    row += ["out_r[i] = reward", "out_err[i] = err", "out_b[0, i] = success", "out_b[1, i] = oob", "out_b[2, i] = sing",
+    # reward and error as rows of out_f (2, B), the flags as booleans, one row each: out_b (5, B) =
+    # (success, out_of_bounds, singular, fault, terminated), so the caller hands out contiguous
+    # rows without a conversion
+    row += ["out_f[0, i] = reward", "out_f[1, i] = err", "out_b[0, i] = success", "out_b[1, i] = oob", "out_b[2, i] = sing",
             "out_b[3, i] = fault", "out_b[4, i] = oob or sing or fault or (stop_on_success and success)"]
     # the observation: the encoded error, the shape angles, the clock features, clipped to the Box
     obs: list[str] = []
@@ -308,7 +309,7 @@ def step_source(km: KernelModel, layout: TaskLayout) -> str:
     for j, o in enumerate(obs):
         row.append(f"out_obs[i, {j}] = min(max({o}, c[{LO + j}]), c[{HI + j}])")
     body += ["    " + line for line in "\n".join(row).split("\n")]
-    kernel = ["@njit(**KERNEL)", "def step_rows(state, goal, t, a, c, clip, out_state, out_e, out_r, out_err, out_b, out_obs):"]
+    kernel = ["@njit(**KERNEL)", "def step_rows(state, goal, t, a, c, clip, out_state, out_e, out_f, out_b, out_obs):"]
     kernel += ["    " + line for line in body]
     parts.append("\n".join(kernel) + "\n")
     return "\n\n".join(parts)
@@ -331,8 +332,9 @@ class StepKernel:
                 raise ValueError(f"kernel constants {name!r}: {v.size} values, the layout has {end - start}")
             c[start:end] = v
         self.consts = c
-        self._r1, self._err1 = np.empty(1), np.empty(1)  # the one-row results (read out at once)
+        self._f1 = np.empty((2, 1))  # the one-row results, read out by one tolist() each
         self._b1 = np.empty((len(F_FIELDS) - 2, 1), dtype=np.bool_)
+        self._f1_flat, self._b1_flat = self._f1.reshape(-1), self._b1.reshape(-1)
         self._e1 = np.empty((1, self.nq))
         self._t1 = np.empty(1)
 
@@ -341,12 +343,12 @@ class StepKernel:
         B = state.shape[0]
         out_state = np.empty((B, self.n))
         out_e = np.empty((B, self.nq))
-        out_r, out_err = np.empty(B), np.empty(B)
+        out_f = np.empty((2, B))
         out_b = np.empty((len(F_FIELDS) - 2, B), dtype=np.bool_)
         out_obs = np.empty((B, self.obs_dim), dtype=np.float32)
-        self._fn(state, goal, t, a, self.consts, clip, out_state, out_e, out_r, out_err, out_b, out_obs)
+        self._fn(state, goal, t, a, self.consts, clip, out_state, out_e, out_f, out_b, out_obs)
         return {
-            "state": out_state, "e": out_e, "reward": out_r, "error": out_err,
+            "state": out_state, "e": out_e, "reward": out_f[0], "error": out_f[1],
             "success": out_b[0], "out_of_bounds": out_b[1], "singular": out_b[2], "fault": out_b[3], "terminated": out_b[4],
             "obs": out_obs,
         }
@@ -360,7 +362,7 @@ class StepKernel:
         t1 = self._t1
         t1[0] = t
         self._fn(state.reshape(1, -1), goal.reshape(1, -1), t1, a.reshape(1, -1), self.consts, True, out_state, self._e1,
-                 self._r1, self._err1, self._b1, out_obs)
-        return out_state[0], out_obs[0], [self._r1[0].item(), self._err1[0].item()] + self._b1[:, 0].tolist()
+                 self._f1, self._b1, out_obs)
+        return out_state[0], out_obs[0], self._f1_flat.tolist() + self._b1_flat.tolist()
 
 

@@ -40,7 +40,8 @@ from typing import Any
 
 import numpy as np
 
-from baselines.datasets.offline import MODELS_DIR, OfflineAgent, _threads, build_policy, save_model
+from baselines.datasets.offline import MODELS_DIR, OfflineAgent, _threads, add_to_manifest, build_policy, fit_mse, save_model
+from nonholonomic_envs.cli.common import parse_kwargs
 
 __all__ = ["rollouts", "fit", "train_dagger", "main"]
 
@@ -90,26 +91,12 @@ def rollouts(env_id: str, env_kwargs: dict[str, Any], expert: Any, learner: Any 
 
 
 def fit(net: Any, x: np.ndarray, y: np.ndarray, *, steps: int, batch_size: int, lr: float, seed: int) -> list[list[float]]:
-    """Adam on the mean-squared error |net(x) - y|^2 (x standardised, y unit actions), cosine
-    learning rate to 0 over `steps`; returns the loss curve [[step, loss], ...]."""
+    """`offline.fit_mse` of (x standardised, y unit actions) with minibatches drawn from `seed`."""
     import torch
 
     torch.manual_seed(seed)
-    rng = np.random.default_rng(seed)
-    xt, yt = torch.as_tensor(x), torch.as_tensor(y)
-    opt = torch.optim.Adam(net.parameters(), lr=lr)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=steps)
-    curve = []
-    for k in range(steps):
-        idx = torch.as_tensor(rng.integers(0, len(xt), batch_size))
-        loss = torch.mean((net(xt[idx]) - yt[idx]) ** 2)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        sched.step()
-        if k % 1000 == 0 or k == steps - 1:
-            curve.append([k, float(loss.detach())])
-    return curve
+    return fit_mse(net, torch.as_tensor(x), torch.as_tensor(y), steps=steps, batch_size=batch_size, lr=lr,
+                   rng=np.random.default_rng(seed), curve_every=1000)
 
 
 def train_dagger(env_id: str, expert_name: str, name: str, *, env_kwargs: dict[str, Any] | None = None, iterations: int = 5,
@@ -128,7 +115,6 @@ def train_dagger(env_id: str, expert_name: str, name: str, *, env_kwargs: dict[s
     import nonholonomic_envs  # noqa: F401
     from baselines.agents import constants_of, make_agent
     from baselines.sb3.train import evaluate_fixed_set
-    from baselines.sb3.zoo import write_manifest
 
     kw = dict(env_kwargs or {})
     if iterations < 0 or episodes < 1 or steps < 1:
@@ -137,10 +123,13 @@ def train_dagger(env_id: str, expert_name: str, name: str, *, env_kwargs: dict[s
     horizon = int(spec.max_episode_steps) if horizon is None else int(horizon)
     if horizon < 1:
         raise ValueError(f"horizon must be >= 1, got {horizon}")
-    proto = gym.make(env_id, **kw).unwrapped
-    c = constants_of(proto)
+    proto = gym.make(env_id, **kw)
+    try:
+        c = constants_of(proto)
+        expert = make_agent(expert_name, proto)
+    finally:
+        proto.close()
     u_max = np.asarray(c.u_max, dtype=np.float32)
-    expert = make_agent(expert_name, proto)
     t0 = time.perf_counter()
     with _threads(1):
         d = rollouts(env_id, kw, expert, None, episodes, SEED_BASE + seed * 1000, horizon)
@@ -181,23 +170,8 @@ def train_dagger(env_id: str, expert_name: str, name: str, *, env_kwargs: dict[s
     rec["eval"] = evaluate_fixed_set(lambda o: agent.predict(o)[0], env_id, kw, 100, max_episode_steps=horizon)
     rel = f"{env_id}/{name}"
     save_model(net, rec, Path(models_dir) / rel)
-    manifest = Path(models_dir) / "MANIFEST.json"
-    models = [m for m in (json.loads(manifest.read_text())["models"] if manifest.exists() else []) if m["dir"] != rel]
-    models.append({"env_id": env_id, "name": name, "algo": algo, "dir": rel, "env_kwargs": kw})
-    write_manifest(Path(models_dir), models)
+    add_to_manifest(Path(models_dir), {"env_id": env_id, "name": name, "algo": algo, "dir": rel, "env_kwargs": kw})
     return rec
-
-
-def _kv(items: list[str]) -> dict[str, Any]:
-    import yaml
-
-    out = {}
-    for item in items:
-        k, sep, v = item.partition("=")
-        if not sep:
-            raise ValueError(f"--env-kwargs entries are key=value, got {item!r}")
-        out[k] = yaml.safe_load(v)
-    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -214,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--horizon", type=int, default=None, help="episode length (default: the registered limit)")
     p.add_argument("--models-dir", type=Path, default=MODELS_DIR)
     args = p.parse_args(argv)
-    rec = train_dagger(args.env, args.expert, args.name, env_kwargs=_kv(args.env_kwargs), iterations=args.iterations,
+    rec = train_dagger(args.env, args.expert, args.name, env_kwargs=parse_kwargs(args.env_kwargs), iterations=args.iterations,
                        episodes=args.episodes, steps=args.steps, seed=args.seed, horizon=args.horizon, hidden=tuple(args.hidden),
                        models_dir=args.models_dir)
     ev = rec["eval"]

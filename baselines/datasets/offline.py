@@ -40,7 +40,8 @@ import numpy as np
 
 from baselines.agents import Agent, EnvConstants, register_agent
 
-__all__ = ["MODELS_DIR", "OfflineAgent", "transitions", "train_bc", "train_td3bc", "save_model", "load_model", "main"]
+__all__ = ["MODELS_DIR", "OfflineAgent", "transitions", "fit_mse", "train_bc", "train_td3bc", "save_model", "add_to_manifest",
+           "load_model", "main"]
 
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 ALGOS = ("bc", "td3bc")
@@ -115,6 +116,29 @@ def _standardised(dataset: Any) -> tuple[dict[str, np.ndarray], np.ndarray, np.n
     return d, mean, std, np.clip(d["action"] / _u_max(dataset), -1.0, 1.0)
 
 
+def fit_mse(net: Any, x: Any, y: Any, *, steps: int, batch_size: int, lr: float, rng: np.random.Generator,
+            curve_every: int) -> list[list[float]]:
+    """Adam on the mean-squared error |net(x) - y|^2 over minibatches drawn by `rng` (x, y
+    tensors: standardised observations, unit actions), the learning rate cosine-annealed to 0
+    over `steps`; returns the loss curve [[step, loss], ...] every `curve_every` steps and at
+    the last. The fit of BC here and of each DAgger iteration (`baselines.datasets.dagger`)."""
+    import torch
+
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=steps)
+    curve = []
+    for k in range(steps):
+        idx = torch.as_tensor(rng.integers(0, len(x), batch_size))
+        loss = torch.mean((net(x[idx]) - y[idx]) ** 2)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+        if k % curve_every == 0 or k == steps - 1:
+            curve.append([k, float(loss.detach())])
+    return curve
+
+
 def _train_bc(dataset: Any, steps: int, batch_size: int, lr: float, hidden: tuple[int, ...], seed: int):
     import torch
 
@@ -124,18 +148,8 @@ def _train_bc(dataset: Any, steps: int, batch_size: int, lr: float, hidden: tupl
     x = torch.as_tensor((d["obs"] - mean) / std)
     y = torch.as_tensor(unit)
     net = build_policy(x.shape[1], y.shape[1], hidden)
-    opt = torch.optim.Adam(net.parameters(), lr=lr)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=steps)
-    t0, losses = time.perf_counter(), []
-    for k in range(steps):
-        idx = torch.as_tensor(rng.integers(0, len(x), batch_size))
-        loss = torch.mean((net(x[idx]) - y[idx]) ** 2)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        sched.step()
-        if k % 500 == 0 or k == steps - 1:
-            losses.append([k, float(loss.detach())])
+    t0 = time.perf_counter()
+    losses = fit_mse(net, x, y, steps=steps, batch_size=batch_size, lr=lr, rng=rng, curve_every=500)
     with torch.no_grad():
         full = float(torch.mean((net(x) - y) ** 2))
     return net, {"algo": "bc", "steps": steps, "batch_size": batch_size, "lr": lr, "seed": seed,
@@ -264,6 +278,16 @@ def save_model(net: Any, record: dict[str, Any], out_dir: Path) -> Path:
     return out_dir
 
 
+def add_to_manifest(models_dir: Path, entry: dict[str, Any]) -> None:
+    """List the saved model `entry` (env_id, name, algo, dir, env_kwargs) in the manifest of
+    `models_dir`, replacing an entry of the same directory, and re-hash every file."""
+    from baselines.sb3.zoo import write_manifest
+
+    manifest = Path(models_dir) / "MANIFEST.json"
+    models = [m for m in (json.loads(manifest.read_text())["models"] if manifest.exists() else []) if m["dir"] != entry["dir"]]
+    write_manifest(Path(models_dir), models + [entry])
+
+
 def load_model(model_dir: Path, constants: EnvConstants, name: str, models_dir: Path = MODELS_DIR) -> OfflineAgent:
     """Verify the model's files against the manifest, then load it (weights only)."""
     import torch
@@ -324,7 +348,6 @@ def train_and_save(dataset_id: str, algo: str, name: str, *, root: Path | None, 
     from baselines.agents import constants_of
     from baselines.datasets.collect import content_digest, load
     from baselines.sb3.train import evaluate_fixed_set
-    from baselines.sb3.zoo import write_manifest
 
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
@@ -351,10 +374,7 @@ def train_and_save(dataset_id: str, algo: str, name: str, *, root: Path | None, 
     agent = OfflineAgent(c, net, np.asarray(train["obs_mean"]), np.asarray(train["obs_std"]), name=name)
     rec["eval"] = evaluate_fixed_set(lambda o: agent.predict(o)[0], env_spec.id, kw, 100)
     save_model(net, rec, out)
-    models = [m for m in (json.loads((Path(models_dir) / "MANIFEST.json").read_text())["models"]
-                          if (Path(models_dir) / "MANIFEST.json").exists() else []) if m["dir"] != rel]
-    models.append({"env_id": env_spec.id, "name": name, "algo": algo, "dir": rel, "env_kwargs": kw})
-    write_manifest(Path(models_dir), models)
+    add_to_manifest(Path(models_dir), {"env_id": env_spec.id, "name": name, "algo": algo, "dir": rel, "env_kwargs": kw})
     return rec
 
 

@@ -194,10 +194,10 @@ def step_source(km: KernelModel, layout: TaskLayout) -> str:
         _flow_source(km),
     ]
     rel, hoisted = _hoist_goal_functions(km)
+    args = _goal_arguments(hoisted)
     parts.append(row_source("relative", rel, [("q", km.q), ("g", km.g), ("p", km.p), ("gf", [s for s, _ in hoisted])],
                             decorator="@njit(**INLINE)"))
     if hoisted:
-        args = _goal_arguments(hoisted)
         parts.append(row_source("goal_args", args, [("g", km.g), ("p", km.p)], decorator="@njit(**INLINE)"))
         a_syms = sp.symbols(f"ga_:{len(args)}")
         amap = dict(zip(args, a_syms))
@@ -227,8 +227,9 @@ def step_source(km: KernelModel, layout: TaskLayout) -> str:
         "vel_tol = c[7]",
     ]
     if hoisted:
-        zeros = _tuple(["0.0"] * len(hoisted))
-        body += ["have_gf = False", f"gf = {zeros}", f"la = {_tuple(['0.0'] * len(_goal_arguments(hoisted)))}"]
+        body += ["have_gf = False", f"gf = {_tuple(['0.0'] * len(hoisted))}", f"la = {_tuple(['0.0'] * len(args))}"]
+    else:
+        body.append("gf = ()")
     body.append("for i in range(B):")
     row: list[str] = []
     row.append(f"q = {_tuple([f'state[i, {k}]' for k in range(n)])}")
@@ -252,12 +253,9 @@ def step_source(km: KernelModel, layout: TaskLayout) -> str:
         # the goal's own transcendental terms (cos, sin of the goal heading, ...): recomputed
         # only when their arguments change from the previous row (every row of a fixed-goal
         # task shares them), so the values are bitwise those of a call per row
-        k_args = len(_goal_arguments(hoisted))
-        same = " and ".join(f"ga[{j}] == la[{j}] and math.copysign(1.0, ga[{j}]) == math.copysign(1.0, la[{j}])" for j in range(k_args))
+        same = " and ".join(f"ga[{j}] == la[{j}] and math.copysign(1.0, ga[{j}]) == math.copysign(1.0, la[{j}])" for j in range(len(args)))
         row.append("ga = goal_args(g, p)")
         row.append(f"if not (have_gf and {same}):\n    gf = goal_funcs(ga)\n    la = ga\n    have_gf = True")
-    else:
-        row.append("gf = ()")
     row.append("for attempt in range(2):")
     ev: list[str] = []
     ev.append(f"x = {_tuple(xs)}")

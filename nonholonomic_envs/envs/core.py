@@ -94,8 +94,9 @@ class Transition(NamedTuple):
     fault: np.ndarray
     #: the configuration error task.error(q, goal), reused by `observe_error`
     e: np.ndarray | None = None
-    #: the observation of the new state (float32), when the compiled step computed it
-    obs: np.ndarray | None = None
+    #: the observation of the new state (float32; goal-conditioned: the Dict of arrays), when
+    #: the compiled step computed it
+    obs: np.ndarray | dict[str, np.ndarray] | None = None
 
 ENV_OPTIONS = (
     "dt",
@@ -475,7 +476,19 @@ class NonholonomicEnv(Rebuildable, gym.Env):
                    np.ascontiguousarray(tb.reshape(-1)), np.ascontiguousarray(a.reshape(-1, a.shape[-1])), clip=clip)
         if batch != (f["state"].shape[0],):
             f = {k: v.reshape(batch + v.shape[1:]) for k, v in f.items()}
+        if self.goal_mode is not None:
+            f["obs"] = kernel.split_goal_obs(f["obs"])
         return Transition(t=t + self.dt, **f)
+
+    def goal_transition(self, kernel, state: np.ndarray, goal: np.ndarray, t: np.ndarray, u: np.ndarray) -> tuple[Transition, np.ndarray]:
+        """A goal-conditioned batch (B, n) through the compiled step, u clipped: the transition
+        (its obs the Dict) and the step's reward compute_reward(obs, {"u": u}) (B,)."""
+        f = kernel(state, goal, t, u, clip=False)
+        reward = kernel.goal_reward(f["obs"], u) if kernel.goal_reward_exact else None
+        obs = f["obs"] = kernel.split_goal_obs(f["obs"])
+        if reward is None:
+            reward = np.asarray(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], {"u": u}), dtype=np.float64)
+        return Transition(t=t + self.dt, **f), reward
 
     def transition_reference(self, state: np.ndarray, goal: np.ndarray, t: np.ndarray | float, u: np.ndarray) -> Transition:
         """`transition` by the numpy methods of the plant and task (the reference of the kernel)."""
@@ -624,8 +637,8 @@ class NonholonomicEnv(Rebuildable, gym.Env):
 
     def step(self, action: Any):
         kernel = self.step_kernel()
-        if kernel is not None and self.goal_mode is None:
-            return self._step_compiled(kernel, action)
+        if kernel is not None:
+            return self._step_compiled(kernel, action) if self.goal_mode is None else self._step_compiled_goal(kernel, action)
         u = self.clip_action(validate_action(action, self.plant.m))
         tr = self.transition(self.state, self.goal, self.t, u)
         self.state = tr.state
@@ -662,6 +675,27 @@ class NonholonomicEnv(Rebuildable, gym.Env):
             info["numerical_fault"] = True
         if self.render_mode is not None:
             self._after_step()
+        return obs, reward, terminated, False, info
+
+    def _step_compiled_goal(self, kernel, action: Any):
+        """`step` of a goal-conditioned env through the compiled step: the Dict observation from
+        the kernel, the reward compute_reward of it with the applied input u (`StepKernel.goal_reward`)."""
+        u = self.clip_action(validate_action(action, self.plant.m))
+        state, flat, (_, error, success, oob, singular, fault, terminated) = kernel.step_one(self.state, self.goal, self.t, u)
+        self.state = state
+        self.t = self.t + self.dt
+        info = {"error": error, "is_success": success, "t": self.t, "out_of_bounds": oob}
+        if singular:
+            info[self.plant.singular_reason()] = True
+        if fault:
+            info["numerical_fault"] = True
+        self._after_step()
+        info["u"] = u.copy()
+        obs = kernel.split_goal_obs(flat)
+        if kernel.goal_reward_exact:
+            reward = float(kernel.goal_reward(flat[None], u[None])[0])
+        else:
+            reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))
         return obs, reward, terminated, False, info
 
     # ----- rendering ---------------------------------------------------------------------------

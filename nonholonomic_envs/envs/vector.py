@@ -179,7 +179,8 @@ def _rows(obs: Any, index: Any) -> Any:
 
 
 def _set_rows(obs: Any, mask: np.ndarray, value: Any) -> None:
-    """obs[mask] = value for an array or a dict of arrays (value: the rows of mask)."""
+    """obs[mask] = value for an array or a dict of arrays (value: the rows of mask, a boolean
+    mask or an index array)."""
     if isinstance(obs, dict):
         for k in obs:
             _set_rows(obs[k], mask, value[k])
@@ -421,9 +422,12 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
         a = validate_action(actions, self._m, (N,))
         kernel = env.step_kernel() if hasattr(env, "step_kernel") else None
         goal_mode = getattr(env, "goal_mode", None)
-        if kernel is not None:
+        goal_reward = None
+        if kernel is not None and goal_mode is not None:  # goal envs report u and reward compute_reward(obs)
+            u = env.clip_action(a)
+            tr, goal_reward = env.goal_transition(kernel, self.state, self.goal, self.t, u)
+        elif kernel is not None:
             tr = env._kernel_transition(kernel, self.state, self.goal, self.t, a, clip=True)
-            u = env.clip_action(a) if goal_mode is not None else None  # goal envs report u
         else:
             u = env.clip_action(a)
             tr = env.transition(self.state, self.goal, self.t, u)
@@ -456,7 +460,11 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
             error[idx] = env.task.error_norm(e_new)
             success[idx] = self._success(self.state[idx], e_new)
 
-        if tr.obs is not None and goal_mode is None:
+        if tr.obs is not None and goal_mode is not None:
+            obs = tr.obs  # the Dict, fresh arrays: the reset rows get their reset observation
+            if any_reset:
+                _set_rows(obs, idx, env.observe(self.state[idx], self.goal[idx], self.t[idx]))
+        elif tr.obs is not None:
             obs = tr.obs
             if any_reset:
                 # observe = observe_error(error(q, goal), q) here: the rows' error is e_new already
@@ -483,7 +491,10 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
             # goal-conditioned envs (envs.goal): as in the single env's step, the reward *is*
             # compute_reward of the step's own observation, with the applied input u (which
             # the info reports) for the dense reward's input term; one batched call
-            r = np.asarray(env.compute_reward(obs["achieved_goal"], obs["desired_goal"], {"u": u}), dtype=np.float64)
+            if goal_reward is not None:  # compute_reward of the kernel's obs (not reset rows: replaced below)
+                r = goal_reward
+            else:
+                r = np.asarray(env.compute_reward(obs["achieved_goal"], obs["desired_goal"], {"u": u}), dtype=np.float64)
             reward = np.where(stepped, r, 0.0) if any_reset else r
             _add_key(info, "u", u, stepped)
         singular = np.asarray(tr.singular, dtype=bool)

@@ -116,6 +116,7 @@ def check_kernel_contract(env: Any) -> None:
 
 def env_step_kernel(env: Any):
     """The `StepKernel` of this env's current configuration (compiled on first use per structure)."""
+    import numpy as np
     import sympy as sp
 
     from nonholonomic_envs.kernels.step import StepKernel, TaskLayout, obs_dim
@@ -123,9 +124,18 @@ def env_step_kernel(env: Any):
     km = _model(env.system, env.plant)
     task = env.task
     shape = tuple(sp.sympify(s) for s in task.kernel_shape_expr(km.q))
+    goal_mode = env.goal_mode
     layout = TaskLayout(lin=tuple(int(i) for i in task._lin_idx), ang=tuple(int(i) for i in task._ang_idx), shape=shape,
-                        n_clock=len(env.clock_frequencies) if env.clock else 0)
-    lo, hi = env._obs_clip
+                        n_clock=len(env.clock_frequencies) if env.clock else 0,
+                        goal_reward=None if goal_mode is None else goal_mode.reward_type)
+    if goal_mode is None:
+        lo, hi = env._obs_clip
+    else:  # the Dict's "observation" then its "desired_goal", each clipped to its space
+        if tuple(task.angle_mask) != tuple(km.angle_mask[: km.nq]):
+            raise ValueError("the goal-conditioned kernel encodes the configuration with the system's angle mask, the task's differs")
+        space = env.observation_space
+        lo = np.concatenate([space["observation"].low, space["desired_goal"].low]).astype(float)
+        hi = np.concatenate([space["observation"].high, space["desired_goal"].high]).astype(float)
     if len(lo) != obs_dim(km, layout):
         raise ValueError(f"the observation of {type(env).__name__} has {len(lo)} entries, the kernel's layout {obs_dim(km, layout)}: "
                          "describe its extra entries in kernel_shape_expr")

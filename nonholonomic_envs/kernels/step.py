@@ -45,10 +45,11 @@ import sympy as sp
 from nonholonomic_envs.kernels.codegen import load_module, row_source
 from nonholonomic_envs.kernels.model import KernelModel
 
-__all__ = ["TaskLayout", "StepKernel", "step_source", "const_offsets"]
+__all__ = ["TaskLayout", "StepKernel", "step_source", "const_offsets", "obs_dim", "goal_dim"]
 
 #: the kernel's per-row results: reward and error (the rows of out_f (2, B)), then the flags (bool rows of out_b (5, B))
 F_FIELDS = ("reward", "error", "success", "out_of_bounds", "singular", "fault", "terminated")
+N_FLAGS = 5
 #: the packed constants, in order (scal: dt, pos_tol, ang_tol, input_weight, penalty,
 #: terminate_on_success, velocity_weight, vel_tol; the last two used at order 2 only)
 CONSTS = ("scal", "p", "u_max", "w", "bound", "obs_lo", "obs_hi", "freqs")
@@ -67,7 +68,17 @@ def const_offsets(km: KernelModel, layout: TaskLayout) -> dict[str, int]:
     return off
 
 
+def goal_dim(km: KernelModel) -> int:
+    """Entries of an encoded configuration (a goal of the goal-conditioned envs)."""
+    return km.nq + sum(km.angle_mask[: km.nq])
+
+
 def obs_dim(km: KernelModel, layout: TaskLayout) -> int:
+    """Entries the kernel writes per row into out_obs: the Box observation, or for a
+    goal-conditioned layout the Dict's "observation" (the achieved goal and the clock
+    features) followed by its "desired_goal"."""
+    if layout.goal_reward is not None:
+        return 2 * goal_dim(km) + 2 * layout.n_clock
     velocities = km.m if km.order == 2 else 0
     return km.nq + sum(km.angle_mask[: km.nq]) + 2 * len(layout.shape) + velocities + 2 * layout.n_clock
 
@@ -80,6 +91,9 @@ class TaskLayout:
     ang: tuple[int, ...]           # angle error coordinates (angle tolerance)
     shape: tuple[sp.Expr, ...]     # observed shape angles, expressions in q and p (cos, sin each)
     n_clock: int                   # clock frequencies (sin and cos each)
+    #: goal-conditioned (`envs.goal`): None for a Box observation, else the reward type of
+    #: `GoalMode.compute_reward` ("dense" or "sparse") the kernel evaluates on the Dict observation
+    goal_reward: str | None = None
 
 
 def _tuple(items: Sequence[str]) -> str:
@@ -291,6 +305,12 @@ def step_source(km: KernelModel, layout: TaskLayout) -> str:
     # rows without a conversion
     row += ["out_f[0, i] = reward", "out_f[1, i] = err", "out_b[0, i] = success", "out_b[1, i] = oob", "out_b[2, i] = sing",
             "out_b[3, i] = fault", "out_b[4, i] = oob or sing or fault or (stop_on_success and success)"]
+    if layout.goal_reward is not None:
+        body[body.index("for i in range(B):"):body.index("for i in range(B):")] = _goal_init(km)
+        row += _goal_rows(km, layout, off)
+        body += ["    " + line for line in "\n".join(row).split("\n")]
+        parts.append(_goal_reward_source(km, layout, off, hoisted))
+        return _kernel_source(parts, body)
     # the observation: the encoded error, the shape angles, the clock features, clipped to the Box
     obs: list[str] = []
     for k in range(nq):
@@ -307,10 +327,102 @@ def step_source(km: KernelModel, layout: TaskLayout) -> str:
     for j, o in enumerate(obs):
         row.append(f"out_obs[i, {j}] = min(max({o}, c[{LO + j}]), c[{HI + j}])")
     body += ["    " + line for line in "\n".join(row).split("\n")]
+    return _kernel_source(parts, body)
+
+
+def _kernel_source(parts: list[str], body: list[str]) -> str:
     kernel = ["@njit(**KERNEL)", "def step_rows(state, goal, t, a, c, clip, out_state, out_e, out_f, out_b, out_obs):"]
     kernel += ["    " + line for line in body]
     parts.append("\n".join(kernel) + "\n")
     return "\n\n".join(parts)
+
+
+def _encoded(km: KernelModel, x: Sequence[str]) -> list[str]:
+    """`encode_angles` of the configuration x (names): each angle as its cos, sin."""
+    out: list[str] = []
+    for k in range(km.nq):
+        out += [f"math.cos({x[k]})", f"math.sin({x[k]})"] if km.angle_mask[k] else [x[k]]
+    return out
+
+
+def _decoded(km: KernelModel, enc: Sequence[str]) -> list[str]:
+    """`decode_angles` of encoded entries (names): each angle as atan2(sin, cos)."""
+    out, j = [], 0
+    for k in range(km.nq):
+        if km.angle_mask[k]:
+            out.append(f"math.atan2({enc[j + 1]}, {enc[j]})")
+            j += 2
+        else:
+            out.append(enc[j])
+            j += 1
+    return out
+
+
+def _goal_init(km: KernelModel) -> list[str]:
+    """The goal-conditioned kernel's desired-goal memo (recomputed when the goal row changes)."""
+    return ["have_dg = False", f"lg = {_tuple(['0.0'] * km.nq)}", f"dg = {_tuple(['0.0'] * goal_dim(km))}"]
+
+
+def _goal_rows(km: KernelModel, layout: TaskLayout, off: dict[str, int]) -> list[str]:
+    """The Dict observation of a goal-conditioned env (`GoalMode.observe`), flat per row:
+    [achieved goal encode(x), clock features | desired goal encode(g)], each clipped to its
+    space and stored as float32."""
+    nq, gd = km.nq, goal_dim(km)
+    LO, HI, FR = off["obs_lo"], off["obs_hi"], off["freqs"]
+    D = gd + 2 * layout.n_clock  # where the desired goal starts
+    lines = []
+    ach = _encoded(km, [f"x{k}" for k in range(nq)])
+    if layout.n_clock:
+        lines.append("tn = t[i] + dt")
+        ach += [f"math.sin(c[{FR + k}] * tn)" for k in range(layout.n_clock)]
+        ach += [f"math.cos(c[{FR + k}] * tn)" for k in range(layout.n_clock)]
+    lines += [f"out_obs[i, {j}] = min(max({o}, c[{LO + j}]), c[{HI + j}])" for j, o in enumerate(ach)]
+    # the desired goal: recomputed only when the goal row changes (every row of a fixed-goal
+    # task shares it), so bitwise that of a call per row
+    same = " and ".join(f"g[{k}] == lg[{k}] and math.copysign(1.0, g[{k}]) == math.copysign(1.0, lg[{k}])" for k in range(nq))
+    des = _encoded(km, [f"g[{k}]" for k in range(nq)])
+    lines.append(f"if not (have_dg and {same}):")
+    lines.append(f"    dg = {_tuple([f'min(max({o}, c[{LO + D + j}]), c[{HI + D + j}])' for j, o in enumerate(des)])}")
+    lines += ["    lg = g", "    have_dg = True"]
+    lines += [f"out_obs[i, {D + j}] = dg[{j}]" for j in range(gd)]
+    return lines
+
+
+def _goal_reward_source(km: KernelModel, layout: TaskLayout, off: dict[str, int], hoisted: Sequence[Any]) -> str:
+    """`goal_reward_rows(qa, qd, u, c, out)`: `GoalMode.compute_reward` of decoded achieved and
+    desired goals (B, nq) with the applied inputs u (B, m): the task's reward (dense) or
+    -[not success] (sparse), minus the out-of-bounds penalty of the achieved goal. The goals
+    are decoded by the caller with numpy's atan2 (`decode_angles`), whose last bit differs
+    from libm's on some machines (numpy's SIMD loops), as compute_reward decodes them."""
+    nq, m = km.nq, km.m
+    U, W, BND = off["u_max"], off["w"], off["bound"]
+    body = ["B = qa.shape[0]", f"p = c[{off['p']}:{off['p'] + len(km.p)}]", "dt = c[0]", "pos_tol = c[1]", "ang_tol = c[2]", "c_u = c[3]",
+            "penalty = c[4]", "have_gf = False", f"la = {_tuple(['0.0'] * nq)}"]
+    body.append(f"gf = {_tuple(['0.0'] * len(hoisted))}" if hoisted else "gf = ()")
+    row = [f"q = {_tuple([f'qa[i, {k}]' for k in range(nq)])}", f"g = {_tuple([f'qd[i, {k}]' for k in range(nq)])}"]
+    if hoisted:
+        same = " and ".join(f"g[{k}] == la[{k}] and math.copysign(1.0, g[{k}]) == math.copysign(1.0, la[{k}])" for k in range(nq))
+        row.append(f"if not (have_gf and {same}):\n    gf = goal_funcs(goal_args(g, p))\n    la = g\n    have_gf = True")
+    e = [f"e{k}" for k in range(nq)]
+    row.append(f"{', '.join(e)}{',' if nq == 1 else ''} = relative(q, g, p, gf)")
+    row.append("oob = False")
+    for b, k in enumerate(layout.lin):
+        row.append(f"if abs(q[{k}]) > c[{BND + b}]:\n    oob = True")
+    if layout.goal_reward == "sparse":
+        row += _sum([f"e{k} * e{k}" for k in layout.lin])
+        row.append("success = math.sqrt(acc) < pos_tol")
+        for k in layout.ang:
+            row.append(f"success = success and abs(e{k}) < ang_tol")
+        row.append("out[i] = -(0.0 if success else 1.0) - penalty * (1.0 if oob else 0.0)")
+    else:
+        row += _sum([f"c[{W + k}] * (e{k} * e{k})" for k in range(nq)])
+        row.append("cost = acc")
+        row += _sum([f"(u[i, {j}] / c[{U + j}]) * (u[i, {j}] / c[{U + j}])" for j in range(m)])
+        row.append("cost = cost + c_u * acc")
+        row.append("out[i] = -dt * cost - penalty * (1.0 if oob else 0.0)")
+    body.append("for i in range(B):")
+    body += ["    " + line for line in "\n".join(row).split("\n")]
+    return "\n".join(["@njit(**KERNEL)", "def goal_reward_rows(qa, qd, u, c, out):"] + ["    " + line for line in body]) + "\n"
 
 
 class StepKernel:
@@ -330,19 +442,27 @@ class StepKernel:
                 raise ValueError(f"kernel constants {name!r}: {v.size} values, the layout has {end - start}")
             c[start:end] = v
         self.consts = c
+        #: goal-conditioned: out_obs holds the Dict observation's entries (`split_goal_obs`)
+        self.goal_dim = goal_dim(km) if layout.goal_reward is not None else None
+        self.angle_mask = tuple(km.angle_mask[: km.nq])
+        #: whether `goal_reward` equals compute_reward bitwise: not when the goal-frame error
+        #: itself has an atan2 (the plate-ball's rotation angles), libm's in the kernel and
+        #: numpy's in compute_reward, which differ in the last bit on some machines
+        self.goal_reward_exact = not any(sp.sympify(e).has(sp.atan2) for e in km.relative)
         self._f1 = np.empty((2, 1))  # the one-row results, read out by one tolist() each
-        self._b1 = np.empty((len(F_FIELDS) - 2, 1), dtype=np.bool_)
+        self._b1 = np.empty((N_FLAGS, 1), dtype=np.bool_)
         self._f1_flat, self._b1_flat = self._f1.reshape(-1), self._b1.reshape(-1)
         self._e1 = np.empty((1, self.nq))
         self._t1 = np.empty(1)
 
     def __call__(self, state: np.ndarray, goal: np.ndarray, t: np.ndarray, a: np.ndarray, *, clip: bool) -> dict[str, Any]:
-        """The fields of `Transition` (t excluded) and the observation, for rows (B, n)."""
+        """The fields of `Transition` (t excluded) and the observation, for rows (B, n)
+        (goal-conditioned: `obs` holds the flat Dict entries, `split_goal_obs` makes the Dict)."""
         B = state.shape[0]
         out_state = np.empty((B, self.n))
         out_e = np.empty((B, self.nq))
         out_f = np.empty((2, B))
-        out_b = np.empty((len(F_FIELDS) - 2, B), dtype=np.bool_)
+        out_b = np.empty((N_FLAGS, B), dtype=np.bool_)
         out_obs = np.empty((B, self.obs_dim), dtype=np.float32)
         self._fn(state, goal, t, a, self.consts, clip, out_state, out_e, out_f, out_b, out_obs)
         return {
@@ -351,10 +471,30 @@ class StepKernel:
             "obs": out_obs,
         }
 
+    def goal_reward(self, flat: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """`GoalMode.compute_reward(achieved_goal, desired_goal, {"u": u})` of flat goal-conditioned
+        observation rows (B, obs_dim) and the applied inputs u (B, m), bitwise: the goals
+        decoded by `decode_angles` (numpy's atan2), the rest compiled."""
+        from nonholonomic_envs.envs.observation import decode_angles
+
+        gd = self.goal_dim
+        qa = decode_angles(np.asarray(flat[:, :gd], dtype=float), self.angle_mask)
+        qd = decode_angles(np.asarray(flat[:, self.obs_dim - gd :], dtype=float), self.angle_mask)
+        out = np.empty(flat.shape[0])
+        self.module.goal_reward_rows(qa, qd, np.ascontiguousarray(u, dtype=float), self.consts, out)
+        return out
+
+    def split_goal_obs(self, flat: np.ndarray) -> dict[str, np.ndarray]:
+        """The Dict observation (`GoalMode.observe`) of flat goal-conditioned rows (..., obs_dim):
+        fresh arrays, as `observe` gives."""
+        gd = self.goal_dim
+        return {"observation": flat[..., : self.obs_dim - gd].copy(), "achieved_goal": flat[..., :gd].copy(),
+                "desired_goal": flat[..., self.obs_dim - gd :].copy()}
+
     def step_one(self, state: np.ndarray, goal: np.ndarray, t: float, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, list[Any]]:
         """One row (the single env's step, action clipped here): (state', obs, [reward, error,
-        success, out_of_bounds, singular, fault, terminated]) as fresh arrays, floats and bools.
-        The action may be of any real dtype; a non-finite one gives a NaN reward and nothing else."""
+        success, out_of_bounds, singular, fault, terminated]) as fresh arrays, floats and bools. The action may be of any real dtype; a
+        non-finite one gives a NaN reward and nothing else."""
         out_state = np.empty((1, self.n))
         out_obs = np.empty((1, self.obs_dim), dtype=np.float32)
         t1 = self._t1

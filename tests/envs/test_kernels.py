@@ -105,6 +105,35 @@ def test_kernel_transition_equals_numpy_methods(variant):
         assert tr.obs.dtype == np.float32
 
 
+GOAL_KERNEL_VARIANTS = [v for v in KERNEL_VARIANTS if gym.make(v[0], **v[1]).unwrapped.goal_mode is not None]
+
+
+@pytest.mark.parametrize("reward_type", ["dense", "sparse"])
+@pytest.mark.parametrize("variant", GOAL_KERNEL_VARIANTS, ids=[variant_id(v) for v in GOAL_KERNEL_VARIANTS])
+def test_goal_kernel_observation_and_reward_equal_numpy_methods(variant, reward_type):
+    """Goal-conditioned envs: the compiled step's Dict observation equals `GoalMode.observe` of
+    the numpy transition's state, and its reward equals `compute_reward` of that observation
+    with the applied input, bitwise, on rows with one goal each and runs of rows sharing one
+    (the desired goal is computed once per run)."""
+    env_id, kw = variant
+    env = gym.make(env_id, **{**kw, "reward_type": reward_type}).unwrapped
+    assert env.goal_mode.reward_type == reward_type
+    rng = np.random.default_rng(5)
+    q, goal, t, u = _batch(env, rng)
+    tr, reward = env.goal_transition(env.step_kernel(), q, goal, t, u)
+    ref = env.transition_reference(q, goal, t, u)
+    obs = env.observe(ref.state, goal, ref.t)
+    assert set(tr.obs) == set(obs)
+    for k in obs:
+        assert tr.obs[k].dtype == np.float32 and np.array_equal(tr.obs[k], obs[k]), k
+        assert np.array_equal(np.signbit(tr.obs[k]), np.signbit(obs[k])), k
+    expected = env.compute_reward(obs["achieved_goal"], obs["desired_goal"], {"u": u})
+    assert reward.dtype == np.float64 and np.array_equal(reward, expected)
+    # rewards of both kinds in the batch (the test can fail): dense varies; sparse has the
+    # rows at the goal (0) and the others (-1, and the out-of-bounds rows' penalty)
+    assert len(np.unique(expected)) >= (10 if reward_type == "dense" else 2)
+
+
 @pytest.mark.parametrize("variant", KERNEL_VARIANTS, ids=KIDS)
 def test_single_env_step_equals_numpy_methods(variant):
     """env.step (the kernel on one row, which clips the action itself) against the numpy

@@ -78,6 +78,7 @@ copies in all three autoreset modes.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Sequence
 
 import gymnasium as gym
@@ -87,7 +88,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from nonholonomic_envs.envs.core import NonholonomicEnv, validate_action
+from nonholonomic_envs.envs.core import _KERNEL_ACTION_DTYPES, NonholonomicEnv, Transition, validate_action
 from nonholonomic_envs.envs.draws import RowDraws
 from nonholonomic_envs.envs.tasks import PointStabilization
 from nonholonomic_envs.pickling import Rebuildable
@@ -419,16 +420,16 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
             raise gym.error.ResetNeeded("call reset() before step()")
         N = self.num_envs
         env = self.env
-        a = validate_action(actions, self._m, (N,))
         kernel = env.step_kernel() if hasattr(env, "step_kernel") else None
         goal_mode = getattr(env, "goal_mode", None)
         goal_reward = None
-        if kernel is not None and goal_mode is not None:  # goal envs report u and reward compute_reward(obs)
-            u = env.clip_action(a)
+        if kernel is not None and goal_mode is None:
+            tr = self._kernel_step(kernel, actions)
+        elif kernel is not None:  # goal envs report u and reward compute_reward(obs)
+            u = env.clip_action(validate_action(actions, self._m, (N,)))
             tr, goal_reward = env.goal_transition(kernel, self.state, self.goal, self.t, u)
-        elif kernel is not None:
-            tr = env._kernel_transition(kernel, self.state, self.goal, self.t, a, clip=True)
         else:
+            a = validate_action(actions, self._m, (N,))
             u = env.clip_action(a)
             tr = env.transition(self.state, self.goal, self.t, u)
         self.state = tr.state
@@ -456,19 +457,23 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
             terminated[idx] = False
             truncated[idx] = False
             # their first observation, error and success
-            e_new = env.task.error(self._config(self.state[idx]), self.goal[idx])
-            error[idx] = env.task.error_norm(e_new)
-            success[idx] = self._success(self.state[idx], e_new)
+            first = self._first_observation(kernel, idx)
+            if first is not None:
+                e_new, error[idx], success[idx], obs_new = first
+            else:
+                e_new = env.task.error(self._config(self.state[idx]), self.goal[idx])
+                error[idx] = env.task.error_norm(e_new)
+                success[idx] = self._success(self.state[idx], e_new)
 
         if tr.obs is not None and goal_mode is not None:
             obs = tr.obs  # the Dict, fresh arrays: the reset rows get their reset observation
             if any_reset:
-                _set_rows(obs, idx, env.observe(self.state[idx], self.goal[idx], self.t[idx]))
+                _set_rows(obs, idx, obs_new if first is not None else env.observe(self.state[idx], self.goal[idx], self.t[idx]))
         elif tr.obs is not None:
             obs = tr.obs
             if any_reset:
                 # observe = observe_error(error(q, goal), q) here: the rows' error is e_new already
-                obs[idx] = (env.observe_error(e_new, self.t[idx], self.state[idx]) if self._obs_from_error
+                obs[idx] = (obs_new if first is not None else env.observe_error(e_new, self.t[idx], self.state[idx]) if self._obs_from_error
                             else env.observe(self.state[idx], self.goal[idx], self.t[idx]))
         elif self._obs_from_error and tr.e is not None:
             e = tr.e
@@ -529,6 +534,30 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
             if len(self._trail) > 2000:
                 del self._trail[:1000]
         return obs, reward, terminated, truncated, info
+
+    def _kernel_step(self, kernel, actions: Any) -> Transition:
+        """The compiled step of every row; it clips the actions itself. Float and integer
+        actions of the right shape go to the kernel as they are: it reports a non-finite entry
+        by a NaN reward, and `validate_action` then raises its standard error before any
+        state changes; other actions are validated (and converted) first."""
+        N, m = self.num_envs, self._m
+        if type(actions) is np.ndarray and actions.shape == (N, m) and actions.dtype in _KERNEL_ACTION_DTYPES and actions.flags.c_contiguous:
+            f = kernel(self.state, self.goal, self.t, actions, clip=True)
+            if not math.isfinite(np.add.reduce(f["reward"])) and np.isnan(f["reward"]).any():
+                validate_action(actions, m, (N,))
+        else:
+            f = kernel(self.state, self.goal, self.t, validate_action(actions, m, (N,)), clip=True)
+        return Transition(t=self.t + self.env.dt, **f)
+
+    def _first_observation(self, kernel, idx: np.ndarray):
+        """(e, error, success, obs) of the rows idx that start an episode, by the compiled
+        `observe_rows` when it equals the numpy methods bitwise (`StepKernel.observe_exact`),
+        else None (the caller uses the numpy methods)."""
+        if kernel is None or not kernel.observe_exact:
+            return None
+        f = kernel.observe(self.state[idx], self.goal[idx], self.t[idx])
+        obs = kernel.split_goal_obs(f["obs"]) if kernel.goal_dim is not None else f["obs"]
+        return f["e"], f["error"], f["success"], obs
 
     def _reset_info_rows(self, idx: np.ndarray, mask: np.ndarray, info: dict[str, Any]) -> dict[str, Any]:
         """The info entries of the sub-envs reset in this step (SAME_STEP): reset values."""

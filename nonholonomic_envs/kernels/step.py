@@ -227,7 +227,7 @@ def step_source(km: KernelModel, layout: TaskLayout) -> str:
 
     off = const_offsets(km, layout)
     e = [f"e{k}" for k in range(nq)]
-    U, W, BND, LO, HI, FR = off["u_max"], off["w"], off["bound"], off["obs_lo"], off["obs_hi"], off["freqs"]
+    U, W, BND = off["u_max"], off["w"], off["bound"]
     body = [
         "B = state.shape[0]",
         f"p = c[{off['p']}:{off['p'] + len(km.p)}]",
@@ -307,27 +307,79 @@ def step_source(km: KernelModel, layout: TaskLayout) -> str:
             "out_b[3, i] = fault", "out_b[4, i] = oob or sing or fault or (stop_on_success and success)"]
     if layout.goal_reward is not None:
         body[body.index("for i in range(B):"):body.index("for i in range(B):")] = _goal_init(km)
-        row += _goal_rows(km, layout, off)
-        body += ["    " + line for line in "\n".join(row).split("\n")]
+        row += _goal_rows(km, layout, off, "t[i] + dt")
         parts.append(_goal_reward_source(km, layout, off, hoisted))
-        return _kernel_source(parts, body)
-    # the observation: the encoded error, the shape angles, the clock features, clipped to the Box
+    else:
+        row += _box_obs_lines(km, layout, off, "t[i] + dt")
+    body += ["    " + line for line in "\n".join(row).split("\n")]
+    parts.append(_observe_source(km, layout, off, hoisted, args))
+    return _kernel_source(parts, body)
+
+
+def _box_obs_lines(km: KernelModel, layout: TaskLayout, off: dict[str, int], time: str) -> list[str]:
+    """The Box observation of row i from its error e_k and state x_k: the encoded error, the
+    shape angles, the velocities (order 2), the clock features at `time`, clipped to the Box."""
+    LO, HI, FR = off["obs_lo"], off["obs_hi"], off["freqs"]
+    lines: list[str] = []
     obs: list[str] = []
-    for k in range(nq):
+    for k in range(km.nq):
         obs += [f"math.cos(e{k})", f"math.sin(e{k})"] if km.angle_mask[k] else [f"e{k}"]
     if layout.shape:
-        row.append("s = shape(x, p)")
+        lines.append("s = shape(x, p)")
         for k in range(len(layout.shape)):
             obs += [f"math.cos(s[{k}])", f"math.sin(s[{k}])"]
-    obs += [f"x{k}" for k in range(nq, n)]  # the velocities (order 2)
+    obs += [f"x{k}" for k in range(km.nq, km.n)]  # the velocities (order 2)
     if layout.n_clock:
-        row.append("tn = t[i] + dt")
+        lines.append(f"tn = {time}")
         obs += [f"math.sin(c[{FR + k}] * tn)" for k in range(layout.n_clock)]
         obs += [f"math.cos(c[{FR + k}] * tn)" for k in range(layout.n_clock)]
     for j, o in enumerate(obs):
-        row.append(f"out_obs[i, {j}] = min(max({o}, c[{LO + j}]), c[{HI + j}])")
+        lines.append(f"out_obs[i, {j}] = min(max({o}, c[{LO + j}]), c[{HI + j}])")
+    return lines
+
+
+def _observe_source(km: KernelModel, layout: TaskLayout, off: dict[str, int], hoisted: Sequence[Any], args: Sequence[Any]) -> str:
+    """`observe_rows(state, goal, t, c, out_e, out_err, out_success, out_obs)`: the first
+    observation of rows that start an episode (the vector env's resets): the goal-frame error,
+    its norm, the success test (order 2: at rest too) and the observation at time t, the
+    same expressions as `step_rows` after its flow."""
+    n, nq = km.n, km.nq
+    body = ["B = state.shape[0]", f"p = c[{off['p']}:{off['p'] + len(km.p)}]", "dt = c[0]", "pos_tol = c[1]", "ang_tol = c[2]",
+            "vel_tol = c[7]"]
+    if hoisted:
+        body += ["have_gf = False", f"gf = {_tuple(['0.0'] * len(hoisted))}", f"la = {_tuple(['0.0'] * len(args))}"]
+    else:
+        body.append("gf = ()")
+    if layout.goal_reward is not None:
+        body += _goal_init(km)
+    row = [f"x{k} = state[i, {k}]" for k in range(n)]
+    row.append(f"x = {_tuple([f'x{k}' for k in range(n)])}")
+    row.append(f"g = {_tuple([f'goal[i, {k}]' for k in range(nq)])}")
+    if hoisted:
+        same = " and ".join(f"ga[{j}] == la[{j}] and math.copysign(1.0, ga[{j}]) == math.copysign(1.0, la[{j}])" for j in range(len(args)))
+        row.append("ga = goal_args(g, p)")
+        row.append(f"if not (have_gf and {same}):\n    gf = goal_funcs(ga)\n    la = ga\n    have_gf = True")
+    e = [f"e{k}" for k in range(nq)]
+    row.append(f"{', '.join(e)}{',' if nq == 1 else ''} = relative(x, g, p, gf)")
+    row += _sum([f"e{k} * e{k}" for k in layout.lin])
+    row.append("success = math.sqrt(acc) < pos_tol")
+    for k in layout.ang:
+        row.append(f"success = success and abs(e{k}) < ang_tol")
+    if km.order == 2:
+        vs = [f"x{k}" for k in range(nq, n)]
+        row.append(f"success = success and max({', '.join(f'abs({x})' for x in vs)}{', 0.0' if len(vs) == 1 else ''}) < vel_tol")
+    row += _sum([f"e{k} * e{k}" for k in range(nq)])
+    row.append("out_err[i] = math.sqrt(acc)")
+    row.append("out_success[i] = success")
+    row += [f"out_e[i, {k}] = e{k}" for k in range(nq)]
+    if layout.goal_reward is not None:
+        row += _goal_rows(km, layout, off, "t[i]")
+    else:
+        row += _box_obs_lines(km, layout, off, "t[i]")
+    body.append("for i in range(B):")
     body += ["    " + line for line in "\n".join(row).split("\n")]
-    return _kernel_source(parts, body)
+    return "\n".join(["@njit(**KERNEL)", "def observe_rows(state, goal, t, c, out_e, out_err, out_success, out_obs):"]
+                     + ["    " + line for line in body]) + "\n"
 
 
 def _kernel_source(parts: list[str], body: list[str]) -> str:
@@ -363,7 +415,7 @@ def _goal_init(km: KernelModel) -> list[str]:
     return ["have_dg = False", f"lg = {_tuple(['0.0'] * km.nq)}", f"dg = {_tuple(['0.0'] * goal_dim(km))}"]
 
 
-def _goal_rows(km: KernelModel, layout: TaskLayout, off: dict[str, int]) -> list[str]:
+def _goal_rows(km: KernelModel, layout: TaskLayout, off: dict[str, int], time: str) -> list[str]:
     """The Dict observation of a goal-conditioned env (`GoalMode.observe`), flat per row:
     [achieved goal encode(x), clock features | desired goal encode(g)], each clipped to its
     space and stored as float32."""
@@ -373,7 +425,7 @@ def _goal_rows(km: KernelModel, layout: TaskLayout, off: dict[str, int]) -> list
     lines = []
     ach = _encoded(km, [f"x{k}" for k in range(nq)])
     if layout.n_clock:
-        lines.append("tn = t[i] + dt")
+        lines.append(f"tn = {time}")
         ach += [f"math.sin(c[{FR + k}] * tn)" for k in range(layout.n_clock)]
         ach += [f"math.cos(c[{FR + k}] * tn)" for k in range(layout.n_clock)]
     lines += [f"out_obs[i, {j}] = min(max({o}, c[{LO + j}]), c[{HI + j}])" for j, o in enumerate(ach)]
@@ -425,6 +477,26 @@ def _goal_reward_source(km: KernelModel, layout: TaskLayout, off: dict[str, int]
     return "\n".join(["@njit(**KERNEL)", "def goal_reward_rows(qa, qd, u, c, out):"] + ["    " + line for line in body]) + "\n"
 
 
+def exact_error(relative: Sequence[Any]) -> bool:
+    """Whether the printed goal-frame error rounds as the numpy methods do (a sufficient rule,
+    checked on every registered env by tests/envs/test_kernels.py): no atan2 (numpy's SIMD
+    atan2 differs from libm's in the last bit), no powers but squares (printed x*x, as numpy's
+    x**2), and no rational coefficients but powers of two (exact products; the chained form's
+    1/k! of its free orbit (n >= 5) is a rounded product in the kernel and a division in numpy)."""
+    for expr in relative:
+        expr = sp.sympify(expr)
+        if expr.has(sp.atan2):
+            return False
+        if any(pw.exp != 2 for pw in expr.atoms(sp.Pow)):
+            return False
+        for r in expr.atoms(sp.Rational):
+            if not r.is_Integer and (abs(r.p) != 1 or r.q & (r.q - 1)):
+                return False
+        if expr.atoms(sp.Float):
+            return False
+    return True
+
+
 class StepKernel:
     """The compiled step of one env configuration: its generated module and packed constants."""
 
@@ -449,6 +521,8 @@ class StepKernel:
         #: itself has an atan2 (the plate-ball's rotation angles), libm's in the kernel and
         #: numpy's in compute_reward, which differ in the last bit on some machines
         self.goal_reward_exact = not any(sp.sympify(e).has(sp.atan2) for e in km.relative)
+        #: whether `observe` equals the numpy methods (task.error, observe) bitwise: see `exact_error`
+        self.observe_exact = exact_error(km.relative)
         self._f1 = np.empty((2, 1))  # the one-row results, read out by one tolist() each
         self._b1 = np.empty((N_FLAGS, 1), dtype=np.bool_)
         self._f1_flat, self._b1_flat = self._f1.reshape(-1), self._b1.reshape(-1)
@@ -470,6 +544,17 @@ class StepKernel:
             "success": out_b[0], "out_of_bounds": out_b[1], "singular": out_b[2], "fault": out_b[3], "terminated": out_b[4],
             "obs": out_obs,
         }
+
+    def observe(self, state: np.ndarray, goal: np.ndarray, t: np.ndarray) -> dict[str, np.ndarray]:
+        """The first observation of rows (B, n) at time t (B,): e, error, success and obs
+        (goal-conditioned: the flat Dict entries), as `step_rows` computes them after its flow."""
+        B = state.shape[0]
+        out_e = np.empty((B, self.nq))
+        out_err = np.empty(B)
+        out_success = np.empty(B, dtype=np.bool_)
+        out_obs = np.empty((B, self.obs_dim), dtype=np.float32)
+        self.module.observe_rows(state, goal, t, self.consts, out_e, out_err, out_success, out_obs)
+        return {"e": out_e, "error": out_err, "success": out_success, "obs": out_obs}
 
     def goal_reward(self, flat: np.ndarray, u: np.ndarray) -> np.ndarray:
         """`GoalMode.compute_reward(achieved_goal, desired_goal, {"u": u})` of flat goal-conditioned

@@ -159,3 +159,7 @@ envs:
     cases:
       - {name: section 7.8.4, state: [pi/6, -pi/6, pi/6], goal: [pi/2, pi/6, -pi/6]}
     mismatch: {params: {m: 1.1}}
+  UnicycleGoal-v0:
+    # random goals (the env's own goal distribution); the registered dt, bounds and horizon
+    observation_variants:     # the HER policy trained with clock features
+      - {clock: true}

@@ -105,6 +105,34 @@ def test_kernel_transition_equals_numpy_methods(variant):
         assert tr.obs.dtype == np.float32
 
 
+@pytest.mark.parametrize("variant", KERNEL_VARIANTS, ids=KIDS)
+def test_kernel_first_observation_equals_numpy_methods(variant):
+    """`StepKernel.observe` (the vector env's autoreset rows) against task.error, error_norm,
+    the success test and `observe` of the same states: bitwise where the kernel says so
+    (`observe_exact`, the vector env then uses it), else to 1e-12 (the float32 observation
+    still equal); `observe_exact` is False only where the printed error has atan2, a power
+    other than a square, or a rounded coefficient."""
+    env_id, kw = variant
+    env = gym.make(env_id, **kw).unwrapped
+    kernel = env.step_kernel()
+    q, goal, t, _ = _batch(env, np.random.default_rng(1))
+    f = kernel.observe(np.ascontiguousarray(q), np.ascontiguousarray(goal), t)
+    e = env.task.error(env.plant.configuration(q), goal)
+    obs = env.observe(q, goal, t)
+    if env.goal_mode is not None:
+        got = kernel.split_goal_obs(f["obs"])
+        assert all(np.array_equal(got[k], obs[k]) for k in obs)
+    else:
+        assert f["obs"].dtype == np.float32 and np.array_equal(f["obs"], obs)
+    assert np.array_equal(f["success"], env._is_success(q, e))
+    if kernel.observe_exact:
+        assert np.array_equal(f["e"], e) and np.array_equal(f["error"], env.task.error_norm(e))
+    else:
+        assert (env_id, kw.get("n")) in (("ChainedForm-v0", 6), ("PlateBall-v0", None)), variant
+        np.testing.assert_allclose(f["e"], e, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(f["error"], env.task.error_norm(e), rtol=1e-12, atol=1e-12)
+
+
 GOAL_KERNEL_VARIANTS = [v for v in KERNEL_VARIANTS if gym.make(v[0], **v[1]).unwrapped.goal_mode is not None]
 
 

@@ -36,12 +36,13 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
 from baselines.datasets.offline import MODELS_DIR, OfflineAgent, _threads, add_to_manifest, build_policy, fit_mse, save_model
 from nonholonomic_envs.cli.common import parse_kwargs
+from nonholonomic_envs.envs.observation import encode_angles
 
 __all__ = ["rollouts", "fit", "train_dagger", "main"]
 
@@ -102,9 +103,12 @@ def fit(net: Any, x: np.ndarray, y: np.ndarray, *, steps: int, batch_size: int, 
 def train_dagger(env_id: str, expert_name: str, name: str, *, env_kwargs: dict[str, Any] | None = None, iterations: int = 5,
                  episodes: int = 200, steps: int = 10000, batch_size: int = 512, lr: float = 1e-3,
                  hidden: tuple[int, ...] = (256, 256), seed: int = 0, horizon: int | None = None,
-                 models_dir: Path = MODELS_DIR, log: Any = print) -> dict[str, Any]:
+                 zoom: Sequence[float] = (), models_dir: Path = MODELS_DIR, log: Any = print) -> dict[str, Any]:
     """Run DAgger (module docstring), save the model `name` of `env_id` under `models_dir`,
     evaluate it on the zoo's fixed set and re-hash the manifest; returns its record.
+
+    `zoom`: scales s of the zoomed error features (`offline.build_policy`): the policy also
+    sees tanh((o_k - o0_k) / s) of the observation's encoded error entries o_k.
 
     `iterations=0` is behaviour cloning of the expert's own rollouts. `horizon`: the episode
     length of the rollouts and of the fixed-set evaluation (default: the registered limit;
@@ -123,12 +127,17 @@ def train_dagger(env_id: str, expert_name: str, name: str, *, env_kwargs: dict[s
     horizon = int(spec.max_episode_steps) if horizon is None else int(horizon)
     if horizon < 1:
         raise ValueError(f"horizon must be >= 1, got {horizon}")
+    if any(not (float(z) > 0.0) for z in zoom):
+        raise ValueError(f"zoom scales must be > 0, got {list(zoom)}")
     proto = gym.make(env_id, **kw)
     try:
         c = constants_of(proto)
         expert = make_agent(expert_name, proto)
+        mask = tuple(proto.unwrapped.task.angle_mask)
     finally:
         proto.close()
+    # the encoded error at zero (cos 0 = 1, sin 0 = 0): the origin of the zoomed features
+    origin = encode_angles(np.zeros(len(mask)), mask).astype(np.float32).tolist()
     u_max = np.asarray(c.u_max, dtype=np.float32)
     t0 = time.perf_counter()
     with _threads(1):
@@ -136,7 +145,8 @@ def train_dagger(env_id: str, expert_name: str, name: str, *, env_kwargs: dict[s
         mean, std = d["obs"].mean(0), d["obs"].std(0) + 1e-6
         xs, ys = [(d["obs"] - mean) / std], [np.clip(d["action"] / u_max, -1.0, 1.0)]
         torch.manual_seed(seed)
-        net = build_policy(xs[0].shape[1], len(u_max), hidden)
+        zoom_spec = {"origin": origin, "scales": [float(z) for z in zoom]} if zoom else None
+        net = build_policy(xs[0].shape[1], len(u_max), hidden, {**zoom_spec, "mean": mean, "std": std} if zoom_spec else None)
         history = [{"iteration": 0, "driver": "expert", "driver_success": d["success_rate"], "labels": int(len(d["obs"])),
                     "dropped": d["dropped"]}]
         for it in range(iterations + 1):
@@ -158,7 +168,7 @@ def train_dagger(env_id: str, expert_name: str, name: str, *, env_kwargs: dict[s
     extra = "".join(f" --env-kwargs {k}={v}" if i == 0 else f" {k}={v}" for i, (k, v) in enumerate(kw.items()))
     algo = "dagger" if iterations > 0 else "bc"  # no iteration: behaviour cloning of the expert's rollouts
     rec = {"env_id": env_id, "env_kwargs": kw, "algo": algo, "expert": expert_name, "obs_dim": int(len(mean)), "m": int(c.m),
-           "hidden": list(hidden),
+           "hidden": list(hidden), **({"zoom": zoom_spec} if zoom_spec else {}),
            "train": {"algo": algo, "iterations": iterations, "episodes_per_iteration": episodes, "horizon": horizon,
                      "fit_steps_per_iteration": steps, "batch_size": batch_size, "lr": lr, "seed": seed,
                      "wall_time_s": round(wall, 1), "history": history, "obs_mean": mean.tolist(), "obs_std": std.tolist()},
@@ -166,7 +176,8 @@ def train_dagger(env_id: str, expert_name: str, name: str, *, env_kwargs: dict[s
            "command": f"python -m baselines.datasets.dagger --env {env_id} --expert {expert_name} --name {name}"
                       f" --iterations {iterations} --episodes {episodes} --steps {steps} --seed {seed}"
                       + (f" --horizon {horizon}" if horizon != spec.max_episode_steps else "")
-                      + (f" --hidden {' '.join(map(str, hidden))}" if tuple(hidden) != (256, 256) else "") + extra}
+                      + (f" --hidden {' '.join(map(str, hidden))}" if tuple(hidden) != (256, 256) else "")
+                      + (f" --zoom {' '.join(map(str, zoom))}" if zoom else "") + extra}
     rec["eval"] = evaluate_fixed_set(lambda o: agent.predict(o)[0], env_id, kw, 100, max_episode_steps=horizon)
     rel = f"{env_id}/{name}"
     save_model(net, rec, Path(models_dir) / rel)
@@ -186,11 +197,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--hidden", type=int, nargs="+", default=[256, 256], help="hidden layer widths")
     p.add_argument("--horizon", type=int, default=None, help="episode length (default: the registered limit)")
+    p.add_argument("--zoom", type=float, nargs="*", default=[], metavar="S",
+                   help="scales of zoomed error features tanh((o - o0) / s) beside the standardised observation")
     p.add_argument("--models-dir", type=Path, default=MODELS_DIR)
     args = p.parse_args(argv)
     rec = train_dagger(args.env, args.expert, args.name, env_kwargs=parse_kwargs(args.env_kwargs), iterations=args.iterations,
                        episodes=args.episodes, steps=args.steps, seed=args.seed, horizon=args.horizon, hidden=tuple(args.hidden),
-                       models_dir=args.models_dir)
+                       zoom=tuple(args.zoom), models_dir=args.models_dir)
     ev = rec["eval"]
     print(f"{args.name}: {rec['train']['wall_time_s']} s; fixed set {100 * ev['success_rate']:.0f} % success, "
           f"median final error {ev['median_final_error']:.3g}")

@@ -34,7 +34,7 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
@@ -48,11 +48,41 @@ ALGOS = ("bc", "td3bc")
 
 
 # ----- the network --------------------------------------------------------------------------------
-def build_policy(obs_dim: int, m: int, hidden: tuple[int, ...]):
+def _zoom_module():
+    import torch
+    import torch.nn as nn
+
+    class ZoomInput(nn.Module):
+        """The standardised observation x with, for each scale s, tanh((o_k - o0_k) / s) of its
+        first `dims` raw entries o_k (o = x std + mean; o0 the observation at zero error): the
+        error at the resolution of the tolerances, which the standardised input (scaled by the
+        whole episode's spread) resolves poorly in the last centimetres of an approach."""
+
+        def __init__(self, mean: Any, std: Any, origin: Any, scales: Sequence[float]) -> None:
+            super().__init__()
+            dims = len(origin)
+            self.register_buffer("mean", torch.as_tensor(np.asarray(mean, dtype=np.float32)[:dims]))
+            self.register_buffer("std", torch.as_tensor(np.asarray(std, dtype=np.float32)[:dims]))
+            self.register_buffer("origin", torch.as_tensor(np.asarray(origin, dtype=np.float32)))
+            self.scales = [float(v) for v in scales]
+
+        def forward(self, x: Any) -> Any:
+            d = x[..., : self.origin.shape[0]] * self.std + self.mean - self.origin
+            return torch.cat([x] + [torch.tanh(d / s) for s in self.scales], dim=-1)
+
+    return ZoomInput
+
+
+def build_policy(obs_dim: int, m: int, hidden: tuple[int, ...], zoom: dict[str, Any] | None = None):
+    """MLP (ReLU) -> tanh on the standardised observation; `zoom` ({"origin": o0, "scales":
+    [s, ...], "mean", "std"}): the zoomed error features of `ZoomInput` in front."""
     import torch.nn as nn
 
     layers: list[Any] = []
     d = obs_dim
+    if zoom:
+        layers.append(_zoom_module()(zoom["mean"], zoom["std"], zoom["origin"], zoom["scales"]))
+        d = obs_dim + len(zoom["origin"]) * len(zoom["scales"])
     for h in hidden:
         layers += [nn.Linear(d, h), nn.ReLU()]
         d = h
@@ -298,7 +328,10 @@ def load_model(model_dir: Path, constants: EnvConstants, name: str, models_dir: 
     pt = verify_file(model_dir / "policy.pt", models_dir)
     meta_file = verify_file(model_dir / "policy.json", models_dir)
     meta = json.loads(meta_file.read_text())
-    net = build_policy(int(meta["obs_dim"]), int(meta["m"]), tuple(meta["hidden"]))
+    zoom = meta.get("zoom")
+    if zoom:
+        zoom = {**zoom, "mean": meta["train"]["obs_mean"], "std": meta["train"]["obs_std"]}
+    net = build_policy(int(meta["obs_dim"]), int(meta["m"]), tuple(meta["hidden"]), zoom)
     net.load_state_dict(torch.load(pt, weights_only=True))
     h = hashlib.sha256(pt.read_bytes() + meta_file.read_bytes()).hexdigest()
     return OfflineAgent(constants, net, np.asarray(meta["train"]["obs_mean"]), np.asarray(meta["train"]["obs_std"]),

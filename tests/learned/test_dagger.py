@@ -74,6 +74,29 @@ def test_short_training_saves_a_verified_agent(tmp_path):
     assert u.shape == (5, 2) and np.all(np.isfinite(u)) and np.all(np.abs(u) <= env.unwrapped.u_max + 1e-6)
 
 
+def test_zoomed_features_are_saved_and_loaded(tmp_path):
+    """A clone with zoomed error features: its extra inputs are tanh((o - o0) / s) of the
+    encoded error (o0 the observation at zero error), computed here by hand, and the loaded
+    agent acts as the trained network does."""
+    import torch
+
+    rec = D.train_dagger("Unicycle-v0", "polar", "zoom-smoke", iterations=0, episodes=3, steps=40, zoom=(0.05, 0.5),
+                         models_dir=tmp_path, log=lambda s: None)
+    assert rec["zoom"] == {"origin": [0.0, 0.0, 1.0, 0.0], "scales": [0.05, 0.5]} and "--zoom 0.05 0.5" in rec["command"]
+    env = gym.make("Unicycle-v0")
+    agent = O.load_model(tmp_path / "Unicycle-v0/zoom-smoke", constants_of(env), "zoom-smoke", tmp_path)
+    obs = np.stack([env.reset(seed=s)[0] for s in range(6)])
+    x = torch.as_tensor(((obs - agent.obs_mean) / agent.obs_std).astype(np.float32))
+    feats = agent.net[0](x).numpy()
+    d = obs[:, :4] - np.array([0.0, 0.0, 1.0, 0.0], dtype=np.float32)
+    np.testing.assert_allclose(feats, np.concatenate([x.numpy(), np.tanh(d / 0.05), np.tanh(d / 0.5)], axis=1), rtol=1e-5, atol=1e-6)
+    with torch.no_grad():
+        expected = agent.net(x).numpy() * env.unwrapped.u_max
+    np.testing.assert_allclose(agent.predict(obs)[0], expected, rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="zoom"):
+        D.train_dagger("Unicycle-v0", "polar", "x", iterations=0, episodes=1, steps=1, zoom=(0.0,))
+
+
 def test_bad_arguments_are_named():
     with pytest.raises(ValueError, match="iterations"):
         D.train_dagger("Unicycle-v0", "polar", "x", iterations=-1)

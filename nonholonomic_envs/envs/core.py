@@ -242,7 +242,8 @@ class NonholonomicEnv(Rebuildable, gym.Env):
         if self.clock:
             k = 2 * len(self.clock_frequencies)
             lo, hi = np.concatenate([lo, -np.ones(k)]), np.concatenate([hi, np.ones(k)])
-        self.observation_space = spaces.Box(lo.astype(np.float32), hi.astype(np.float32), dtype=np.float32)
+        with np.errstate(over="ignore"):  # bounds beyond float32 (a huge state_bound) are +-inf in the Box
+            self.observation_space = spaces.Box(lo.astype(np.float32), hi.astype(np.float32), dtype=np.float32)
         # observations are clipped to the space: a step that leaves the arena (and ends the
         # episode out of bounds) may overshoot the bounds, and no value may overflow float32
         f32 = float(np.finfo(np.float32).max)

@@ -110,7 +110,8 @@ class GoalMode:
             # linear coordinates: the arena (state_bound), with a margin for the one step
             # that may overshoot it before the out-of-bounds termination
             hi.extend([1.0, 1.0] if a else [2.0 * float(task.state_bound[i])])
-        hi = np.asarray(hi, dtype=np.float32)
+        with np.errstate(over="ignore"):  # a huge state_bound: +-inf in the Box
+            hi = np.asarray(hi, dtype=np.float32)
         goal_box = spaces.Box(-hi, hi, dtype=np.float32)
         o_hi = hi
         if env.clock:

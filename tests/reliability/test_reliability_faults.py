@@ -35,6 +35,11 @@ from _reliability import (
     plant_of,
 )
 
+#: the tests provoke overflows and divisions by zero on purpose (runaway steps, states at the
+#: singular sets); the envs report them as faults and flags, which the tests check, so
+#: numpy's RuntimeWarnings on the way are expected here
+pytestmark = pytest.mark.filterwarnings("ignore::RuntimeWarning")
+
 
 def _lift(u, q: np.ndarray) -> np.ndarray:
     """The plant state at rest at configuration q."""

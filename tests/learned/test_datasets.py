@@ -233,6 +233,31 @@ def test_shipped_offline_models_are_verified_agents():
     assert u.shape == (2,) and np.all(np.isfinite(u))
 
 
+OFFLINE_ENTRIES = O._entries()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("entry", OFFLINE_ENTRIES, ids=[f"{e.env_id}/{e.name}" for e in OFFLINE_ENTRIES])
+def test_offline_model_remeasured_on_its_fixed_set(entry):
+    """Every shipped clone and offline policy, loaded through the verified loader and re-run on
+    its fixed evaluation set (with its recorded episode length), ends every episode as its
+    policy.json records: success flags (and lengths, where recorded) equal, final errors to 1e-4. So the
+    success rates of the zoo README's imitation table are measured, not read."""
+    from baselines.sb3.train import evaluate_fixed_set
+
+    meta = json.loads((O.MODELS_DIR / entry.dir / "policy.json").read_text())
+    rec = meta["eval"]
+    env = gym.make(entry.env_id, **entry.env_kwargs)
+    agent = O.load_model(O.MODELS_DIR / entry.dir, constants_of(env), entry.name)
+    extra = {"max_episode_steps": meta["eval_horizon"]} if meta.get("eval_horizon") else {}
+    ev = evaluate_fixed_set(lambda o: agent.predict(o)[0], entry.env_id, dict(entry.env_kwargs), rec["n_episodes"], **extra)
+    assert ev["success"] == rec["success"], entry.dir
+    if "length" in rec:  # (the first offline models' records have no lengths)
+        assert ev["length"] == rec["length"], entry.dir
+    np.testing.assert_allclose(ev["final_error"], rec["final_error"], rtol=1e-4, atol=1e-9, err_msg=entry.dir)
+    assert ev["success_rate"] == rec["success_rate"]
+
+
 def test_a_tampered_offline_model_is_refused(tmp_path):
     from baselines.sb3.zoo import ZooIntegrityError
 

@@ -485,11 +485,9 @@ class NonholonomicEnv(Rebuildable, gym.Env):
         """A goal-conditioned batch (B, n) through the compiled step, u clipped: the transition
         (its obs the Dict) and the step's reward compute_reward(obs, {"u": u}) (B,)."""
         f = kernel(state, goal, t, u, clip=False)
-        reward = kernel.goal_reward(f["obs"], u) if kernel.goal_reward_exact else None
-        obs = f["obs"] = kernel.split_goal_obs(f["obs"])
-        if reward is None:
-            reward = np.asarray(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], {"u": u}), dtype=np.float64)
-        return Transition(t=t + self.dt, **f), reward
+        flat = f["obs"]
+        f["obs"] = kernel.split_goal_obs(flat)
+        return Transition(t=t + self.dt, **f), self._goal_reward(kernel, flat, f["obs"], u)
 
     def transition_reference(self, state: np.ndarray, goal: np.ndarray, t: np.ndarray | float, u: np.ndarray) -> Transition:
         """`transition` by the numpy methods of the plant and task (the reference of the kernel)."""
@@ -667,6 +665,21 @@ class NonholonomicEnv(Rebuildable, gym.Env):
         state, obs, (reward, error, success, oob, singular, fault, terminated) = kernel.step_one(self.state, self.goal, self.t, a)
         if reward != reward:  # NaN: a non-finite action, refused with the standard message
             validate_action(action, self.plant.m)
+        return obs, reward, terminated, False, self._commit_step(state, error, success, oob, singular, fault)
+
+    def _step_compiled_goal(self, kernel, action: Any):
+        """`step` of a goal-conditioned env through the compiled step: the Dict observation from
+        the kernel, the reward compute_reward of it with the applied input u (`_goal_reward`)."""
+        u = self.clip_action(validate_action(action, self.plant.m))
+        state, flat, (_, error, success, oob, singular, fault, terminated) = kernel.step_one(self.state, self.goal, self.t, u)
+        info = self._commit_step(state, error, success, oob, singular, fault)
+        info["u"] = u.copy()
+        obs = kernel.split_goal_obs(flat)
+        reward = float(self._goal_reward(kernel, flat[None], {k: v[None] for k, v in obs.items()}, u[None])[0])
+        return obs, reward, terminated, False, info
+
+    def _commit_step(self, state: np.ndarray, error: float, success: bool, oob: bool, singular: bool, fault: bool) -> dict[str, Any]:
+        """Take the compiled step's new state, advance t, and return the step's info."""
         self.state = state
         self.t = self.t + self.dt
         info = {"error": error, "is_success": success, "t": self.t, "out_of_bounds": oob}
@@ -676,28 +689,15 @@ class NonholonomicEnv(Rebuildable, gym.Env):
             info["numerical_fault"] = True
         if self.render_mode is not None:
             self._after_step()
-        return obs, reward, terminated, False, info
+        return info
 
-    def _step_compiled_goal(self, kernel, action: Any):
-        """`step` of a goal-conditioned env through the compiled step: the Dict observation from
-        the kernel, the reward compute_reward of it with the applied input u (`StepKernel.goal_reward`)."""
-        u = self.clip_action(validate_action(action, self.plant.m))
-        state, flat, (_, error, success, oob, singular, fault, terminated) = kernel.step_one(self.state, self.goal, self.t, u)
-        self.state = state
-        self.t = self.t + self.dt
-        info = {"error": error, "is_success": success, "t": self.t, "out_of_bounds": oob}
-        if singular:
-            info[self.plant.singular_reason()] = True
-        if fault:
-            info["numerical_fault"] = True
-        self._after_step()
-        info["u"] = u.copy()
-        obs = kernel.split_goal_obs(flat)
+    def _goal_reward(self, kernel, flat: np.ndarray, obs: dict[str, np.ndarray], u: np.ndarray) -> np.ndarray:
+        """compute_reward(achieved_goal, desired_goal, {"u": u}) of the kernel's goal-conditioned
+        rows: flat (B, obs_dim), their Dict obs, the applied inputs u (B, m). Compiled where it is
+        bitwise compute_reward (`StepKernel.goal_reward_exact`), else compute_reward itself."""
         if kernel.goal_reward_exact:
-            reward = float(kernel.goal_reward(flat[None], u[None])[0])
-        else:
-            reward = float(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], info))
-        return obs, reward, terminated, False, info
+            return kernel.goal_reward(flat, u)
+        return np.asarray(self.compute_reward(obs["achieved_goal"], obs["desired_goal"], {"u": u}), dtype=np.float64)
 
     # ----- rendering ---------------------------------------------------------------------------
     def render(self):

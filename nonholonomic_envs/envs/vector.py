@@ -464,17 +464,16 @@ class NonholonomicVectorEnv(Rebuildable, VectorEnv):
                 e_new = env.task.error(self._config(self.state[idx]), self.goal[idx])
                 error[idx] = env.task.error_norm(e_new)
                 success[idx] = self._success(self.state[idx], e_new)
+                obs_new = None
 
-        if tr.obs is not None and goal_mode is not None:
-            obs = tr.obs  # the Dict, fresh arrays: the reset rows get their reset observation
+        if tr.obs is not None:
+            obs = tr.obs  # fresh arrays (a Dict for goal envs): the reset rows get their first observation
             if any_reset:
-                _set_rows(obs, idx, obs_new if first is not None else env.observe(self.state[idx], self.goal[idx], self.t[idx]))
-        elif tr.obs is not None:
-            obs = tr.obs
-            if any_reset:
-                # observe = observe_error(error(q, goal), q) here: the rows' error is e_new already
-                obs[idx] = (obs_new if first is not None else env.observe_error(e_new, self.t[idx], self.state[idx]) if self._obs_from_error
-                            else env.observe(self.state[idx], self.goal[idx], self.t[idx]))
+                if obs_new is None:
+                    # observe = observe_error(error(q, goal), q) here: the rows' error is e_new already
+                    obs_new = (env.observe_error(e_new, self.t[idx], self.state[idx]) if self._obs_from_error
+                               else env.observe(self.state[idx], self.goal[idx], self.t[idx]))
+                _set_rows(obs, idx, obs_new)
         elif self._obs_from_error and tr.e is not None:
             e = tr.e
             if any_reset:  # rows reset in this call: their new error (tr.e is ours to change)

@@ -42,6 +42,7 @@ from typing import Any, Sequence
 import numpy as np
 import sympy as sp
 
+from nonholonomic_envs.envs.observation import decode_angles
 from nonholonomic_envs.kernels.codegen import load_module, row_source
 from nonholonomic_envs.kernels.model import KernelModel
 
@@ -119,6 +120,44 @@ def _sum(terms: Sequence[str]) -> list[str]:
     lines.append("acc = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))")
     lines += [f"acc = acc + {terms[j]}" for j in range(i, k)]
     return lines
+
+
+def _same_bits(a: str, b: str, k: int) -> str:
+    """`a[j]` equal to `b[j]` for j < k, signed zeros told apart (the memo tests below)."""
+    return " and ".join(f"{a}[{j}] == {b}[{j}] and math.copysign(1.0, {a}[{j}]) == math.copysign(1.0, {b}[{j}])" for j in range(k))
+
+
+def _goal_funcs_init(hoisted: Sequence[Any], n_key: int) -> list[str]:
+    """The memo of the hoisted goal functions gf: its key's last value `la` (n_key entries)."""
+    if not hoisted:
+        return ["gf = ()"]
+    return ["have_gf = False", f"gf = {_tuple(['0.0'] * len(hoisted))}", f"la = {_tuple(['0.0'] * n_key)}"]
+
+
+def _goal_funcs_row(key: str, n_key: int, args: str) -> str:
+    """gf = goal_funcs(args), recomputed only when `key` differs from the previous row's
+    (every row of a fixed-goal task shares it), so bitwise the values of a call per row."""
+    return f"if not (have_gf and {_same_bits(key, 'la', n_key)}):\n    gf = goal_funcs({args})\n    la = {key}\n    have_gf = True"
+
+
+def _success_lines(layout: TaskLayout) -> list[str]:
+    """`success` of the error e_k: |e_lin|_2 < pos_tol and every |e_ang| < ang_tol (`is_success`)."""
+    lines = _sum([f"e{k} * e{k}" for k in layout.lin])
+    lines.append("success = math.sqrt(acc) < pos_tol")
+    return lines + [f"success = success and abs(e{k}) < ang_tol" for k in layout.ang]
+
+
+def _cost_lines(km: KernelModel, off: dict[str, int], u: str) -> list[str]:
+    """`cost` = e^T W e + c_u |u / u_max|^2 of the error e_k and inputs `u` (a format of j), as `reward`."""
+    W, U = off["w"], off["u_max"]
+    lines = _sum([f"c[{W + k}] * (e{k} * e{k})" for k in range(km.nq)]) + ["cost = acc"]
+    uj = [u.format(j=j) for j in range(km.m)]
+    return lines + _sum([f"({x} / c[{U + j}]) * ({x} / c[{U + j}])" for j, x in enumerate(uj)]) + ["cost = cost + c_u * acc"]
+
+
+def _velocity_settled(km: KernelModel) -> str:
+    vs = [f"x{k}" for k in range(km.nq, km.n)]
+    return f"success = success and max({', '.join(f'abs({x})' for x in vs)}{', 0.0' if len(vs) == 1 else ''}) < vel_tol"
 
 
 def _flow_source(km: KernelModel) -> str:
@@ -227,7 +266,7 @@ def step_source(km: KernelModel, layout: TaskLayout) -> str:
 
     off = const_offsets(km, layout)
     e = [f"e{k}" for k in range(nq)]
-    U, W, BND = off["u_max"], off["w"], off["bound"]
+    U, BND = off["u_max"], off["bound"]
     body = [
         "B = state.shape[0]",
         f"p = c[{off['p']}:{off['p'] + len(km.p)}]",
@@ -240,10 +279,7 @@ def step_source(km: KernelModel, layout: TaskLayout) -> str:
         "c_v = c[6]",
         "vel_tol = c[7]",
     ]
-    if hoisted:
-        body += ["have_gf = False", f"gf = {_tuple(['0.0'] * len(hoisted))}", f"la = {_tuple(['0.0'] * len(args))}"]
-    else:
-        body.append("gf = ()")
+    body += _goal_funcs_init(hoisted, len(args))
     body.append("for i in range(B):")
     row: list[str] = []
     row.append(f"q = {_tuple([f'state[i, {k}]' for k in range(n)])}")
@@ -264,12 +300,8 @@ def step_source(km: KernelModel, layout: TaskLayout) -> str:
     row.append("if fault:")
     row += [f"    x{k} = q[{k}]" for k in range(n)]
     if hoisted:
-        # the goal's own transcendental terms (cos, sin of the goal heading, ...): recomputed
-        # only when their arguments change from the previous row (every row of a fixed-goal
-        # task shares them), so the values are bitwise those of a call per row
-        same = " and ".join(f"ga[{j}] == la[{j}] and math.copysign(1.0, ga[{j}]) == math.copysign(1.0, la[{j}])" for j in range(len(args)))
-        row.append("ga = goal_args(g, p)")
-        row.append(f"if not (have_gf and {same}):\n    gf = goal_funcs(ga)\n    la = ga\n    have_gf = True")
+        # the goal's own transcendental terms (cos, sin of the goal heading, ...)
+        row += ["ga = goal_args(g, p)", _goal_funcs_row("ga", len(args), "ga")]
     row.append("for attempt in range(2):")
     ev: list[str] = []
     ev.append(f"x = {_tuple(xs)}")
@@ -278,20 +310,13 @@ def step_source(km: KernelModel, layout: TaskLayout) -> str:
     for b, k in enumerate(layout.lin):
         ev.append(f"if abs(x{k}) > c[{BND + b}]:\n    oob = True")
     ev.append("sing = singular(x, p)")
-    ev += _sum([f"e{k} * e{k}" for k in layout.lin])
-    ev.append("success = math.sqrt(acc) < pos_tol")
-    for k in layout.ang:
-        ev.append(f"success = success and abs(e{k}) < ang_tol")
-    ev += _sum([f"c[{W + k}] * (e{k} * e{k})" for k in range(nq)])
-    ev.append("cost = acc")
-    ev += _sum([f"(u[{j}] / c[{U + j}]) * (u[{j}] / c[{U + j}])" for j in range(m)])
-    ev.append("cost = cost + c_u * acc")
+    ev += _success_lines(layout)
+    ev += _cost_lines(km, off, "u[{j}]")
     ev.append("reward = -dt * cost - penalty * (1.0 if oob else 0.0)")
     if km.order == 2:  # the velocity terms (`PointStabilization.velocity_cost`, `velocity_settled`)
-        vs = [f"x{k}" for k in range(nq, n)]
-        ev += _sum([f"{x} * {x}" for x in vs])
+        ev += _sum([f"x{k} * x{k}" for k in range(nq, n)])
         ev.append("reward = reward - dt * (c_v * acc)")
-        ev.append(f"success = success and max({', '.join(f'abs({x})' for x in vs)}{', 0.0' if len(vs) == 1 else ''}) < vel_tol")
+        ev.append(_velocity_settled(km))
     ev += _sum([f"e{k} * e{k}" for k in range(nq)])
     ev.append("err = math.sqrt(acc)")
     ev.append("if fault or (math.isfinite(reward) and math.isfinite(err)):\n    break")
@@ -346,28 +371,19 @@ def _observe_source(km: KernelModel, layout: TaskLayout, off: dict[str, int], ho
     n, nq = km.n, km.nq
     body = ["B = state.shape[0]", f"p = c[{off['p']}:{off['p'] + len(km.p)}]", "dt = c[0]", "pos_tol = c[1]", "ang_tol = c[2]",
             "vel_tol = c[7]"]
-    if hoisted:
-        body += ["have_gf = False", f"gf = {_tuple(['0.0'] * len(hoisted))}", f"la = {_tuple(['0.0'] * len(args))}"]
-    else:
-        body.append("gf = ()")
+    body += _goal_funcs_init(hoisted, len(args))
     if layout.goal_reward is not None:
         body += _goal_init(km)
     row = [f"x{k} = state[i, {k}]" for k in range(n)]
     row.append(f"x = {_tuple([f'x{k}' for k in range(n)])}")
     row.append(f"g = {_tuple([f'goal[i, {k}]' for k in range(nq)])}")
     if hoisted:
-        same = " and ".join(f"ga[{j}] == la[{j}] and math.copysign(1.0, ga[{j}]) == math.copysign(1.0, la[{j}])" for j in range(len(args)))
-        row.append("ga = goal_args(g, p)")
-        row.append(f"if not (have_gf and {same}):\n    gf = goal_funcs(ga)\n    la = ga\n    have_gf = True")
+        row += ["ga = goal_args(g, p)", _goal_funcs_row("ga", len(args), "ga")]
     e = [f"e{k}" for k in range(nq)]
     row.append(f"{', '.join(e)}{',' if nq == 1 else ''} = relative(x, g, p, gf)")
-    row += _sum([f"e{k} * e{k}" for k in layout.lin])
-    row.append("success = math.sqrt(acc) < pos_tol")
-    for k in layout.ang:
-        row.append(f"success = success and abs(e{k}) < ang_tol")
+    row += _success_lines(layout)
     if km.order == 2:
-        vs = [f"x{k}" for k in range(nq, n)]
-        row.append(f"success = success and max({', '.join(f'abs({x})' for x in vs)}{', 0.0' if len(vs) == 1 else ''}) < vel_tol")
+        row.append(_velocity_settled(km))
     row += _sum([f"e{k} * e{k}" for k in range(nq)])
     row.append("out_err[i] = math.sqrt(acc)")
     row.append("out_success[i] = success")
@@ -431,9 +447,8 @@ def _goal_rows(km: KernelModel, layout: TaskLayout, off: dict[str, int], time: s
     lines += [f"out_obs[i, {j}] = min(max({o}, c[{LO + j}]), c[{HI + j}])" for j, o in enumerate(ach)]
     # the desired goal: recomputed only when the goal row changes (every row of a fixed-goal
     # task shares it), so bitwise that of a call per row
-    same = " and ".join(f"g[{k}] == lg[{k}] and math.copysign(1.0, g[{k}]) == math.copysign(1.0, lg[{k}])" for k in range(nq))
     des = _encoded(km, [f"g[{k}]" for k in range(nq)])
-    lines.append(f"if not (have_dg and {same}):")
+    lines.append(f"if not (have_dg and {_same_bits('g', 'lg', nq)}):")
     lines.append(f"    dg = {_tuple([f'min(max({o}, c[{LO + D + j}]), c[{HI + D + j}])' for j, o in enumerate(des)])}")
     lines += ["    lg = g", "    have_dg = True"]
     lines += [f"out_obs[i, {D + j}] = dg[{j}]" for j in range(gd)]
@@ -446,31 +461,23 @@ def _goal_reward_source(km: KernelModel, layout: TaskLayout, off: dict[str, int]
     -[not success] (sparse), minus the out-of-bounds penalty of the achieved goal. The goals
     are decoded by the caller with numpy's atan2 (`decode_angles`), whose last bit differs
     from libm's on some machines (numpy's SIMD loops), as compute_reward decodes them."""
-    nq, m = km.nq, km.m
-    U, W, BND = off["u_max"], off["w"], off["bound"]
+    nq = km.nq
+    BND = off["bound"]
     body = ["B = qa.shape[0]", f"p = c[{off['p']}:{off['p'] + len(km.p)}]", "dt = c[0]", "pos_tol = c[1]", "ang_tol = c[2]", "c_u = c[3]",
-            "penalty = c[4]", "have_gf = False", f"la = {_tuple(['0.0'] * nq)}"]
-    body.append(f"gf = {_tuple(['0.0'] * len(hoisted))}" if hoisted else "gf = ()")
+            "penalty = c[4]"] + _goal_funcs_init(hoisted, nq)
     row = [f"q = {_tuple([f'qa[i, {k}]' for k in range(nq)])}", f"g = {_tuple([f'qd[i, {k}]' for k in range(nq)])}"]
     if hoisted:
-        same = " and ".join(f"g[{k}] == la[{k}] and math.copysign(1.0, g[{k}]) == math.copysign(1.0, la[{k}])" for k in range(nq))
-        row.append(f"if not (have_gf and {same}):\n    gf = goal_funcs(goal_args(g, p))\n    la = g\n    have_gf = True")
+        row.append(_goal_funcs_row("g", nq, "goal_args(g, p)"))
     e = [f"e{k}" for k in range(nq)]
     row.append(f"{', '.join(e)}{',' if nq == 1 else ''} = relative(q, g, p, gf)")
     row.append("oob = False")
     for b, k in enumerate(layout.lin):
         row.append(f"if abs(q[{k}]) > c[{BND + b}]:\n    oob = True")
     if layout.goal_reward == "sparse":
-        row += _sum([f"e{k} * e{k}" for k in layout.lin])
-        row.append("success = math.sqrt(acc) < pos_tol")
-        for k in layout.ang:
-            row.append(f"success = success and abs(e{k}) < ang_tol")
+        row += _success_lines(layout)
         row.append("out[i] = -(0.0 if success else 1.0) - penalty * (1.0 if oob else 0.0)")
     else:
-        row += _sum([f"c[{W + k}] * (e{k} * e{k})" for k in range(nq)])
-        row.append("cost = acc")
-        row += _sum([f"(u[i, {j}] / c[{U + j}]) * (u[i, {j}] / c[{U + j}])" for j in range(m)])
-        row.append("cost = cost + c_u * acc")
+        row += _cost_lines(km, off, "u[i, {j}]")
         row.append("out[i] = -dt * cost - penalty * (1.0 if oob else 0.0)")
     body.append("for i in range(B):")
     body += ["    " + line for line in "\n".join(row).split("\n")]
@@ -560,8 +567,6 @@ class StepKernel:
         """`GoalMode.compute_reward(achieved_goal, desired_goal, {"u": u})` of flat goal-conditioned
         observation rows (B, obs_dim) and the applied inputs u (B, m), bitwise: the goals
         decoded by `decode_angles` (numpy's atan2), the rest compiled."""
-        from nonholonomic_envs.envs.observation import decode_angles
-
         gd = self.goal_dim
         qa = decode_angles(np.asarray(flat[:, :gd], dtype=float), self.angle_mask)
         qd = decode_angles(np.asarray(flat[:, self.obs_dim - gd :], dtype=float), self.angle_mask)
